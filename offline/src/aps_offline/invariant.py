@@ -1,0 +1,149 @@
+"""Maximal robust control invariant set by the Pre-set iteration.
+
+Borrelli, Bemporad and Morari (2017), Alg. 10.2 with disturbances:
+
+    Omega_0 = X,   Omega_{k+1} = Omega_k ∩ Pre(Omega_k),
+    Pre(S) = {x : exists u in U, A x + B u + E w in S for all w in W},
+
+stopped when ``Omega_{k+1} ⊇ Omega_k`` (then Omega_k is C∞), when it becomes empty (no
+robust control invariant set exists in X), or when the iteration or time budget runs out.
+Also provides the independent invariance certificate of a candidate set.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy import sparse
+
+from .lp import solve_lp
+from .polytope import DEFAULT_RTOL, Polytope
+from .system import System
+
+
+def robust_tightening(S: Polytope, E: np.ndarray, W: Polytope) -> np.ndarray:
+    """``max_{w in W} H_i E w`` for every row of ``S``: what the disturbance can add."""
+    return np.array([W.support(E.T @ Hi) for Hi in S.H])
+
+
+def pre_set(system: System, S: Polytope) -> Polytope:
+    """Robust one-step predecessor set of ``S`` (irredundant), for any number of inputs.
+
+    Builds ``{(x, u) : H (A x + B u) <= h - max_w H E w, u in U}`` and projects out ``u``:
+    one Fourier-Motzkin elimination for m = 1, the general projection for m > 1.
+    """
+    S = S.minimal()
+    h_tight = S.h - robust_tightening(S, system.E, system.W)
+    n, m = system.n, system.m
+    HU = system.U.normalized()
+    H = np.vstack([np.hstack([S.H @ system.A, S.H @ system.B]),
+                   np.hstack([np.zeros((HU.n_constraints, n)), HU.H])])
+    h = np.concatenate([h_tight, HU.h])
+    return Polytope(H, h).project(list(range(n)), method="fm" if m == 1 else "auto")
+
+
+@dataclass
+class InvariantResult:
+    """Outcome of :func:`max_rci`.
+
+    ``status`` is ``converged`` (``set`` is C∞), ``empty`` (no robust control invariant set
+    exists) or ``not_converged`` (budget exhausted; ``set`` is the last iterate, an outer
+    approximation). ``facets`` holds the facet count of each iterate Omega_0, Omega_1, ...
+    """
+
+    status: Literal["converged", "empty", "not_converged"]
+    set: Polytope | None
+    iterations: int
+    facets: list[int] = field(default_factory=list)
+    elapsed_s: float = 0.0
+    reason: str = ""
+
+    @property
+    def converged(self) -> bool:
+        """True when ``set`` is the maximal RCI set."""
+        return self.status == "converged"
+
+
+def max_rci(
+    system: System,
+    max_iter: int = 200,
+    time_budget_s: float = 60.0,
+    max_facets: int = 2000,
+    rtol: float = DEFAULT_RTOL,
+) -> InvariantResult:
+    """Maximal robust control invariant set C∞ ⊆ X by the Pre-set iteration.
+
+    Convergence test ``Omega_k ⊆ Omega_{k+1}`` with tolerance ``rtol * scale`` (vertices of
+    Omega_k checked against the facets of Omega_{k+1}). The iteration stops with
+    ``not_converged`` after ``max_iter`` iterations, ``time_budget_s`` seconds, or when an
+    iterate has more than ``max_facets`` facets, so it never hangs.
+    """
+    t0 = time.perf_counter()
+    omega = system.X.minimal()
+    facets = [omega.n_constraints]
+    for k in range(1, max_iter + 1):
+        nxt = omega.intersect(pre_set(system, omega)).minimal()
+        if nxt.is_empty(rtol) or not nxt.is_full_dim(rtol):
+            return InvariantResult("empty", None, k, facets, time.perf_counter() - t0,
+                                   "an iterate became empty: no robust control invariant set")
+        facets.append(nxt.n_constraints)
+        if nxt.contains(omega, rtol):
+            return InvariantResult("converged", omega, k, facets, time.perf_counter() - t0)
+        omega = nxt
+        elapsed = time.perf_counter() - t0
+        reason = ""
+        if elapsed > time_budget_s:
+            reason = f"time budget of {time_budget_s:g} s exhausted"
+        elif omega.n_constraints > max_facets:
+            reason = f"facet count {omega.n_constraints} exceeds {max_facets}"
+        if reason:
+            return InvariantResult("not_converged", omega, k, facets, elapsed, reason)
+    return InvariantResult("not_converged", omega, max_iter, facets, time.perf_counter() - t0,
+                           f"no convergence within {max_iter} iterations")
+
+
+@dataclass
+class Certificate:
+    """Result of :func:`certify_invariance`.
+
+    ``max_violation`` is the largest, over vertices v of C, of
+    ``min_{u in U} max_i [H_i (A v + B u) + max_w H_i E w - h_i]`` in the units of the
+    normalized rows (mg/dL for the paper); the set is certified when it is ``<= tol``.
+    """
+
+    passed: bool
+    max_violation: float
+    tol: float
+    n_vertices: int
+    worst_vertex: np.ndarray | None
+
+
+def certify_invariance(system: System, C: Polytope, rtol: float = DEFAULT_RTOL) -> Certificate:
+    """Independent check that ``C`` is robust control invariant.
+
+    For every vertex v of C some admissible u must keep ``A v + B u + E w`` in C for every
+    w in W. By convexity of C and linearity, checking the vertices suffices. One block LP:
+    per vertex, variables (u_v, s_v) with ``H (A v + B u_v) + t <= h + s_v``, ``u_v in U``;
+    minimizing the sum of s_v minimizes each s_v independently.
+    """
+    C = C.minimal()
+    V = C.vertices()
+    t = robust_tightening(C, system.E, system.W)
+    U = system.U.normalized()
+    nv, m, k = V.shape[0], system.m, C.n_constraints
+    HB = C.H @ system.B
+    blk = np.vstack([np.hstack([HB, -np.ones((k, 1))]),
+                     np.hstack([U.H, np.zeros((U.n_constraints, 1))])])
+    A_ub = sparse.block_diag([sparse.csr_matrix(blk)] * nv, format="csr")
+    rhs = [np.concatenate([C.h - t - C.H @ system.A @ v, U.h]) for v in V]
+    c = np.tile(np.r_[np.zeros(m), 1.0], nv)
+    res = solve_lp(c, A_ub, np.concatenate(rhs))
+    if res.status != "optimal":
+        raise RuntimeError(f"certificate LP is {res.status}")
+    s = res.x.reshape(nv, m + 1)[:, -1]
+    worst = int(np.argmax(s))
+    tol = C.tol(rtol) * 10
+    return Certificate(bool(s[worst] <= tol), float(s[worst]), tol, nv, V[worst])

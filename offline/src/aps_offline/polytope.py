@@ -1,0 +1,382 @@
+"""H-polytopes ``P = {x in R^n : H x <= h}`` and the set operations the paper needs.
+
+A small, composable vocabulary in the spirit of MPT3's ``Polyhedron``: normalization,
+redundancy removal, emptiness, Chebyshev center, containment and equality, intersection,
+linear maps and preimages, support function, Pontryagin difference, vertex enumeration and
+projection (Fourier-Motzkin for one eliminated variable, iterated Fourier-Motzkin or vertex
+enumeration for several).
+
+Tolerances are scale-aware. After normalization every row has ``||H_i|| = 1`` so ``h_i`` is a
+distance; the polytope's scale ``s = max(max_i |h_i|, tiny)`` is the magnitude of the
+coordinates at which round-off happens, and a tolerance is ``rtol * s`` with
+``rtol = DEFAULT_RTOL = 1e-7`` unless stated. A box of +-30 mg/dL gets 3e-6 mg/dL, a box of
++-0.01 U gets 1e-9 U. LPs are solved by HiGHS (see :mod:`aps_offline.lp`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+from .lp import solve_lp
+
+#: Relative tolerance used by containment, equality, emptiness and redundancy tests.
+DEFAULT_RTOL = 1e-7
+#: Coefficients below ``ZERO_COEF * ||row||`` count as zero in Fourier-Motzkin elimination.
+ZERO_COEF = 1e-12
+#: Rows of norm below this, combined from unit rows, are treated as ``0 @ x <= h``.
+CANCEL_TOL = 1e-9
+_TINY = 1e-300
+
+
+@dataclass(frozen=True)
+class Polytope:
+    """The H-polytope ``{x : H x <= h}``.
+
+    Parameters
+    ----------
+    H : (k, n) array_like
+        Facet normals, one inequality per row.
+    h : (k,) array_like
+        Offsets.
+    """
+
+    H: np.ndarray
+    h: np.ndarray
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        H = np.atleast_2d(np.asarray(self.H, dtype=float))
+        h = np.asarray(self.h, dtype=float).reshape(-1)
+        if H.shape[0] != h.shape[0]:
+            raise ValueError(f"H has {H.shape[0]} rows but h has {h.shape[0]} entries")
+        object.__setattr__(self, "H", H)
+        object.__setattr__(self, "h", h)
+
+    # ----- construction -------------------------------------------------------------
+    @classmethod
+    def from_box(cls, lower: np.ndarray, upper: np.ndarray) -> Polytope:
+        """The box ``lower <= x <= upper`` (elementwise)."""
+        lo = np.asarray(lower, dtype=float).reshape(-1)
+        up = np.asarray(upper, dtype=float).reshape(-1)
+        n = lo.size
+        eye = np.eye(n)
+        return cls(np.vstack([eye, -eye]), np.concatenate([up, -lo]))
+
+    @classmethod
+    def full_space(cls, n: int) -> Polytope:
+        """R^n, with no inequalities."""
+        return cls(np.zeros((0, n)), np.zeros(0))
+
+    # ----- basic properties ---------------------------------------------------------
+    @property
+    def dim(self) -> int:
+        """Ambient dimension n."""
+        return self.H.shape[1]
+
+    @property
+    def n_constraints(self) -> int:
+        """Number of inequalities (facets once :meth:`minimal` has been applied)."""
+        return self.H.shape[0]
+
+    def scale(self) -> float:
+        """Characteristic magnitude ``max_i |h_i|`` of the normalized rows."""
+        P = self.normalized()
+        return max(float(np.max(np.abs(P.h))) if P.h.size else 0.0, _TINY)
+
+    def tol(self, rtol: float = DEFAULT_RTOL) -> float:
+        """Absolute tolerance ``rtol * scale()`` for this polytope."""
+        return rtol * self.scale()
+
+    def normalized(self) -> Polytope:
+        """Same set with unit-norm rows; all-zero rows ``0 <= b`` are dropped if ``b >= 0``."""
+        if "normalized" in self._cache:
+            return self._cache["normalized"]
+        norms = np.linalg.norm(self.H, axis=1)
+        zero = norms <= _TINY
+        if np.any(zero & (self.h < 0)):
+            # 0 <= negative: the set is empty; keep one explicit contradiction.
+            out = Polytope(np.zeros((1, self.dim)), np.array([-1.0]))
+        else:
+            keep = ~zero
+            out = Polytope(self.H[keep] / norms[keep, None], self.h[keep] / norms[keep])
+        out._cache["normalized"] = out
+        self._cache["normalized"] = out
+        return out
+
+    # ----- LP-based queries ---------------------------------------------------------
+    def support(self, d: np.ndarray) -> float:
+        """Support function ``max {d @ x : x in P}`` (``-inf`` if empty, ``inf`` if unbounded)."""
+        d = np.asarray(d, dtype=float).reshape(-1)
+        res = solve_lp(-d, self.H, self.h)
+        if res.status == "infeasible":
+            return -np.inf
+        if res.status == "unbounded":
+            return np.inf
+        return -res.value
+
+    def chebyshev(self) -> tuple[np.ndarray | None, float]:
+        """Chebyshev center and radius: the largest ball inside ``P``.
+
+        Returns ``(None, -inf)`` if ``P`` is empty; the radius is ``inf`` when ``P`` contains
+        arbitrarily large balls. A radius of 0 means ``P`` is not full-dimensional.
+        """
+        if "cheb" in self._cache:
+            return self._cache["cheb"]
+        P = self.normalized()
+        n = self.dim
+        A = np.hstack([P.H, np.ones((P.n_constraints, 1))])
+        c = np.zeros(n + 1)
+        c[-1] = -1.0
+        res = solve_lp(c, A, P.h, bounds=[(None, None)] * n + [(0, None)])
+        if res.status == "infeasible":
+            out: tuple[np.ndarray | None, float] = (None, -np.inf)
+        elif res.status == "unbounded":
+            out = (None, np.inf)
+        else:
+            out = (res.x[:n], float(res.x[n]))
+        self._cache["cheb"] = out
+        return out
+
+    def is_empty(self, rtol: float = DEFAULT_RTOL) -> bool:
+        """True if no point satisfies ``H x <= h + tol``."""
+        P = self.normalized()
+        if P.n_constraints == 0:
+            return False
+        res = solve_lp(np.zeros(self.dim), P.H, P.h + P.tol(rtol))
+        return res.status == "infeasible"
+
+    def is_full_dim(self, rtol: float = DEFAULT_RTOL) -> bool:
+        """True if ``P`` contains a ball of radius larger than the tolerance."""
+        _, r = self.chebyshev()
+        return bool(r > self.tol(rtol))
+
+    def is_bounded(self) -> bool:
+        """True if the support function is finite in every coordinate direction (or empty)."""
+        if self.is_empty():
+            return True
+        eye = np.eye(self.dim)
+        return all(np.isfinite(self.support(s * e)) for e in eye for s in (1.0, -1.0))
+
+    def contains_point(self, x: np.ndarray, rtol: float = DEFAULT_RTOL) -> bool:
+        """True if ``H x <= h + tol``."""
+        P = self.normalized()
+        return bool(np.all(P.H @ np.asarray(x, dtype=float) <= P.h + P.tol(rtol)))
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest ``H_i x - h_i`` over normalized rows (``<= 0`` inside)."""
+        P = self.normalized()
+        if P.n_constraints == 0:
+            return -np.inf
+        return float(np.max(P.H @ np.asarray(x, dtype=float) - P.h))
+
+    def contains(self, other: Polytope, rtol: float = DEFAULT_RTOL) -> bool:
+        """True if ``other ⊆ self`` up to ``rtol * max(scale(self), scale(other))``.
+
+        Uses the vertices of ``other`` when it is bounded and full-dimensional, one support
+        LP per facet of ``self`` otherwise.
+        """
+        if other.is_empty(rtol):
+            return True
+        if self.is_empty(rtol):
+            return False
+        P = self.normalized()
+        tol = rtol * max(P.scale(), other.scale())
+        V = other.vertices() if other.is_full_dim(rtol) else None
+        if V is not None and V.size:
+            return bool(np.all(P.H @ V.T <= P.h[:, None] + tol))
+        for Hi, hi in zip(P.H, P.h):
+            if other.support(Hi) > hi + tol:
+                return False
+        return True
+
+    def equals(self, other: Polytope, rtol: float = DEFAULT_RTOL) -> bool:
+        """Set equality: mutual containment with tolerance ``rtol``."""
+        return self.contains(other, rtol) and other.contains(self, rtol)
+
+    # ----- constructions --------------------------------------------------------------
+    def intersect(self, other: Polytope) -> Polytope:
+        """``P ∩ Q``: the stacked inequalities (apply :meth:`minimal` to reduce)."""
+        if other.dim != self.dim:
+            raise ValueError(f"dimension mismatch: {self.dim} vs {other.dim}")
+        return Polytope(np.vstack([self.H, other.H]), np.concatenate([self.h, other.h]))
+
+    def preimage(self, M: np.ndarray, t: np.ndarray | None = None) -> Polytope:
+        """``{x : M x + t in P}`` = ``{x : H M x <= h - H t}``."""
+        M = np.atleast_2d(np.asarray(M, dtype=float))
+        shift = np.zeros(self.n_constraints) if t is None else self.H @ np.asarray(t, float)
+        return Polytope(self.H @ M, self.h - shift)
+
+    def linear_map(self, M: np.ndarray, t: np.ndarray | None = None) -> Polytope:
+        """Image ``{M x + t : x in P}``.
+
+        Invertible square ``M``: the preimage under ``M^{-1}``. Otherwise the projection of
+        ``{(x, y) : y = M x + t, x in P}`` onto ``y``.
+        """
+        M = np.atleast_2d(np.asarray(M, dtype=float))
+        q, n = M.shape
+        t = np.zeros(q) if t is None else np.asarray(t, dtype=float).reshape(-1)
+        if q == n and np.linalg.matrix_rank(M) == n:
+            Minv = np.linalg.inv(M)
+            return Polytope(self.H @ Minv, self.h + self.H @ Minv @ t)
+        # Lift: variables (y, x); y - M x = t as two inequalities, then eliminate x.
+        Z = np.zeros((self.n_constraints, q))
+        H = np.vstack([np.hstack([Z, self.H]), np.hstack([np.eye(q), -M]),
+                       np.hstack([-np.eye(q), M])])
+        h = np.concatenate([self.h, t, -t])
+        return Polytope(H, h).project(list(range(q)))
+
+    def pontryagin_difference(self, W: Polytope) -> Polytope:
+        """``P ⊖ W = {x : x + w in P for all w in W}`` = ``{x : H x <= h - h_W(H_i)}``."""
+        return Polytope(self.H, self.h - np.array([W.support(Hi) for Hi in self.H]))
+
+    # ----- vertices and redundancy ------------------------------------------------------
+    def _qhull(self) -> HalfspaceIntersection | None:
+        """Qhull's halfspace intersection, or None if P is empty, flat or unbounded."""
+        if "qhull" in self._cache:
+            return self._cache["qhull"]
+        P = self.normalized()
+        out = None
+        c, r = P.chebyshev()
+        if c is not None and np.isfinite(r) and r > P.tol():
+            try:
+                out = HalfspaceIntersection(np.hstack([P.H, -P.h[:, None]]), c)
+            except QhullError:
+                out = None
+        self._cache["qhull"] = out
+        return out
+
+    def vertices(self) -> np.ndarray:
+        """Vertices as rows of a ``(nv, n)`` array (duplicates merged within the tolerance).
+
+        Raises ``ValueError`` for unbounded or lower-dimensional polytopes; an empty polytope
+        has no vertices.
+        """
+        if "vertices" in self._cache:
+            return self._cache["vertices"]
+        if self.is_empty():
+            V = np.zeros((0, self.dim))
+        elif self.dim == 1:  # an interval; Qhull needs dimension >= 2
+            lo, up = -self.support(np.array([-1.0])), self.support(np.array([1.0]))
+            if not (np.isfinite(lo) and np.isfinite(up)):
+                raise ValueError("vertex enumeration needs a bounded polytope")
+            V = _unique_rows(np.array([[lo], [up]]), self.tol())
+        else:
+            hs = self._qhull()
+            if hs is None or not self.is_bounded():
+                raise ValueError("vertex enumeration needs a bounded, full-dimensional polytope")
+            V = _unique_rows(hs.intersections, self.tol())
+            if not np.all(np.isfinite(V)):
+                raise ValueError("vertex enumeration needs a bounded polytope")
+        self._cache["vertices"] = V
+        return V
+
+    def minimal(self, rtol: float = DEFAULT_RTOL) -> Polytope:
+        """Irredundant H-representation: normalized, duplicates and redundant rows removed.
+
+        Bounded full-dimensional polytopes use Qhull's dual hull (the halfspaces that touch
+        a vertex); other cases fall back to one LP per row.
+        """
+        P = self.normalized()
+        if P.n_constraints == 0:
+            return P
+        Hh = _unique_rows(np.hstack([P.H, P.h[:, None]]), P.tol(rtol))
+        P = Polytope(Hh[:, :-1], Hh[:, -1])
+        hs = P._qhull()
+        if hs is not None and np.all(np.isfinite(hs.intersections)):
+            V = _unique_rows(hs.intersections, P.tol(rtol))
+            # A row is a facet when at least n affinely spanning vertices lie on it; count
+            # tight vertices per row (Qhull's dual_vertices can keep near-degenerate rows).
+            tight = np.abs(P.H @ V.T - P.h[:, None]) <= P.tol(rtol) * 10
+            keep = np.array([_spans_facet(V[t], P.dim, P.tol(rtol)) for t in tight], bool)
+            out = Polytope(P.H[keep], P.h[keep])
+            out._cache["vertices"] = V
+            return out
+        if P.is_empty(rtol):
+            return Polytope(np.zeros((1, self.dim)), np.array([-1.0]))
+        keep = np.ones(P.n_constraints, dtype=bool)
+        tol = P.tol(rtol)
+        for i in range(P.n_constraints):
+            keep[i] = False
+            others = Polytope(P.H[keep], P.h[keep])
+            if others.n_constraints == 0 or others.support(P.H[i]) > P.h[i] + tol:
+                keep[i] = True
+        return Polytope(P.H[keep], P.h[keep])
+
+    # ----- projection -------------------------------------------------------------------
+    def eliminate(self, k: int) -> Polytope:
+        """Fourier-Motzkin elimination of variable ``k`` (exact; not reduced)."""
+        P = self.normalized()
+        a = P.H[:, k]
+        pos, neg = a > ZERO_COEF, a < -ZERO_COEF
+        zer = ~(pos | neg)
+        rows, rhs = [P.H[zer]], [P.h[zer]]
+        if pos.any() and neg.any():
+            Hp, hp = P.H[pos] / a[pos, None], P.h[pos] / a[pos]
+            Hn, hn = P.H[neg] / -a[neg, None], P.h[neg] / -a[neg]
+            rows.append((Hp[:, None, :] + Hn[None, :, :]).reshape(-1, self.dim))
+            rhs.append((hp[:, None] + hn[None, :]).reshape(-1))
+        H = np.delete(np.vstack(rows), k, axis=1)
+        h = np.concatenate(rhs)
+        # Combinations of unit rows whose normals cancel are 0 @ x <= h up to round-off:
+        # dropped when h >= 0, kept as an explicit contradiction otherwise.
+        flat = np.linalg.norm(H, axis=1) <= CANCEL_TOL
+        if np.any(flat & (h < -P.tol())):
+            return Polytope(np.zeros((1, self.dim - 1)), np.array([-1.0]))
+        return Polytope(H[~flat], h[~flat])
+
+    def project(
+        self, keep: list[int], method: Literal["auto", "fm", "vertex"] = "auto"
+    ) -> Polytope:
+        """Projection onto the coordinates ``keep`` (in that order), irredundant.
+
+        ``fm``: Fourier-Motzkin, one variable at a time with redundancy removal in between.
+        ``vertex``: convex hull of the projected vertices (bounded, full-dimensional P).
+        ``auto``: ``fm`` when one variable is eliminated, ``vertex`` otherwise when possible.
+        """
+        keep = list(keep)
+        drop = [i for i in range(self.dim) if i not in keep]
+        if not drop:
+            return Polytope(self.H[:, keep], self.h).minimal()
+        if self.is_empty():
+            return Polytope(np.zeros((1, len(keep))), np.array([-1.0]))
+        if method == "auto":
+            method = "fm" if len(drop) == 1 else "vertex"
+        if method == "vertex":
+            try:
+                return _hull(self.vertices()[:, keep], self.tol())
+            except (ValueError, QhullError):
+                method = "fm"  # flat or unbounded: FM handles it
+        P = Polytope(self.H[:, keep + drop], self.h)
+        for _ in drop:
+            P = P.eliminate(P.dim - 1).minimal()
+        return P
+
+
+def _unique_rows(X: np.ndarray, tol: float) -> np.ndarray:
+    """Rows of X with near-duplicates (max-norm distance <= tol) merged, order kept."""
+    if X.shape[0] == 0:
+        return X
+    key = np.round(X / max(tol, _TINY) / 10.0)
+    _, idx = np.unique(key, axis=0, return_index=True)
+    return X[np.sort(idx)]
+
+
+def _spans_facet(V: np.ndarray, n: int, tol: float) -> bool:
+    """True if the points V (on one hyperplane) span an (n-1)-dimensional affine set."""
+    if V.shape[0] < n:
+        return False
+    D = V[1:] - V[0]
+    s = np.linalg.svd(D, compute_uv=False)
+    return bool(s.size >= n - 1 and s[n - 2] > tol * 10) if n > 1 else True
+
+
+def _hull(points: np.ndarray, tol: float) -> Polytope:
+    """H-representation of the convex hull of ``points`` (full-dimensional), irredundant."""
+    hull = ConvexHull(points)
+    eq = hull.equations  # normal @ x + offset <= 0, unit normals
+    out = _unique_rows(np.hstack([eq[:, :-1], -eq[:, -1:]]), tol)
+    return Polytope(out[:, :-1], out[:, -1]).minimal()

@@ -1,0 +1,203 @@
+"""Safe time α of an invariant set: the paper's Algorithm 1 and eq. (8), two ways.
+
+With a transmission at t = 0 and none after, ``x_t = A^t x0 + sum_i A^{t-1-i} (B u_i + E w_i)``.
+
+    X_j = {x0 in C : exists u_0..u_{j-1} in U with x_t in C for t = 1..j, for all w_i in W}
+    α   = max {j : X_j = C}
+
+Robustness: each row of ``H x_t <= h`` is tightened by ``sum_i max_{w in W} H A^{t-1-i} E w``,
+exact for open-loop sequences because the disturbance sequence ranges over the product W^j.
+The stacked robust constraints are ``F x0 + G û <= g`` (:func:`open_loop_constraints`).
+
+(a) ``projection``: project the stacked polyhedron in (x0, û) onto x0 and compare with C.
+(b) ``vertex`` (default): C ⊆ X_j exactly when every vertex of C admits a feasible û, since
+    the feasible (x0, û) set is convex. One block LP per j covers all vertices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy import sparse
+
+from .lp import solve_lp
+from .polytope import DEFAULT_RTOL, Polytope
+from .system import System
+
+
+@dataclass(frozen=True)
+class OpenLoopConstraints:
+    """Robust open-loop constraints over horizon j: ``F x0 + G û <= g``.
+
+    ``û = [u_0; ...; u_{j-1}]`` (length j*m). Rows come in blocks: the state constraint
+    ``x_t in C`` for t = 1..j (k rows each, tightened for the worst disturbance), then the
+    input constraints ``u_i in U``. ``n_state_rows = j*k``.
+    """
+
+    j: int
+    F: np.ndarray
+    G: np.ndarray
+    g: np.ndarray
+    n_state_rows: int
+
+
+def open_loop_constraints(system: System, C: Polytope, j: int) -> OpenLoopConstraints:
+    """Stack eq. (8) of the paper for horizon ``j`` against the set ``C``."""
+    if j < 1:
+        raise ValueError("horizon j must be >= 1")
+    C = C.normalized()
+    n, m = system.n, system.m
+    H, h, k = C.H, C.h, C.n_constraints
+    Wv = system.W.vertices()  # W is small: its vertices give the support function exactly
+    # Apow[i] = A^i for i = 0..j
+    Apow = [np.eye(n)]
+    for _ in range(j):
+        Apow.append(system.A @ Apow[-1])
+    HAE = [H @ Apow[i] @ system.E for i in range(j)]  # H A^i E
+    worst = [np.max(M @ Wv.T, axis=1) for M in HAE]  # max_w H A^i E w, per row
+    F = np.zeros((j * k, n))
+    G = np.zeros((j * k, j * m))
+    g = np.zeros(j * k)
+    for t in range(1, j + 1):
+        r = slice((t - 1) * k, t * k)
+        F[r] = H @ Apow[t]
+        g[r] = h - sum(worst[t - 1 - i] for i in range(t))
+        for i in range(t):
+            G[r, i * m:(i + 1) * m] = H @ Apow[t - 1 - i] @ system.B
+    U = system.U.normalized()
+    FU = np.zeros((j * U.n_constraints, n))
+    GU = np.kron(np.eye(j), U.H)
+    gU = np.tile(U.h, j)
+    return OpenLoopConstraints(j, np.vstack([F, FU]), np.vstack([G, GU]),
+                               np.concatenate([g, gU]), j * k)
+
+
+def _min_slack(olc: OpenLoopConstraints, X0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each row x0 of X0: the smallest s with ``F x0 + G û <= g + s`` on state rows.
+
+    Returns ``(s, U)`` with the minimizing input sequences as rows of U (length j*m).
+    Blocks are independent, so one LP with the sum of slacks as cost solves them all.
+    """
+    nv, q = X0.shape[0], olc.G.shape[1]
+    ns = olc.n_state_rows
+    slack_col = np.zeros((olc.G.shape[0], 1))
+    slack_col[:ns] = -1.0
+    blk = sparse.csr_matrix(np.hstack([olc.G, slack_col]))
+    A_ub = sparse.block_diag([blk] * nv, format="csr")
+    b_ub = np.concatenate([olc.g - olc.F @ x0 for x0 in X0])
+    c = np.tile(np.r_[np.zeros(q), 1.0], nv)
+    res = solve_lp(c, A_ub, b_ub)
+    if res.status != "optimal":
+        raise RuntimeError(f"safe-time LP is {res.status}")
+    sol = res.x.reshape(nv, q + 1)
+    return sol[:, -1], sol[:, :-1]
+
+
+def feasible_set_empty(system: System, C: Polytope, j: int,
+                       rtol: float = DEFAULT_RTOL) -> tuple[bool, float]:
+    """Is X_j empty? Returns ``(empty, margin)``: margin is the least violation achievable."""
+    olc = open_loop_constraints(system, C, j)
+    Cn = C.normalized()
+    n, q = system.n, olc.G.shape[1]
+    k = Cn.n_constraints
+    ns = olc.n_state_rows
+    A = np.vstack([np.hstack([Cn.H, np.zeros((k, q)), -np.ones((k, 1))]),
+                   np.hstack([olc.F, olc.G, np.r_[-np.ones(ns), np.zeros(len(olc.g) - ns)][:, None]])])
+    b = np.concatenate([Cn.h, olc.g])
+    c = np.r_[np.zeros(n + q), 1.0]
+    res = solve_lp(c, A, b)
+    margin = res.value
+    return bool(margin > Cn.tol(rtol) * 10), float(margin)
+
+
+def feasible_set(system: System, C: Polytope, j: int,
+                 method: Literal["auto", "fm", "vertex"] = "auto") -> Polytope:
+    """X_j as a polytope, the paper's way: project ``{(x0, û)}`` onto x0 (then ∩ C)."""
+    olc = open_loop_constraints(system, C, j)
+    Cn = C.normalized()
+    q = olc.G.shape[1]
+    H = np.vstack([np.hstack([Cn.H, np.zeros((Cn.n_constraints, q))]),
+                   np.hstack([olc.F, olc.G])])
+    lifted = Polytope(H, np.concatenate([Cn.h, olc.g]))
+    return lifted.project(list(range(system.n)), method=method)
+
+
+@dataclass
+class SafeTimeRow:
+    """One row of the safe-time table for horizon j."""
+
+    j: int
+    vertices_pass: int
+    n_vertices: int
+    empty: bool
+    equals_C: bool
+
+    def as_dict(self) -> dict:
+        """Plain-dict form for JSON."""
+        return dict(j=self.j, vertices_pass=self.vertices_pass, n_vertices=self.n_vertices,
+                    empty=self.empty, equals_C=self.equals_C)
+
+
+@dataclass
+class SafeTimeResult:
+    """α and the per-j table (rows up to the first empty X_j, or ``j_max``)."""
+
+    alpha: int
+    table: list[SafeTimeRow]
+    method: str
+
+
+def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection"] = "vertex",
+              j_max: int = 20, rtol: float = DEFAULT_RTOL) -> SafeTimeResult:
+    """α = max{j : X_j = C}, with the table of X_j for j = 1, 2, ... until X_j is empty.
+
+    ``vertex``: a vertex v passes when its least slack is ``<= 10 * rtol * scale(C)``.
+    ``projection``: X_j computed by projection and compared with C by vertex containment.
+    A vertex count for the projection method is the number of C's vertices inside X_j.
+    """
+    C = C.minimal()
+    V = C.vertices()
+    tol = C.tol(rtol) * 10
+    rows: list[SafeTimeRow] = []
+    alpha = 0
+    for j in range(1, j_max + 1):
+        empty, _ = feasible_set_empty(system, C, j, rtol)
+        if empty:
+            passed = 0
+        elif method == "vertex":
+            s, _ = _min_slack(open_loop_constraints(system, C, j), V)
+            passed = int(np.sum(s <= tol))
+        elif method == "projection":
+            Xj = feasible_set(system, C, j)
+            passed = int(sum(Xj.contains_point(v, rtol * 10) for v in V))
+        else:
+            raise ValueError(f"unknown method {method!r}")
+        eq = passed == len(V)
+        rows.append(SafeTimeRow(j, passed, len(V), empty, eq))
+        if eq and alpha == j - 1:
+            alpha = j
+        if empty:
+            break
+    return SafeTimeResult(alpha, rows, method)
+
+
+def tau(system: System, C: Polytope, x: np.ndarray, j_max: int = 20,
+        rtol: float = DEFAULT_RTOL) -> tuple[int, np.ndarray]:
+    """τ(x) = max{j : x in X_j} and a robust open-loop input sequence for it.
+
+    Returns ``(0, empty array)`` when x is not in C. The sequence has shape ``(τ, m)``;
+    applied open loop it keeps x_t in C for t = 1..τ whatever the disturbances in W do.
+    """
+    x = np.asarray(x, dtype=float).reshape(1, -1)
+    if not C.contains_point(x[0], rtol):
+        return 0, np.zeros((0, system.m))
+    tol = C.tol(rtol) * 10
+    best, seq = 0, np.zeros((0, system.m))
+    for j in range(1, j_max + 1):
+        s, U = _min_slack(open_loop_constraints(system, C, j), x)
+        if s[0] > tol:
+            break
+        best, seq = j, U[0].reshape(j, system.m)
+    return best, seq

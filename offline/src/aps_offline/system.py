@@ -1,0 +1,186 @@
+"""Constrained linear systems ``x(t+1) = A x(t) + B u(t) + E w(t)``, ``y(t) = C x(t)``.
+
+Loaded from YAML system files (schema in the README) and validated on load: every problem
+is reported as a :class:`ConfigError` naming the field, which the CLIs print as one line.
+Units for the paper's model: states and glucose in mg/dL deviation from 110 mg/dL, input in
+insulin-rate deviation from basal (model units), disturbance in the model's meal units;
+one step is ``sample_time_min`` minutes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .polytope import Polytope
+
+
+class ConfigError(ValueError):
+    """A system (or scenario) file is malformed; ``str()`` is one line naming the field."""
+
+    def __init__(self, field: str, problem: str, source: str | None = None) -> None:
+        self.field, self.problem, self.source = field, problem, source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field}: {problem}")
+
+
+@dataclass(frozen=True)
+class System:
+    """A constrained LTI system with polytopic state, input and disturbance sets.
+
+    ``A`` (n x n), ``B`` (n x m), ``E`` (n x p), ``C`` (q x n); ``X``, ``U``, ``W`` are
+    polytopes in R^n, R^m, R^p.
+    """
+
+    name: str
+    sample_time_min: float
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    C: np.ndarray
+    X: Polytope
+    U: Polytope
+    W: Polytope
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Input dimension."""
+        return self.B.shape[1]
+
+    @property
+    def p(self) -> int:
+        """Disturbance dimension."""
+        return self.E.shape[1]
+
+    def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """One step of the dynamics: ``A x + B u + E w``."""
+        return self.A @ x + self.B @ np.atleast_1d(u) + self.E @ np.atleast_1d(w)
+
+
+def _matrix(doc: dict, key: str, rows: int | None, cols: int | None, src: str | None) -> np.ndarray:
+    if key not in doc:
+        raise ConfigError(key, "missing key", src)
+    val = doc[key]
+    if not isinstance(val, list) or not val or not all(isinstance(r, list) for r in val):
+        raise ConfigError(key, "must be a non-empty list of rows (a matrix)", src)
+    M = _numeric(val, key, src)
+    if M.ndim != 2:
+        raise ConfigError(key, "rows have different lengths", src)
+    if rows is not None and M.shape[0] != rows:
+        raise ConfigError(key, f"has {M.shape[0]} rows, expected {rows}", src)
+    if cols is not None and M.shape[1] != cols:
+        raise ConfigError(key, f"has {M.shape[1]} columns, expected {cols}", src)
+    return M
+
+
+def _numeric(val: object, key: str, src: str | None) -> np.ndarray:
+    def bad(x: object) -> bool:
+        return isinstance(x, bool) or not isinstance(x, (int, float))
+
+    flat = val if not isinstance(val, list) else _flatten(val)
+    if any(bad(x) for x in flat):
+        raise ConfigError(key, "entries must be numbers", src)
+    try:
+        M = np.array(val, dtype=float)
+    except ValueError:
+        raise ConfigError(key, "rows have different lengths", src) from None
+    if not np.all(np.isfinite(M)):
+        raise ConfigError(key, "entries must be finite (no inf or nan)", src)
+    return M
+
+
+def _flatten(val: list) -> list:
+    out: list = []
+    for v in val:
+        out.extend(_flatten(v) if isinstance(v, list) else [v])
+    return out
+
+
+def _vector(spec: dict, key: str, field: str, dim: int, src: str | None) -> np.ndarray:
+    if key not in spec:
+        raise ConfigError(f"{field}.{key}", "missing key", src)
+    val = spec[key]
+    if not isinstance(val, list) or any(isinstance(v, list) for v in val):
+        raise ConfigError(f"{field}.{key}", "must be a list of numbers", src)
+    v = _numeric(val, f"{field}.{key}", src)
+    if v.size != dim:
+        raise ConfigError(f"{field}.{key}", f"has {v.size} entries, expected {dim}", src)
+    return v
+
+
+def parse_set(doc: dict, field: str, dim: int, src: str | None = None) -> Polytope:
+    """A polytope from ``{lower, upper}`` or ``{H, h}``; rejects empty or unbounded sets."""
+    if field not in doc:
+        raise ConfigError(field, "missing key", src)
+    spec = doc[field]
+    if not isinstance(spec, dict):
+        raise ConfigError(field, "must be a mapping with lower/upper or H/h", src)
+    if "lower" in spec or "upper" in spec:
+        lo = _vector(spec, "lower", field, dim, src)
+        up = _vector(spec, "upper", field, dim, src)
+        bad = np.flatnonzero(lo > up)
+        if bad.size:
+            i = int(bad[0])
+            raise ConfigError(field, f"lower[{i}] = {lo[i]:g} > upper[{i}] = {up[i]:g}", src)
+        P = Polytope.from_box(lo, up)
+    elif "H" in spec or "h" in spec:
+        H = _matrix(spec, "H", None, dim, src) if "H" in spec else None
+        if H is None:
+            raise ConfigError(f"{field}.H", "missing key", src)
+        h = _vector(spec, "h", field, H.shape[0], src)
+        P = Polytope(H, h)
+    else:
+        raise ConfigError(field, "needs lower/upper or H/h", src)
+    if P.is_empty():
+        raise ConfigError(field, "the set is empty", src)
+    if not P.is_bounded():
+        raise ConfigError(field, "the set is unbounded", src)
+    return P
+
+
+def system_from_dict(doc: object, src: str | None = None) -> System:
+    """Validate a parsed system document and build the :class:`System`."""
+    if not isinstance(doc, dict):
+        raise ConfigError("<top>", "the file must be a YAML mapping", src)
+    name = doc.get("name", "system")
+    if not isinstance(name, str):
+        raise ConfigError("name", "must be a string", src)
+    ts = doc.get("sample_time_min", 5)
+    if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not np.isfinite(ts) or ts <= 0:
+        raise ConfigError("sample_time_min", "must be a positive number", src)
+    A = _matrix(doc, "A", None, None, src)
+    n = A.shape[0]
+    if A.shape[1] != n:
+        raise ConfigError("A", f"must be square, got {A.shape[0]}x{A.shape[1]}", src)
+    B = _matrix(doc, "B", n, None, src)
+    E = _matrix(doc, "E", n, None, src)
+    C = _matrix(doc, "C", None, n, src)
+    X = parse_set(doc, "state", n, src)
+    U = parse_set(doc, "input", B.shape[1], src)
+    W = parse_set(doc, "disturbance", E.shape[1], src)
+    return System(name, float(ts), A, B, E, C, X, U, W)
+
+
+def load_system(path: str | Path) -> System:
+    """Read and validate a YAML system file."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError("<yaml>", f"not valid YAML{line}", src) from None
+    return system_from_dict(doc, src)

@@ -1,0 +1,145 @@
+#!/usr/bin/env bash
+# Build the ROS 2 workspace ros2_ws/ against the ROS 2 Jazzy wheels installed in <repo>/.venv.
+#
+#   bash tools/build_ros.sh            # build every package under ros2_ws/src
+#
+# Steps (see ../shared notes "ROS 2 Jazzy from PyPI wheels" for the traps):
+#   1. Trap 1: the message wheels' exported CMake targets name include directories of the machine
+#      that built the wheels (/opt/python/...). Rewrite them to this interpreter's include dir and
+#      numpy's include dir. Idempotent: files already fixed are not touched.
+#   2. colcon build (no --symlink-install) of all packages under ros2_ws/src, with
+#      CMAKE_PREFIX_PATH and AMENT_PREFIX_PATH set to the venv and the venv's Python and colcon.
+#      Result: ros2_ws/install/<pkg>/..., the layout `ros2 run` expects.
+#   3. Interface packages (ament_cmake packages with msg/) are also installed into the venv prefix
+#      itself, so that `.venv/bin/python -c 'from aps_msgs.msg import CgmMeasurement'` works with
+#      no environment variables. Set APS_VENV_INSTALL=0 to skip this step.
+#
+# Environment overrides: VENV (default <repo>/.venv), APS_VENV_INSTALL (default 1),
+# COLCON_EXTRA_ARGS (extra arguments appended to `colcon build`).
+set -euo pipefail
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${VENV:-$REPO/.venv}"
+VPY="$VENV/bin/python"
+WS="$REPO/ros2_ws"
+APS_VENV_INSTALL="${APS_VENV_INSTALL:-1}"
+
+log() { printf '[build_ros] %s\n' "$*"; }
+die() { printf '[build_ros] ERROR: %s\n' "$*" >&2; exit 1; }
+
+[[ -x "$VPY" ]] || die "no Python at $VPY; run 'make venv' first"
+[[ -x "$VENV/bin/colcon" ]] || die "no colcon in $VENV/bin; run 'make venv' first"
+command -v cmake >/dev/null || die "cmake not found on PATH"
+
+# ---------------------------------------------------------------------------------------------
+# 1. Trap 1: rewrite the wheel build machine's include paths.
+# ---------------------------------------------------------------------------------------------
+PY_INC="$("$VPY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+NP_INC="$("$VPY" -c 'import numpy; print(numpy.get_include())')"
+[[ -f "$PY_INC/Python.h" ]] || die "Python.h not found in $PY_INC (install the Python headers)"
+[[ -d "$NP_INC" ]] || die "numpy include dir $NP_INC does not exist"
+
+shopt -s nullglob
+exports=("$VENV"/share/*/cmake/export_*__rosidl_generator_pyExport.cmake)
+shopt -u nullglob
+[[ ${#exports[@]} -gt 0 ]] || die "no export_*__rosidl_generator_pyExport.cmake under $VENV/share"
+
+fixed=0
+for f in "${exports[@]}"; do
+  if grep -q '/opt/python' "$f"; then
+    # '|' is the sed delimiter; include paths do not contain it.
+    sed -i -E \
+      -e "s|/opt/python/[^;\"]*/include/python3\.[0-9]+|${PY_INC}|g" \
+      -e "s|/opt/python/[^;\"]*/numpy/(_core/)?include|${NP_INC}|g" \
+      "$f"
+    fixed=$((fixed + 1))
+  fi
+done
+if leftovers="$(grep -l '/opt/python' "${exports[@]}")"; then
+  die "paths under /opt/python remain in: $leftovers"
+fi
+log "trap 1: ${#exports[@]} export files checked, $fixed rewritten (python include $PY_INC, numpy include $NP_INC)"
+
+# ---------------------------------------------------------------------------------------------
+# 2. colcon build of everything under ros2_ws/src.
+# ---------------------------------------------------------------------------------------------
+# Only the venv: a ROS installation sourced in the calling shell must not leak into this build.
+export CMAKE_PREFIX_PATH="$VENV"
+export AMENT_PREFIX_PATH="$VENV"
+unset COLCON_PREFIX_PATH
+export PATH="$VENV/bin:$PATH"
+export PYTHONDONTWRITEBYTECODE=1
+
+cd "$WS"
+mkdir -p src
+if [[ -z "$(find src -name package.xml -print -quit)" ]]; then
+  die "no packages (package.xml) under $WS/src"
+fi
+log "packages: $("$VENV/bin/colcon" list --base-paths src --names-only | tr '\n' ' ')"
+
+# shellcheck disable=SC2086  # COLCON_EXTRA_ARGS is split on purpose
+"$VENV/bin/colcon" build \
+  --base-paths src \
+  --build-base build \
+  --install-base install \
+  --event-handlers console_cohesion- status- summary+ \
+  --cmake-args -DPython3_EXECUTABLE="$VPY" -DCMAKE_BUILD_TYPE=Release \
+  ${COLCON_EXTRA_ARGS:-}
+
+# ---------------------------------------------------------------------------------------------
+# 3. Second install of the interface packages into the venv prefix (zero runtime variables).
+# ---------------------------------------------------------------------------------------------
+# A separate CMake build with CMAKE_INSTALL_PREFIX=<venv> (rather than `cmake --install --prefix`
+# on colcon's build dir) so that every installed file that names its prefix names the venv.
+# Files of the previous venv install (its install_manifest.txt) are removed first, so that the
+# venv copy never keeps messages that were deleted or renamed in the source.
+if [[ "$APS_VENV_INSTALL" == 1 ]]; then
+  vbuild="$WS/build/venv_prefix"
+  mkdir -p "$vbuild"
+  venv_pkgs=()
+  # name<TAB>path<TAB>(type), dependencies first
+  # (fd 3, so that nothing run inside the loop can read the list from stdin)
+  while IFS=$'\t' read -r -u 3 name path type; do
+    [[ "$type" == "(ros.ament_cmake)" ]] || continue
+    grep -q 'rosidl_generate_interfaces' "$path/CMakeLists.txt" || continue
+    bdir="$vbuild/$name"
+    manifest="$bdir/install_manifest.txt"
+    if [[ -f "$manifest" ]]; then
+      while IFS= read -r f; do
+        case "$f" in "$VENV"/*) rm -f -- "$f" ;; esac
+      done <"$manifest"
+    fi
+    cmake -S "$path" -B "$bdir" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" \
+      -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF >"$bdir.configure.log" 2>&1 \
+      || { cat "$bdir.configure.log" >&2; die "cmake configure of $name for the venv prefix failed"; }
+    cmake --build "$bdir" -j "$(nproc)" >"$bdir.build.log" 2>&1 \
+      || { tail -n 60 "$bdir.build.log" >&2; die "cmake build of $name for the venv prefix failed"; }
+    cmake --install "$bdir" >"$bdir.install.log" 2>&1 \
+      || { cat "$bdir.install.log" >&2; die "cmake install of $name into $VENV failed"; }
+    venv_pkgs+=("$name")
+    log "installed $name into the venv prefix $VENV (manifest: $manifest)"
+  done 3< <("$VENV/bin/colcon" list --base-paths src --topological-order)
+  # A plain venv Python without any ROS variables must import and serialize every message.
+  if [[ ${#venv_pkgs[@]} -gt 0 ]]; then
+    env -u PYTHONPATH -u LD_LIBRARY_PATH -u AMENT_PREFIX_PATH -u COLCON_PREFIX_PATH \
+      -u CMAKE_PREFIX_PATH -u _ROS_WHEELS_BOOTSTRAP_COMPLETE \
+      "$VPY" - "${venv_pkgs[@]}" <<'PYEOF' || die "interface packages installed into the venv do not work"
+import importlib
+import sys
+
+from rclpy.serialization import deserialize_message, serialize_message
+
+for pkg in sys.argv[1:]:
+    mod = importlib.import_module(f"{pkg}.msg")
+    names = [n for n in dir(mod) if not n.startswith("_") and isinstance(getattr(mod, n), type)]
+    for n in names:
+        cls = getattr(mod, n)
+        assert deserialize_message(serialize_message(cls()), cls) == cls(), n
+    assert mod.__file__.startswith(sys.prefix), mod.__file__
+    print(f"[build_ros] venv check: {pkg}.msg imports from {sys.prefix}, {len(names)} types serialize")
+PYEOF
+  fi
+fi
+
+log "install tree: $WS/install"
+log "runtime environment: source tools/ros_env.sh"
