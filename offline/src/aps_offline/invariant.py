@@ -13,6 +13,7 @@ Also provides the independent invariance certificate of a candidate set.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -73,13 +74,15 @@ def max_rci(
     time_budget_s: float = 60.0,
     max_facets: int = 2000,
     rtol: float = DEFAULT_RTOL,
+    on_iteration: Callable[[int, int, float], None] | None = None,
 ) -> InvariantResult:
     """Maximal robust control invariant set C∞ ⊆ X by the Pre-set iteration.
 
     Convergence test ``Omega_k ⊆ Omega_{k+1}`` with tolerance ``rtol * scale`` (vertices of
     Omega_k checked against the facets of Omega_{k+1}). The iteration stops with
     ``not_converged`` after ``max_iter`` iterations, ``time_budget_s`` seconds, or when an
-    iterate has more than ``max_facets`` facets, so it never hangs.
+    iterate has more than ``max_facets`` facets, so it never hangs. ``on_iteration(k,
+    facets, elapsed_s)`` is called after each iteration (progress display).
     """
     t0 = time.perf_counter()
     omega = system.X.minimal()
@@ -90,6 +93,8 @@ def max_rci(
             return InvariantResult("empty", None, k, facets, time.perf_counter() - t0,
                                    "an iterate became empty: no robust control invariant set")
         facets.append(nxt.n_constraints)
+        if on_iteration is not None:
+            on_iteration(k, nxt.n_constraints, time.perf_counter() - t0)
         if nxt.contains(omega, rtol):
             return InvariantResult("converged", omega, k, facets, time.perf_counter() - t0)
         omega = nxt

@@ -1,0 +1,254 @@
+"""``aps-offline``: the command-line front end of the offline computations.
+
+Exit codes: 0 success, 2 bad input (one line on stderr naming the problem), 3 the invariant
+set did not converge (or is empty), 1 a check failed (``verify``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .invariant import InvariantResult, certify_invariance, max_rci
+from .lp import SOLVER_NAME
+from .polytope import DEFAULT_RTOL, Polytope
+from .safe_time import SafeTimeResult, feasible_set, safe_time
+from .schedule import (ScheduleError, extend_schedule, gaps, reduction_percent,
+                       transmissions_periodic, validate_schedule)
+from .system import ConfigError, System, load_system
+
+EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_CHECK_FAILED = 2, 3, 1
+
+
+def _progress(k: int, facets: int, elapsed: float) -> None:
+    print(f"\r  Pre-set iteration {k}: {facets} facets, {elapsed:.2f} s", end="",
+          file=sys.stderr, flush=True)
+
+
+def compute_invariant(system: System, args: argparse.Namespace) -> InvariantResult:
+    """C∞ with the budgets from the command line, progress on stderr."""
+    res = max_rci(system, max_iter=args.max_iter, time_budget_s=args.time_budget,
+                  on_iteration=_progress if sys.stderr.isatty() or args.progress else None)
+    if sys.stderr.isatty() or args.progress:
+        print(file=sys.stderr)
+    return res
+
+
+def _print_invariant(system: System, res: InvariantResult) -> None:
+    print(f"system {system.name}: n={system.n}, m={system.m}, p={system.p}")
+    if res.converged:
+        print(f"C∞ converged after {res.iterations} iterations: "
+              f"{res.set.n_constraints} facets, {len(res.set.vertices())} vertices "
+              f"({res.elapsed_s:.3f} s)")
+    elif res.status == "empty":
+        print(f"C∞ is empty after {res.iterations} iterations: {res.reason}")
+    else:
+        print(f"C∞ did not converge: {res.reason} (after {res.iterations} iterations, "
+              f"{res.elapsed_s:.1f} s)")
+        print("facet growth per iteration: " + " ".join(map(str, res.facets)))
+
+
+def _print_table(st: SafeTimeResult) -> None:
+    print(f"safe time ({st.method} method): alpha = {st.alpha}")
+    print("   j  vertices pass  X_j empty  X_j = C∞")
+    for r in st.table:
+        print(f"{r.j:4d}  {r.vertices_pass:5d} / {r.n_vertices:<5d}  {str(r.empty):>9}  "
+              f"{str(r.equals_C):>8}")
+
+
+def _set_json(P: Polytope) -> dict:
+    return {"H": P.H.tolist(), "h": P.h.tolist()}
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Everything the paper computes, with results.json and the figures."""
+    system = load_system(args.config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    res = compute_invariant(system, args)
+    timings["rci_s"] = res.elapsed_s
+    _print_invariant(system, res)
+    results: dict = {
+        "system": system.name, "config": str(args.config), "lp_solver": SOLVER_NAME,
+        "rtol": DEFAULT_RTOL, "status": res.status, "converged": res.converged,
+        "iterations": res.iterations, "facet_growth": res.facets,
+        "facets": None, "vertices": None, "alpha": None, "reduction_percent": None,
+        "invariant_set": None, "safe_time_table": [], "certificate": None,
+        "timings_s": timings,
+    }
+    if not res.converged:
+        (out / "results.json").write_text(json.dumps(results, indent=2))
+        print(f"wrote {out / 'results.json'}")
+        return EXIT_NOT_CONVERGED
+    C = res.set
+    t = time.perf_counter()
+    st = safe_time(system, C, "vertex", j_max=args.j_max)
+    timings["alpha_vertex_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    st_proj = safe_time(system, C, "projection", j_max=args.j_max)
+    timings["alpha_projection_s"] = time.perf_counter() - t
+    cert = certify_invariance(system, C)
+    _print_table(st)
+    agree = st.alpha == st_proj.alpha and all(
+        a.empty == b.empty and a.equals_C == b.equals_C for a, b in zip(st.table, st_proj.table))
+    print(f"projection method: alpha = {st_proj.alpha} ({'agrees' if agree else 'DISAGREES'})")
+    print(f"invariance certificate: {'passed' if cert.passed else 'FAILED'}, largest violation "
+          f"{cert.max_violation:.3g} (tol {cert.tol:.1g}) over {cert.n_vertices} vertices")
+    horizon = args.horizon
+    n_tx = transmissions_periodic(horizon, st.alpha) if st.alpha >= 1 else horizon
+    red = reduction_percent(n_tx, horizon)
+    print(f"every-alpha schedule over {horizon} steps: {n_tx} transmissions instead of "
+          f"{horizon}: {red:.2f} % fewer")
+    results.update(
+        facets=C.n_constraints, vertices=len(C.vertices()), alpha=st.alpha,
+        reduction_percent=round(red, 4), horizon_steps=horizon, transmissions=n_tx,
+        invariant_set=_set_json(C), safe_time_table=[r.as_dict() for r in st.table],
+        safe_time_table_projection=[r.as_dict() for r in st_proj.table], methods_agree=agree,
+        certificate={"passed": cert.passed, "max_violation": cert.max_violation,
+                     "tol": cert.tol},
+    )
+    if system.n == 3 and not args.no_figures:
+        from .figures import fig_feasible_sets, fig_invariant
+
+        t = time.perf_counter()
+        fig_invariant(C, system.X, out)
+        sets = {}
+        for row in st.table:
+            if row.j in (2, 3, 4) or (row.j >= 2 and row.j == len(st.table)):
+                sets[row.j] = None if row.empty else feasible_set(system, C, row.j)
+        fig_feasible_sets(C, system.X, sets, out)
+        timings["figures_s"] = time.perf_counter() - t
+    elif system.n != 3:
+        print("figures skipped: they are drawn for 3-state systems")
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    print(f"wrote {out / 'results.json'} and figures in {out}")
+    return 0 if (cert.passed and agree) else EXIT_CHECK_FAILED
+
+
+def cmd_invariant(args: argparse.Namespace) -> int:
+    """C∞ only."""
+    system = load_system(args.config)
+    res = compute_invariant(system, args)
+    _print_invariant(system, res)
+    if args.json and res.converged:
+        Path(args.json).write_text(json.dumps(_set_json(res.set), indent=2))
+    return 0 if res.converged else EXIT_NOT_CONVERGED
+
+
+def cmd_safe_time(args: argparse.Namespace) -> int:
+    """α and the per-j table, with one or both methods."""
+    system = load_system(args.config)
+    res = compute_invariant(system, args)
+    if not res.converged:
+        _print_invariant(system, res)
+        return EXIT_NOT_CONVERGED
+    methods = ["vertex", "projection"] if args.method == "both" else [args.method]
+    for m in methods:
+        _print_table(safe_time(system, res.set, m, j_max=args.j_max))
+    return 0
+
+
+def cmd_schedule(args: argparse.Namespace) -> int:
+    """Validate a transmission schedule and count its energy over a horizon."""
+    alpha = args.alpha
+    if alpha is None:
+        if not args.config:
+            raise ScheduleError("give --alpha or --config")
+        system = load_system(args.config)
+        res = compute_invariant(system, args)
+        if not res.converged:
+            _print_invariant(system, res)
+            return EXIT_NOT_CONVERGED
+        alpha = safe_time(system, res.set).alpha
+    steps = validate_schedule(args.steps, alpha)
+    full = extend_schedule(steps, args.horizon)
+    validate_schedule(full, alpha)
+    red = reduction_percent(len(full), args.horizon)
+    print(f"schedule {steps} is valid for alpha = {alpha} (gaps {gaps(steps)})")
+    print(f"repeated over {args.horizon} steps: {len(full)} transmissions instead of "
+          f"{args.horizon}: {red:.2f} % fewer")
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """Certificate of invariance and agreement of the two α methods."""
+    system = load_system(args.config)
+    res = compute_invariant(system, args)
+    if not res.converged:
+        _print_invariant(system, res)
+        return EXIT_NOT_CONVERGED
+    cert = certify_invariance(system, res.set)
+    a = safe_time(system, res.set, "vertex", j_max=args.j_max)
+    b = safe_time(system, res.set, "projection", j_max=args.j_max)
+    print(f"certificate: {'passed' if cert.passed else 'FAILED'} (largest violation "
+          f"{cert.max_violation:.3g}, tol {cert.tol:.1g}, {cert.n_vertices} vertices)")
+    print(f"alpha: vertex method {a.alpha}, projection method {b.alpha}")
+    ok = cert.passed and a.alpha == b.alpha
+    return 0 if ok else EXIT_CHECK_FAILED
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aps-offline`` argument parser."""
+    p = argparse.ArgumentParser(prog="aps-offline", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    def common(sp: argparse.ArgumentParser, config_required: bool = True) -> None:
+        sp.add_argument("--config", required=config_required, help="system YAML file")
+        sp.add_argument("--max-iter", type=int, default=200, help="Pre-set iteration budget")
+        sp.add_argument("--time-budget", type=float, default=60.0,
+                        help="seconds before the Pre-set iteration gives up")
+        sp.add_argument("--j-max", type=int, default=20, help="largest horizon j examined")
+        sp.add_argument("--progress", action="store_true", help="show iteration progress")
+
+    sp = sub.add_parser("reproduce", help="C∞, α, schedules and figures, as in the paper")
+    common(sp)
+    sp.add_argument("--out", required=True, help="output directory")
+    sp.add_argument("--horizon", type=int, default=288, help="steps for the energy figure")
+    sp.add_argument("--no-figures", action="store_true")
+    sp.set_defaults(func=cmd_reproduce)
+    sp = sub.add_parser("invariant", help="maximal robust control invariant set")
+    common(sp)
+    sp.add_argument("--json", help="write {H, h} of C∞ to this file")
+    sp.set_defaults(func=cmd_invariant)
+    sp = sub.add_parser("safe-time", help="safe time α and the per-j table")
+    common(sp)
+    sp.add_argument("--method", choices=["vertex", "projection", "both"], default="vertex")
+    sp.set_defaults(func=cmd_safe_time)
+    sp = sub.add_parser("schedule", help="validate a transmission schedule")
+    common(sp, config_required=False)
+    sp.add_argument("--alpha", type=int, help="safe time (else computed from --config)")
+    sp.add_argument("--horizon", type=int, default=288)
+    sp.add_argument("steps", nargs="+", type=_int_arg, help="transmission steps, e.g. 0 2 4 7 10")
+    sp.set_defaults(func=cmd_schedule)
+    sp = sub.add_parser("verify", help="invariance certificate and α cross-check")
+    common(sp)
+    sp.set_defaults(func=cmd_verify)
+    return p
+
+
+def _int_arg(s: str) -> int:
+    try:
+        return int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not an integer step") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; bad input gives one line on stderr and exit code 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, ScheduleError) as exc:
+        print(f"aps-offline: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=4)
+    sys.exit(main())
