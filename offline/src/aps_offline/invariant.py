@@ -27,7 +27,7 @@ from .system import System
 
 def robust_tightening(S: Polytope, E: np.ndarray, W: Polytope) -> np.ndarray:
     """``max_{w in W} H_i E w`` for every row of ``S``: what the disturbance can add."""
-    return np.array([W.support(E.T @ Hi) for Hi in S.H])
+    return W.support_rows(S.H @ E)
 
 
 def pre_set(system: System, S: Polytope) -> Polytope:

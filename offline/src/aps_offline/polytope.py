@@ -118,6 +118,19 @@ class Polytope:
             return np.inf
         return -res.value
 
+    def support_rows(self, D: np.ndarray) -> np.ndarray:
+        """Support function for every row of ``D``: ``max {D_i @ x : x in P}``.
+
+        Bounded polytopes of dimension <= 3 (disturbance sets, typically) use their vertices,
+        which is exact; others solve one LP per row.
+        """
+        D = np.atleast_2d(np.asarray(D, dtype=float))
+        if self.dim <= 3 and self.is_bounded():
+            V = self.vertices()
+            if V.shape[0]:
+                return np.max(D @ V.T, axis=1)
+        return np.array([self.support(d) for d in D])
+
     def chebyshev(self) -> tuple[np.ndarray | None, float]:
         """Chebyshev center and radius: the largest ball inside ``P``.
 
@@ -143,11 +156,12 @@ class Polytope:
 
     def is_empty(self, rtol: float = DEFAULT_RTOL) -> bool:
         """True if no point satisfies ``H x <= h + tol``."""
-        P = self.normalized()
-        if P.n_constraints == 0:
-            return False
-        res = solve_lp(np.zeros(self.dim), P.H, P.h + P.tol(rtol))
-        return res.status == "infeasible"
+        key = ("empty", rtol)
+        if key not in self._cache:
+            P = self.normalized()
+            self._cache[key] = P.n_constraints > 0 and solve_lp(
+                np.zeros(self.dim), P.H, P.h + P.tol(rtol)).status == "infeasible"
+        return self._cache[key]
 
     def is_full_dim(self, rtol: float = DEFAULT_RTOL) -> bool:
         """True if ``P`` contains a ball of radius larger than the tolerance."""
@@ -156,10 +170,11 @@ class Polytope:
 
     def is_bounded(self) -> bool:
         """True if the support function is finite in every coordinate direction (or empty)."""
-        if self.is_empty():
-            return True
-        eye = np.eye(self.dim)
-        return all(np.isfinite(self.support(s * e)) for e in eye for s in (1.0, -1.0))
+        if "bounded" not in self._cache:
+            eye = np.eye(self.dim)
+            self._cache["bounded"] = self.is_empty() or all(
+                np.isfinite(self.support(s * e)) for e in eye for s in (1.0, -1.0))
+        return self._cache["bounded"]
 
     def contains_point(self, x: np.ndarray, rtol: float = DEFAULT_RTOL) -> bool:
         """True if ``H x <= h + tol``."""
@@ -231,7 +246,7 @@ class Polytope:
 
     def pontryagin_difference(self, W: Polytope) -> Polytope:
         """``P ⊖ W = {x : x + w in P for all w in W}`` = ``{x : H x <= h - h_W(H_i)}``."""
-        return Polytope(self.H, self.h - np.array([W.support(Hi) for Hi in self.H]))
+        return Polytope(self.H, self.h - W.support_rows(self.H))
 
     # ----- vertices and redundancy ------------------------------------------------------
     def _qhull(self) -> HalfspaceIntersection | None:

@@ -24,6 +24,7 @@ from scipy import sparse
 
 from .lp import solve_lp
 from .polytope import DEFAULT_RTOL, Polytope
+from .prediction import prediction_matrices
 from .system import System
 
 
@@ -48,26 +49,18 @@ def open_loop_constraints(system: System, C: Polytope, j: int) -> OpenLoopConstr
     if j < 1:
         raise ValueError("horizon j must be >= 1")
     C = C.normalized()
-    n, m = system.n, system.m
     H, h, k = C.H, C.h, C.n_constraints
-    Wv = system.W.vertices()  # W is small: its vertices give the support function exactly
-    # Apow[i] = A^i for i = 0..j
-    Apow = [np.eye(n)]
-    for _ in range(j):
-        Apow.append(system.A @ Apow[-1])
-    HAE = [H @ Apow[i] @ system.E for i in range(j)]  # H A^i E
-    worst = [np.max(M @ Wv.T, axis=1) for M in HAE]  # max_w H A^i E w, per row
-    F = np.zeros((j * k, n))
-    G = np.zeros((j * k, j * m))
-    g = np.zeros(j * k)
-    for t in range(1, j + 1):
-        r = slice((t - 1) * k, t * k)
-        F[r] = H @ Apow[t]
-        g[r] = h - sum(worst[t - 1 - i] for i in range(t))
-        for i in range(t):
-            G[r, i * m:(i + 1) * m] = H @ Apow[t - 1 - i] @ system.B
+    pred = prediction_matrices(system, j)
+    Hbig = np.kron(np.eye(j), H)  # H applied to every x_t
+    F = Hbig @ pred.Phi
+    G = Hbig @ pred.Gamma
+    # Worst disturbance per row: sum over i of max_{w in W} (H Psi_{t,i}) w.
+    HPsi = Hbig @ pred.Psi
+    p = system.p
+    worst = sum(system.W.support_rows(HPsi[:, i * p:(i + 1) * p]) for i in range(j))
+    g = np.tile(h, j) - worst
     U = system.U.normalized()
-    FU = np.zeros((j * U.n_constraints, n))
+    FU = np.zeros((j * U.n_constraints, system.n))
     GU = np.kron(np.eye(j), U.H)
     gU = np.tile(U.h, j)
     return OpenLoopConstraints(j, np.vstack([F, FU]), np.vstack([G, GU]),
