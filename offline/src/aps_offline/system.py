@@ -18,6 +18,10 @@ import yaml
 from .polytope import Polytope
 
 
+#: The model's glucose set point: states are deviations from 110 mg/dL (van Heusden et al.).
+GLUCOSE_SETPOINT_MG_DL = 110.0
+
+
 class ConfigError(ValueError):
     """A system (or scenario) file is malformed; ``str()`` is one line naming the field."""
 
@@ -59,6 +63,10 @@ class System:
     def p(self) -> int:
         """Disturbance dimension."""
         return self.E.shape[1]
+
+    def glucose(self, x: np.ndarray) -> float:
+        """Glucose in mg/dL of state ``x``: set point plus the first output ``C x``."""
+        return GLUCOSE_SETPOINT_MG_DL + float((self.C @ np.asarray(x, dtype=float))[0])
 
     def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
         """One step of the dynamics: ``A x + B u + E w``."""

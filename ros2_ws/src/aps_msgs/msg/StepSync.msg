@@ -1,8 +1,11 @@
 # Lockstep barrier of the emulation (not part of the modeled network): each node publishes one
-# StepSync when it has finished a step, so that the emulation can advance deterministically.
+# StepSync when it has finished a step. A downstream node waits for its upstream's StepSync and
+# for as many messages on each link as the upstream announces, so lockstep runs are
+# deterministic and a message dropped by fault injection (never published) cannot deadlock.
 
 builtin_interfaces/Time stamp  # simulated time of the finished step
 int64 step                     # 5-min step index the node has finished
 
 string node                    # name of the publishing node
-uint64 published_count         # messages this node has published on its main output topic so far
+string[] topics                # output topics of this node
+uint64[] published_counts      # messages published on each of `topics` so far (same order)

@@ -1,0 +1,1 @@
+"""CGM: samples the plant every step, transmits only at self-triggered instants."""

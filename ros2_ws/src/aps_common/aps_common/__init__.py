@@ -1,0 +1,1 @@
+"""Pieces shared by every APS node: topic names and QoS, the lockstep barrier, parameters."""

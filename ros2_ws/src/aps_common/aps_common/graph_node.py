@@ -1,0 +1,104 @@
+"""Base class of the APS nodes: counted publishers, the lockstep barrier and readiness.
+
+Start-up handshake (no sleeps): until the run starts, every node publishes a readiness
+heartbeat on ``/sim/sync``: a StepSync with ``step = -1`` whose ``topics`` are
+``pub:<topic>`` / ``sub:<topic>`` and whose counts are the matched endpoint counts of its
+publishers and subscriptions. The harness knows the graph, waits until every expected
+endpoint is matched, then publishes the latched RunInfo on ``/run/info``: that is the start.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from aps_msgs.msg import RunInfo, StepSync
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from .lockstep import Barrier
+from .stamp import step_time
+from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, SYNC
+
+READY_STEP = -1
+HEARTBEAT_S = 0.02
+
+
+class GraphNode(Node):
+    """A node of the graph with counted outputs and a lockstep barrier on its upstream."""
+
+    def __init__(self, name: str, upstream: tuple[str, ...] = (), **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self._pubs: dict[str, Any] = {}
+        self._subs: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self.barrier = Barrier(upstream, frozenset())
+        self.sample_time_min = 5.0
+        self.run_info: RunInfo | None = None
+        self._sync_pub = self.create_publisher(StepSync, SYNC, DATA_QOS)
+        self.create_subscription(StepSync, SYNC, self._on_sync, DATA_QOS)
+        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS)
+        self._heartbeat = self.create_timer(HEARTBEAT_S, self._beat,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    # ----- outputs ----------------------------------------------------------------------
+    def output(self, topic: str, msg_type: type, qos: Any = DATA_QOS) -> None:
+        """Create a counted publisher on ``topic``."""
+        self._pubs[topic] = self.create_publisher(msg_type, topic, qos)
+        self.counts[topic] = 0
+
+    def publish(self, topic: str, msg: Any) -> None:
+        """Publish on an output topic and count it."""
+        self._pubs[topic].publish(msg)
+        self.counts[topic] += 1
+
+    def publish_sync(self, step: int) -> None:
+        """Announce that this node has finished ``step`` (and what it has published)."""
+        topics = list(self.counts)
+        self._sync_pub.publish(StepSync(
+            stamp=step_time(step, self.sample_time_min), step=step, node=self.get_name(),
+            topics=topics, published_counts=[self.counts[t] for t in topics]))
+
+    # ----- inputs -----------------------------------------------------------------------
+    def input(self, topic: str, msg_type: type, callback: Callable[[Any], None],
+              qos: Any = DATA_QOS, counted: bool = True) -> None:
+        """Subscribe; counted inputs feed the barrier, then ``callback`` and ``progress``."""
+        if counted:
+            self.barrier.listening = self.barrier.listening | {topic}
+
+        def handler(msg: Any) -> None:
+            if counted:
+                self.barrier.on_message(topic)
+            callback(msg)
+            if self.run_info is not None:
+                self.progress()
+
+        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos)
+
+    def _on_sync(self, msg: StepSync) -> None:
+        if msg.step == READY_STEP:
+            return
+        self.barrier.on_sync(msg.node, msg.step, list(msg.topics), list(msg.published_counts))
+        if self.run_info is not None:
+            self.progress()
+
+    def _on_run_info(self, msg: RunInfo) -> None:
+        if self.run_info is None:
+            self.run_info = msg
+            self._heartbeat.cancel()
+            self.on_start(msg)
+            self.progress()
+
+    def _beat(self) -> None:
+        topics = [f"pub:{t}" for t in self._pubs] + [f"sub:{t}" for t in self._subs]
+        counts = [p.get_subscription_count() for p in self._pubs.values()] + [
+            s.get_publisher_count() for s in self._subs.values()]
+        self._sync_pub.publish(StepSync(step=READY_STEP, node=self.get_name(), topics=topics,
+                                        published_counts=counts))
+
+    # ----- hooks ------------------------------------------------------------------------
+    def on_start(self, info: RunInfo) -> None:
+        """Called once when the run starts (RunInfo received)."""
+
+    def progress(self) -> None:
+        """Called after every input; act on every step the barrier allows."""

@@ -1,0 +1,53 @@
+"""The lockstep barrier: deterministic step-by-step progress without wall-clock sleeps.
+
+Each node, once it has finished step t, publishes a StepSync carrying how many messages it has
+published so far on each of its output topics. A downstream node may act on step t when it
+has the upstream's StepSync for t *and* has received as many messages on each link as were
+announced. DDS delivers each topic reliably and in order, but not in order across topics;
+counting closes that gap. A message that fault injection drops is never published and never
+counted, so a lost message cannot deadlock the barrier.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Barrier:
+    """Upstream StepSyncs and received message counts per topic (plain Python, no ROS).
+
+    ``upstream``: the nodes whose steps this node waits for; ``listening``: the topics this
+    node subscribes to (only their announced counts are waited for).
+    """
+
+    upstream: tuple[str, ...]
+    listening: frozenset[str]
+    received: dict[str, int] = field(default_factory=dict)
+    announced: dict[tuple[str, int], dict[str, int]] = field(default_factory=dict)
+
+    def on_message(self, topic: str) -> None:
+        """Count one message received on ``topic``."""
+        self.received[topic] = self.received.get(topic, 0) + 1
+
+    def on_sync(self, node: str, step: int, topics: list[str], counts: list[int]) -> None:
+        """Record an upstream node's StepSync (other nodes' syncs are ignored)."""
+        if node in self.upstream:
+            self.announced[(node, step)] = dict(zip(topics, counts))
+
+    def ready(self, step: int, nodes: tuple[str, ...] | None = None) -> bool:
+        """True once every upstream node (or just ``nodes``) has finished ``step`` and all
+        the messages it announced on topics this node listens to have arrived."""
+        for node in self.upstream if nodes is None else nodes:
+            ann = self.announced.get((node, step))
+            if ann is None:
+                return False
+            for topic, n in ann.items():
+                if topic in self.listening and self.received.get(topic, 0) < n:
+                    return False
+        return True
+
+    def forget_before(self, step: int) -> None:
+        """Drop bookkeeping of steps older than ``step`` (bounded memory on long runs)."""
+        for key in [k for k in self.announced if k[1] < step]:
+            del self.announced[key]

@@ -1,0 +1,45 @@
+"""Running a node: rclpy set-up, clean shutdown on SIGINT/SIGTERM, start-up errors as one line."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from .params import ParamError
+
+EXIT_BAD_PARAMS = 2
+
+
+def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = None) -> int:
+    """Create the node from ``factory`` and spin it until shutdown.
+
+    A :class:`ParamError` during construction is logged as one line and exits with 2.
+    SIGTERM is turned into a clean shutdown like SIGINT, and ``node.finish()`` (if defined)
+    runs before the context is torn down.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    try:
+        node = factory()
+    except ParamError as exc:
+        rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
+        rclpy.try_shutdown()
+        return EXIT_BAD_PARAMS
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        finish = getattr(node, "finish", None)
+        if finish is not None:
+            finish()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,68 @@
+"""Parameter declaration and validation shared by the nodes.
+
+A node declares every parameter with a default, reads them into a plain dict and validates
+them with plain functions; a bad value raises :class:`ParamError`, which
+:func:`aps_common.node_main.run_node` turns into one log line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+
+class ParamError(ValueError):
+    """A bad parameter value; ``str()`` names the parameter and the problem."""
+
+    def __init__(self, name: str, problem: str) -> None:
+        super().__init__(f"parameter '{name}': {problem}")
+
+
+def declare(node: Any, defaults: dict[str, Any]) -> dict[str, Any]:
+    """Declare ``defaults`` on ``node`` and return the values actually set."""
+    for name, value in defaults.items():
+        node.declare_parameter(name, value)
+    return {name: node.get_parameter(name).value for name in defaults}
+
+
+def require_choice(params: dict, name: str, choices: tuple[str, ...]) -> str:
+    """The value of ``name`` if it is one of ``choices``."""
+    v = params[name]
+    if v not in choices:
+        raise ParamError(name, f"must be one of {', '.join(choices)}, got {v!r}")
+    return v
+
+
+def require_file(params: dict, name: str) -> Path:
+    """The value of ``name`` as a path to an existing file."""
+    v = params[name]
+    if not isinstance(v, str) or not v:
+        raise ParamError(name, "must be a file path")
+    p = Path(v)
+    if not p.is_file():
+        raise ParamError(name, f"no such file: {v}")
+    return p
+
+
+def require_int(params: dict, name: str, minimum: int | None = None) -> int:
+    """The value of ``name`` as an int ``>= minimum``."""
+    v = params[name]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ParamError(name, f"must be an integer, got {v!r}")
+    if minimum is not None and v < minimum:
+        raise ParamError(name, f"must be >= {minimum}, got {v}")
+    return v
+
+
+def require_float(params: dict, name: str, minimum: float | None = None,
+                  positive: bool = False) -> float:
+    """The value of ``name`` as a finite float (``> 0`` if ``positive``)."""
+    v = params[name]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ParamError(name, f"must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ParamError(name, f"must be > 0, got {v}")
+    if minimum is not None and v < minimum:
+        raise ParamError(name, f"must be >= {minimum}, got {v}")
+    return float(v)

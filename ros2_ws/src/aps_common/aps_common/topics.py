@@ -1,0 +1,45 @@
+"""Topic names and QoS of the APS node graph, in one place.
+
+Modeled network links (what a real AP would send over the air):
+  CGM -> controller       ``/cgm/measurement``                 (CgmMeasurement)
+  controller -> CGM       ``/controller/transmission_request`` (TransmissionRequest)
+  controller -> pump      ``/controller/schedule``             (InsulinSchedule)
+Emulation-only topics: the plant's truth, deliveries, safety events, the lockstep barrier,
+``/clock`` and the latched run description.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+CLOCK = "/clock"
+PLANT_STATE = "/plant/state"
+CGM_MEASUREMENT = "/cgm/measurement"
+TRANSMISSION_REQUEST = "/controller/transmission_request"
+SCHEDULE = "/controller/schedule"
+PUMP_DELIVERY = "/pump/delivery"
+SAFETY_EVENTS = "/safety/events"
+SYNC = "/sim/sync"
+START = "/sim/start"
+RUN_INFO = "/run/info"
+
+#: Data topics: reliable, keep-all, so lockstep runs lose nothing and bags count everything.
+DATA_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL,
+                      durability=DurabilityPolicy.VOLATILE)
+#: Latched topics (run description, start signal): late joiners still get the last message.
+LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: (topic, type name, latched) of every topic the graph uses; recorders subscribe to these.
+GRAPH_TOPICS: list[tuple[str, str, bool]] = [
+    (CLOCK, "rosgraph_msgs/msg/Clock", False),
+    (PLANT_STATE, "aps_msgs/msg/PlantState", False),
+    (CGM_MEASUREMENT, "aps_msgs/msg/CgmMeasurement", False),
+    (TRANSMISSION_REQUEST, "aps_msgs/msg/TransmissionRequest", False),
+    (SCHEDULE, "aps_msgs/msg/InsulinSchedule", False),
+    (PUMP_DELIVERY, "aps_msgs/msg/PumpDelivery", False),
+    (SAFETY_EVENTS, "aps_msgs/msg/SafetyEvent", False),
+    (SYNC, "aps_msgs/msg/StepSync", False),
+    (RUN_INFO, "aps_msgs/msg/RunInfo", True),
+]

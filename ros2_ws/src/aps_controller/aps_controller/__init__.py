@@ -1,0 +1,1 @@
+"""Self-triggered controller: the decision (``decision``) and its ROS node."""

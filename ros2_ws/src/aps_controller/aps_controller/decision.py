@@ -1,0 +1,187 @@
+"""The controller's decision, in one place: what to inject and when to listen next.
+
+At a transmission at step t with measured state x:
+
+1. **Inside C∞?** If not (a disturbance outside W, model error, an attack), raise a safety
+   event and plan one step with softened constraints; the next transmission is t + 1, and
+   self-triggering resumes once a measurement is back inside C∞.
+2. **Horizon τ** from the policy: ``periodic`` 1; ``self-triggered`` α; ``schedule`` the gap to
+   the next entry of a validated schedule; ``adaptive`` τ(x) = max{j : x in X_j} (capped);
+   ``loss-tolerant`` α - 1, so that one lost transmission retried a step later still lands
+   inside α.
+3. **Inputs** u_t..u_{t+τ-1}: the robust open-loop problem (the paper's eq. (8))
+
+       minimize   sum_k ||C x̄_k||² + rho ||u_k||²        (x̄: nominal prediction, w = w_nom)
+       subject to F x + G û <= g                          (x_k in C∞ for every w in W, û in U^τ)
+
+   a cvxpy QP built once per horizon with x as a Parameter and re-solved (Clarabel).
+
+The math (C∞, α, τ(x), F/G/g, prediction matrices) comes from ``aps_offline``; this module only
+chooses among its feasible sequences.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+from aps_offline.polytope import DEFAULT_RTOL, Polytope
+from aps_offline.prediction import prediction_matrices
+from aps_offline.safe_time import open_loop_constraints, tau
+from aps_offline.schedule import ScheduleError, extend_schedule, validate_schedule
+from aps_offline.system import System
+
+POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
+#: Weight of the constraint-violation slack when the state is outside C∞ (per mg/dL).
+SOFT_PENALTY = 1e4
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the controller sends after a transmission at ``step``.
+
+    ``inputs`` has shape (horizon, m): u at steps step .. step+horizon-1, in model units.
+    ``status``: ``optimal``, ``fallback-lp`` (QP failed, τ(x)'s LP sequence used) or
+    ``outside`` (state outside C∞, softened one-step plan).
+    """
+
+    step: int
+    inputs: np.ndarray
+    horizon: int
+    next_transmission_step: int
+    inside_invariant: bool
+    status: str
+    solve_time_s: float
+
+
+class RobustPlanner:
+    """Parametrized robust open-loop QPs, one per horizon, built lazily once and re-solved."""
+
+    def __init__(self, system: System, C: Polytope, rho: float = 1e-2,
+                 w_nominal: np.ndarray | None = None) -> None:
+        self.system, self.C, self.rho = system, C.minimal(), float(rho)
+        if w_nominal is None:
+            V = system.W.vertices()
+            w_nominal = (V.min(axis=0) + V.max(axis=0)) / 2
+        self.w_nominal = np.asarray(w_nominal, dtype=float)
+        self._problems: dict[tuple[int, bool], tuple[cp.Problem, cp.Parameter, cp.Variable]] = {}
+
+    def _build(self, j: int, soft: bool) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
+        s = self.system
+        olc = open_loop_constraints(s, self.C, j)
+        pred = prediction_matrices(s, j)
+        Cbig = np.kron(np.eye(j), s.C)
+        x0 = cp.Parameter(s.n, name="x0")
+        u = cp.Variable(j * s.m, name="u")
+        w_hat = np.tile(self.w_nominal, j)
+        y = Cbig @ pred.Phi @ x0 + Cbig @ pred.Gamma @ u + Cbig @ pred.Psi @ w_hat
+        cost = cp.sum_squares(y) + self.rho * cp.sum_squares(u)
+        ns = olc.n_state_rows
+        if soft:
+            # Input rows stay hard (the pump never gets an input outside U); state rows soft.
+            slack = cp.Variable(ns, nonneg=True)
+            cons = [olc.F[:ns] @ x0 + olc.G[:ns] @ u <= olc.g[:ns] + slack,
+                    olc.G[ns:] @ u <= olc.g[ns:]]
+            cost = cost + SOFT_PENALTY * cp.sum(slack)
+        else:
+            cons = [olc.F @ x0 + olc.G @ u <= olc.g]
+        prob = cp.Problem(cp.Minimize(cost), cons)
+        return prob, x0, u
+
+    def plan(self, x: np.ndarray, j: int, soft: bool = False) -> np.ndarray | None:
+        """Inputs (j, m) minimizing the cost under the robust constraints, or None if the
+        QP is infeasible (never for soft problems)."""
+        key = (j, soft)
+        if key not in self._problems:
+            self._problems[key] = self._build(j, soft)
+        prob, x0, u = self._problems[key]
+        x0.value = np.asarray(x, dtype=float)
+        try:
+            prob.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError:
+            return None
+        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or u.value is None:
+            return None
+        return np.asarray(u.value).reshape(j, self.system.m)
+
+
+class Controller:
+    """Self-triggered controller: :meth:`decide` is the whole decision at a transmission."""
+
+    def __init__(self, system: System, C: Polytope, alpha: int, policy: str,
+                 schedule: Sequence[int] | None = None, horizon_steps: int = 288,
+                 adaptive_max: int | None = None, rho: float = 1e-2,
+                 rtol: float = DEFAULT_RTOL) -> None:
+        if policy not in POLICIES:
+            raise ValueError(f"unknown policy {policy!r}; expected one of {', '.join(POLICIES)}")
+        if alpha < 1:
+            raise ValueError(f"safe time alpha = {alpha}: no self-triggered schedule exists")
+        self.system, self.C, self.alpha, self.policy = system, C.minimal(), alpha, policy
+        self.rtol = rtol
+        self.planner = RobustPlanner(system, self.C, rho)
+        self.adaptive_max = adaptive_max or alpha + 2
+        self.schedule: list[int] = []
+        if policy == "schedule":
+            if not schedule:
+                raise ScheduleError("policy 'schedule' needs a schedule")
+            self.schedule = extend_schedule(validate_schedule(schedule, alpha), horizon_steps + 1)
+            validate_schedule(self.schedule, alpha)
+        if policy == "loss-tolerant" and alpha < 2:
+            raise ValueError("policy 'loss-tolerant' needs alpha >= 2")
+
+    def planned_horizon(self, step: int, x: np.ndarray) -> int:
+        """τ for a state inside C∞ measured at ``step``, by policy (always 1..α, or τ(x))."""
+        if self.policy == "periodic":
+            return 1
+        if self.policy == "self-triggered":
+            return self.alpha
+        if self.policy == "loss-tolerant":
+            return self.alpha - 1
+        if self.policy == "schedule":
+            later = [s for s in self.schedule if s > step]
+            return min(later[0] - step, self.alpha) if later else self.alpha
+        j, _ = tau(self.system, self.C, x, j_max=self.adaptive_max, rtol=self.rtol)
+        return max(j, 1)
+
+    def inside(self, x: np.ndarray) -> bool:
+        """Is the measured state in C∞ (tolerance ``rtol`` x scale of C∞)?"""
+        return self.C.contains_point(x, self.rtol * 10)
+
+    def decide(self, step: int, x: np.ndarray) -> Decision:
+        """The decision after a transmission of state ``x`` at ``step``."""
+        t0 = time.perf_counter()
+        x = np.asarray(x, dtype=float)
+        if not self.inside(x):
+            u = self.planner.plan(x, 1, soft=True)
+            if u is None:  # the soft QP cannot be infeasible; guard against solver failure
+                u = np.zeros((1, self.system.m))
+            return Decision(step, u, 1, step + 1, False, "outside", time.perf_counter() - t0)
+        j = self.planned_horizon(step, x)
+        u = self.planner.plan(x, j)
+        status = "optimal"
+        if u is None:
+            # Numerical trouble near the boundary: τ(x)'s LP gives a feasible sequence.
+            jt, useq = tau(self.system, self.C, x, j_max=j, rtol=self.rtol)
+            j, u, status = max(jt, 1), useq if jt else np.zeros((1, self.system.m)), "fallback-lp"
+        return Decision(step, u, j, step + j, True, status, time.perf_counter() - t0)
+
+
+def check_measurement(state: Sequence[float], glucose_mg_dl: float, system: System,
+                      glucose_range: tuple[float, float] = (20.0, 600.0)) -> str | None:
+    """Why a CGM measurement must be rejected (wrong length, non-finite, glucose outside
+    the range a CGM can report, glucose inconsistent with the state), or None."""
+    if len(state) != system.n:
+        return f"state has {len(state)} entries, expected {system.n}"
+    x = np.asarray(state, dtype=float)
+    if not np.all(np.isfinite(x)) or not np.isfinite(glucose_mg_dl):
+        return "non-finite value"
+    lo, hi = glucose_range
+    if not lo <= glucose_mg_dl <= hi:
+        return f"glucose {glucose_mg_dl:g} mg/dL outside the sensor range [{lo:g}, {hi:g}]"
+    expected = system.glucose(x)
+    if abs(expected - glucose_mg_dl) > 1e-6 * max(1.0, abs(expected)):
+        return f"glucose {glucose_mg_dl:g} mg/dL does not match the state ({expected:g})"
+    return None

@@ -1,0 +1,28 @@
+"""Self-triggered controller node: robust open-loop insulin schedules and the next transmission"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "aps_controller"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+        ("share/" + PACKAGE + "/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    description=__doc__,
+    license="MIT",
+    entry_points={
+        "console_scripts": [
+            "controller = aps_controller.controller_node:main",
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Patient plant: the insulin-glucose model driven by a meal (disturbance) scenario."""

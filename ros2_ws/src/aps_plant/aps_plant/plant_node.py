@@ -1,0 +1,105 @@
+"""Patient plant node: integrates the model, publishes the true state and owns ``/clock``.
+
+Parameters: ``system_file``, ``scenario_file``, ``seed`` (-1: the scenario's), ``steps``,
+``mode`` (``lockstep``: advance when the pump has delivered u(t); ``realtime``: one step per
+``sample_time_min * 60 / rate`` wall seconds, with whatever the pump delivered), ``rate``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from aps_common.graph_node import GraphNode
+from aps_common.node_main import run_node
+from aps_common.params import ParamError, declare, require_choice, require_file, require_float, require_int
+from aps_common.stamp import step_time
+from aps_common.topics import CLOCK, PLANT_STATE, PUMP_DELIVERY
+from aps_msgs.msg import PlantState, PumpDelivery
+from aps_offline.system import ConfigError, load_system
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from .plant import Plant
+from .scenario import disturbance_sequence, load_scenario
+
+DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
+            "mode": "lockstep", "rate": 600.0}
+
+
+class PlantNode(GraphNode):
+    """The plant of the emulated patient."""
+
+    def __init__(self) -> None:
+        super().__init__("plant", upstream=("pump",))
+        p = declare(self, DEFAULTS)
+        try:
+            system = load_system(require_file(p, "system_file"))
+            scenario = load_scenario(require_file(p, "scenario_file"))
+        except ConfigError as exc:
+            raise ParamError("system_file/scenario_file", str(exc)) from None
+        self.steps = require_int(p, "steps", 1)
+        self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
+        self.rate = require_float(p, "rate", positive=True)
+        seed = require_int(p, "seed", -1)
+        seed = scenario.seed if seed < 0 else seed
+        x0 = scenario.initial_state
+        if x0 is not None and x0.size != system.n:
+            raise ParamError("scenario_file", f"initial_state has {x0.size} entries, "
+                             f"expected {system.n}")
+        w = disturbance_sequence(scenario.disturbance, system.W, self.steps, seed)
+        self.plant = Plant(system, w, x0)
+        self.sample_time_min = system.sample_time_min
+        self.delivered: dict[int, np.ndarray] = {}
+        self.output(CLOCK, ClockMsg)
+        self.output(PLANT_STATE, PlantState)
+        self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
+        self._timer = None
+
+    def _on_delivery(self, msg: PumpDelivery) -> None:
+        self.delivered[msg.step] = np.asarray(msg.input, dtype=float)
+
+    def _publish_state(self) -> None:
+        t = self.plant.t
+        stamp = step_time(t, self.sample_time_min)
+        self.publish(CLOCK, ClockMsg(clock=stamp))
+        w = self.plant.disturbance(t) if t < self.steps else np.zeros(self.plant.system.p)
+        self.publish(PLANT_STATE, PlantState(
+            stamp=stamp, step=t, state=self.plant.x.tolist(), disturbance=w.tolist(),
+            input=self.plant.last_u.tolist(), glucose_mg_dl=self.plant.glucose()))
+        self.publish_sync(t)
+
+    def on_start(self, info) -> None:  # noqa: ANN001 - RunInfo
+        self._publish_state()
+        if self.mode == "realtime":
+            period = self.sample_time_min * 60.0 / self.rate
+            self._timer = self.create_timer(period, self._tick,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _advance(self, u: np.ndarray) -> None:
+        self.plant.advance(u)
+        self.delivered.pop(self.plant.t - 1, None)
+        self._publish_state()
+
+    def progress(self) -> None:
+        if self.mode != "lockstep":
+            return
+        while self.plant.t < self.steps and self.barrier.ready(self.plant.t):
+            t = self.plant.t
+            self.barrier.forget_before(t)
+            # The pump->plant link is the infusion itself; a missing record means basal.
+            self._advance(self.delivered.get(t, np.zeros(self.plant.system.m)))
+
+    def _tick(self) -> None:
+        if self.plant.t >= self.steps:
+            self._timer.cancel()
+            return
+        t = self.plant.t
+        self._advance(self.delivered.get(t, np.zeros(self.plant.system.m)))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (``ros2 run aps_plant plant`` or ``python -m aps_plant.plant_node``)."""
+    return run_node(PlantNode, "plant", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,127 @@
+"""Disturbance (meal) scenarios: YAML files under ``scenarios/``, seeded, reproducible.
+
+Schema::
+
+    name: paper_day
+    seed: 42                      # default seed; a run's --seed overrides it
+    initial_state: [0, 0, 0]      # x(0), deviation units (mg/dL); default 0
+    disturbance:
+      type: random | meals | worst_case
+      # random:     w(t) uniform in W (seeded)
+      # meals:      list of {step, duration, value}: w = value for `duration` steps from `step`
+      #             (repeating every `period` steps if given, e.g. 288 for daily meals),
+      #             plus optional seeded `noise: {low, high}` added; the sum is clipped into W
+      # worst_case: w(t) = the vertex of W given by `value` (`upper`, `lower` or a list)
+      meals: [{step: 84, duration: 6, value: 10}]
+      period: 288
+      noise: {low: 0.0, high: 2.0}
+      allow_outside_W: false      # true only for fault scenarios (meals larger than W)
+
+``disturbance_sequence(spec, W, steps, seed)`` gives the (steps, p) array, a pure function of
+its arguments, so the same seed always gives the same meals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from aps_offline.polytope import Polytope
+from aps_offline.system import ConfigError
+
+KINDS = ("random", "meals", "worst_case")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario file."""
+
+    name: str
+    seed: int
+    initial_state: np.ndarray | None
+    disturbance: dict
+    text: str
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (errors are one-line :class:`ConfigError`)."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text()
+        doc = yaml.safe_load(text)
+    except OSError as exc:
+        raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
+    except yaml.YAMLError:
+        raise ConfigError("<yaml>", "not valid YAML", src) from None
+    if not isinstance(doc, dict):
+        raise ConfigError("<top>", "the file must be a YAML mapping", src)
+    seed = doc.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError("seed", "must be an integer", src)
+    x0 = doc.get("initial_state")
+    if x0 is not None:
+        if not isinstance(x0, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in x0
+        ):
+            raise ConfigError("initial_state", "must be a list of numbers", src)
+        x0 = np.array(x0, dtype=float)
+        if not np.all(np.isfinite(x0)):
+            raise ConfigError("initial_state", "entries must be finite", src)
+    dist = doc.get("disturbance")
+    if not isinstance(dist, dict):
+        raise ConfigError("disturbance", "missing or not a mapping", src)
+    if dist.get("type") not in KINDS:
+        raise ConfigError("disturbance.type", f"must be one of {', '.join(KINDS)}", src)
+    if dist["type"] == "meals":
+        meals = dist.get("meals")
+        if not isinstance(meals, list) or not meals:
+            raise ConfigError("disturbance.meals", "must be a non-empty list", src)
+        for i, m in enumerate(meals):
+            if not isinstance(m, dict) or not {"step", "value"} <= set(m):
+                raise ConfigError(f"disturbance.meals[{i}]", "needs step and value", src)
+    return Scenario(str(doc.get("name", path.stem)), seed, x0, dist, text)
+
+
+def _box(W: Polytope) -> tuple[np.ndarray, np.ndarray]:
+    V = W.vertices()
+    return V.min(axis=0), V.max(axis=0)
+
+
+def disturbance_sequence(spec: dict, W: Polytope, steps: int, seed: int) -> np.ndarray:
+    """The disturbance w(0..steps-1) as a ``(steps, p)`` array, deterministic in ``seed``."""
+    lo, up = _box(W)
+    p = lo.size
+    rng = np.random.default_rng(seed)
+    kind = spec["type"]
+    if kind == "random":
+        # Uniform in W: rejection sampling from W's bounding box (exact for boxes).
+        out = np.empty((steps, p))
+        for t in range(steps):
+            while True:
+                w = rng.uniform(lo, up)
+                if W.contains_point(w):
+                    out[t] = w
+                    break
+        return out
+    if kind == "worst_case":
+        v = spec.get("value", "upper")
+        w = up if v == "upper" else lo if v == "lower" else np.asarray(v, dtype=float)
+        return np.tile(w, (steps, 1))
+    out = np.zeros((steps, p))
+    period = int(spec.get("period", 0)) or None
+    for m in spec["meals"]:
+        dur = int(m.get("duration", 1))
+        val = np.broadcast_to(np.asarray(m["value"], dtype=float), (p,))
+        starts = range(int(m["step"]), steps, period) if period else [int(m["step"])]
+        for s in starts:
+            out[s:s + dur] += val
+    noise = spec.get("noise")
+    if noise:
+        out += rng.uniform(float(noise.get("low", 0.0)), float(noise.get("high", 0.0)),
+                           size=(steps, p))
+    if not spec.get("allow_outside_W", False):
+        out = np.clip(out, lo, up)
+    return out

@@ -1,0 +1,1 @@
+"""Insulin pump: applies the controller's buffered schedule, falls back to basal."""

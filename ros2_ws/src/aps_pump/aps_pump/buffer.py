@@ -1,0 +1,102 @@
+"""The pump's schedule buffer and its checks (plain Python, no ROS).
+
+The pump never delivers an input outside U: a schedule with any input outside U (or NaN,
+inf, a wrong shape), a stale or repeated sequence number, a start in the past or a bad
+authentication tag is rejected whole. When the buffer has no input for a step, the pump
+delivers the basal rate (u = 0 in deviation units) and reports a fallback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from aps_common import auth
+from aps_offline.polytope import Polytope
+
+
+@dataclass(frozen=True)
+class ScheduleData:
+    """The content of an InsulinSchedule message."""
+
+    step: int
+    start_step: int
+    input_dim: int
+    inputs: tuple[float, ...]
+    next_transmission_step: int
+    sequence: int
+    policy: str
+    auth_tag: bytes = b""
+
+    def content(self) -> bytes:
+        """Canonical bytes signed by the controller."""
+        return auth.schedule_bytes(self.step, self.start_step, self.input_dim, self.inputs,
+                                   self.next_transmission_step, self.sequence, self.policy)
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """What the pump delivers at a step."""
+
+    step: int
+    u: np.ndarray
+    fallback: bool
+    schedule_sequence: int
+
+
+class PumpLogic:
+    """Schedule buffer with validation; :meth:`deliver` gives one input per step."""
+
+    def __init__(self, U: Polytope, m: int, key: bytes | None = None,
+                 rtol: float = 1e-9) -> None:
+        self.U, self.m, self.key = U, m, key
+        self.tol = U.tol(rtol)
+        self.basal = np.zeros(m)
+        if not U.contains_point(self.basal):
+            raise ValueError("the basal input u = 0 is outside U")
+        self.buffer: dict[int, np.ndarray] = {}
+        self.last_sequence = -1
+        self.last_accepted_sequence = 0
+        self.next_step = 0  # first step not yet delivered
+
+    def check(self, s: ScheduleData) -> str | None:
+        """Why ``s`` must be rejected, or None if it is acceptable."""
+        if self.key is not None and not auth.verify(self.key, s.content(), s.auth_tag):
+            return "authentication tag invalid or missing"
+        if s.input_dim != self.m:
+            return f"input_dim {s.input_dim}, expected {self.m}"
+        if len(s.inputs) == 0 or len(s.inputs) % self.m:
+            return f"{len(s.inputs)} inputs is not a positive multiple of {self.m}"
+        u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
+        if not np.all(np.isfinite(u)):
+            return "non-finite input"
+        if not all(self.U.contains_point(ui, 1e-9) for ui in u):
+            return "input outside U"
+        if s.sequence <= self.last_sequence:
+            return f"stale or repeated sequence {s.sequence} (last {self.last_sequence})"
+        if s.start_step < self.next_step:
+            return f"starts at step {s.start_step}, already past (now {self.next_step})"
+        return None
+
+    def offer(self, s: ScheduleData) -> str | None:
+        """Accept ``s`` into the buffer (replacing what it covers onwards) or say why not."""
+        reason = self.check(s)
+        if reason is not None:
+            return reason
+        u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
+        self.buffer = {k: v for k, v in self.buffer.items() if k < s.start_step}
+        for i, ui in enumerate(u):
+            self.buffer[s.start_step + i] = ui
+        self.last_sequence = s.sequence
+        self.last_accepted_sequence = s.sequence
+        return None
+
+    def deliver(self, step: int) -> Delivery:
+        """The input for ``step``: from the buffer, else basal (a fallback)."""
+        self.next_step = step + 1
+        u = self.buffer.pop(step, None)
+        for k in [k for k in self.buffer if k < step]:
+            del self.buffer[k]
+        if u is None:
+            return Delivery(step, self.basal.copy(), True, self.last_accepted_sequence)
+        return Delivery(step, u, False, self.last_accepted_sequence)

@@ -1,0 +1,119 @@
+"""Pump node: one input per step from the buffered schedule on ``/pump/delivery``.
+
+Parameters: ``system_file`` (for U), ``steps``, ``mode`` (``lockstep``: deliver u(t) once the
+controller has finished step t; ``realtime``: deliver half a step after the plant's sample),
+``rate`` (realtime speed factor), ``auth_key_file`` (empty: schedules are not authenticated).
+"""
+
+from __future__ import annotations
+
+from aps_common import auth
+from aps_common.graph_node import GraphNode
+from aps_common.node_main import run_node
+from aps_common.params import ParamError, declare, require_choice, require_file, require_float, require_int
+from aps_common.stamp import step_time
+from aps_common.topics import PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
+from aps_msgs.msg import InsulinSchedule, PlantState, PumpDelivery, SafetyEvent
+from aps_offline.system import ConfigError, load_system
+from rclpy.clock import Clock, ClockType
+
+from .buffer import PumpLogic, ScheduleData
+
+DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
+            "auth_key_file": ""}
+
+
+def schedule_data(msg: InsulinSchedule) -> ScheduleData:
+    """The plain content of a schedule message."""
+    return ScheduleData(msg.step, msg.start_step, msg.input_dim, tuple(msg.inputs),
+                        msg.next_transmission_step, msg.sequence, msg.policy,
+                        bytes(msg.auth_tag))
+
+
+class PumpNode(GraphNode):
+    """The insulin pump."""
+
+    def __init__(self) -> None:
+        super().__init__("pump", upstream=("controller",))
+        p = declare(self, DEFAULTS)
+        try:
+            system = load_system(require_file(p, "system_file"))
+        except ConfigError as exc:
+            raise ParamError("system_file", str(exc)) from None
+        self.steps = require_int(p, "steps", 1)
+        self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
+        self.rate = require_float(p, "rate", positive=True)
+        key = None
+        if p["auth_key_file"]:
+            try:
+                key = auth.read_key_file(require_file(p, "auth_key_file"))
+            except (OSError, ValueError) as exc:
+                raise ParamError("auth_key_file", str(exc)) from None
+        try:
+            self.logic = PumpLogic(system.U, system.m, key)
+        except ValueError as exc:
+            raise ParamError("system_file", str(exc)) from None
+        self.sample_time_min = system.sample_time_min
+        self.t = 0
+        self.rejected: dict[str, int] = {}
+        self.output(PUMP_DELIVERY, PumpDelivery)
+        self.output(SAFETY_EVENTS, SafetyEvent)
+        self.input(SCHEDULE, InsulinSchedule, self._on_schedule)
+        if self.mode == "realtime":
+            self.input(PLANT_STATE, PlantState, self._on_state, counted=False)
+
+    def _event(self, step: int, kind: int, reason: str) -> None:
+        self.publish(SAFETY_EVENTS, SafetyEvent(
+            stamp=step_time(step, self.sample_time_min), step=step, source_node="pump",
+            kind=kind, reason=reason))
+
+    def _on_schedule(self, msg: InsulinSchedule) -> None:
+        try:
+            data = schedule_data(msg)
+            reason = self.logic.offer(data)
+        except (ValueError, TypeError) as exc:  # never crash on a malformed message
+            reason = f"malformed schedule: {exc}"
+        if reason is not None:
+            self.rejected[reason.split(" ")[0]] = self.rejected.get(reason.split(" ")[0], 0) + 1
+            self.get_logger().warning(f"rejected schedule seq {msg.sequence}: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"schedule rejected: {reason}")
+
+    def _deliver(self, t: int) -> None:
+        d = self.logic.deliver(t)
+        self.publish(PUMP_DELIVERY, PumpDelivery(
+            stamp=step_time(t, self.sample_time_min), step=t, input=d.u.tolist(),
+            source=PumpDelivery.SOURCE_FALLBACK if d.fallback else PumpDelivery.SOURCE_SCHEDULE,
+            schedule_sequence=d.schedule_sequence))
+        if d.fallback:
+            self._event(t, SafetyEvent.FALLBACK_BASAL, "schedule buffer empty: basal delivered")
+        self.publish_sync(t)
+
+    def progress(self) -> None:
+        if self.mode != "lockstep":
+            return
+        while self.t < self.steps and self.barrier.ready(self.t):
+            self.barrier.forget_before(self.t)
+            self._deliver(self.t)
+            self.t += 1
+
+    def _on_state(self, msg: PlantState) -> None:
+        # Realtime: deliver half a step after the sample, leaving the controller time to act.
+        step = msg.step
+        if step >= self.steps:
+            return
+        half = self.sample_time_min * 60.0 / self.rate / 2
+
+        def fire() -> None:
+            timer.cancel()
+            self._deliver(step)
+
+        timer = self.create_timer(half, fire, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point (``ros2 run aps_pump pump`` or ``python -m aps_pump.pump_node``)."""
+    return run_node(PumpNode, "pump", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
