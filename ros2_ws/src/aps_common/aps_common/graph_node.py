@@ -36,7 +36,7 @@ class GraphNode(Node):
         self.sample_time_min = 5.0
         self.run_info: RunInfo | None = None
         self._sync_pub = self.create_publisher(StepSync, SYNC, DATA_QOS)
-        self.create_subscription(StepSync, SYNC, self._on_sync, DATA_QOS)
+        self._sync_sub = self.create_subscription(StepSync, SYNC, self._on_sync, DATA_QOS)
         self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS)
         self._heartbeat = self.create_timer(HEARTBEAT_S, self._beat,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -90,9 +90,11 @@ class GraphNode(Node):
             self.progress()
 
     def _beat(self) -> None:
-        topics = [f"pub:{t}" for t in self._pubs] + [f"sub:{t}" for t in self._subs]
-        counts = [p.get_subscription_count() for p in self._pubs.values()] + [
-            s.get_publisher_count() for s in self._subs.values()]
+        pubs = {**self._pubs, SYNC: self._sync_pub}
+        subs = {**self._subs, SYNC: self._sync_sub}
+        topics = [f"pub:{t}" for t in pubs] + [f"sub:{t}" for t in subs]
+        counts = [p.get_subscription_count() for p in pubs.values()] + [
+            s.get_publisher_count() for s in subs.values()]
         self._sync_pub.publish(StepSync(step=READY_STEP, node=self.get_name(), topics=topics,
                                         published_counts=counts))
 

@@ -11,7 +11,7 @@ At a transmission at step t with measured state x:
    inside α.
 3. **Inputs** u_t..u_{t+τ-1}: the robust open-loop problem (the paper's eq. (8))
 
-       minimize   sum_k ||C x̄_k||² + rho ||u_k||²        (x̄: nominal prediction, w = w_nom)
+       minimize   sum_k ||C x̄_k||² + rho ||u_k||²   (x̄: nominal prediction, w = min of W)
        subject to F x + G û <= g                          (x_k in C∞ for every w in W, û in U^τ)
 
    a cvxpy QP built once per horizon with x as a Parameter and re-solved (Clarabel).
@@ -64,8 +64,9 @@ class RobustPlanner:
                  w_nominal: np.ndarray | None = None) -> None:
         self.system, self.C, self.rho = system, C.minimal(), float(rho)
         if w_nominal is None:
-            V = system.W.vertices()
-            w_nominal = (V.min(axis=0) + V.max(axis=0)) / 2
+            # No meal announced: predict with the smallest disturbance (the robust constraints
+            # still cover every w in W; this only shapes the cost).
+            w_nominal = system.W.vertices().min(axis=0)
         self.w_nominal = np.asarray(w_nominal, dtype=float)
         self._problems: dict[tuple[int, bool], tuple[cp.Problem, cp.Parameter, cp.Variable]] = {}
 

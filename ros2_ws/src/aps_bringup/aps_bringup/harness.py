@@ -1,0 +1,252 @@
+"""Scripted multi-node launches from Python: the harness tests and the main job use.
+
+:func:`run` starts every node as its own OS process (as a launch file would), on a
+``ROS_DOMAIN_ID`` no concurrent run holds and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
+waits until the graph is connected (every node's readiness heartbeat shows its endpoints
+matched); starts the run by publishing the latched RunInfo; follows it with a monitor node in
+this process; shuts every node down (SIGINT, then SIGTERM, then SIGKILL) even when one fails;
+and returns the run's summary.
+
+Example::
+
+    from aps_bringup.harness import RunConfig, run
+    summary = run(RunConfig(system_file="offline/configs/paper.yaml",
+                            scenario_file="scenarios/paper_day.yaml",
+                            policy="self-triggered", steps=288, out_dir="runs/st"))
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .monitor import GRAPH, Monitor
+
+DOMAIN_IDS = range(1, 101)  # Fast DDS: ids up to 232 are valid; 1..100 leaves room for others
+LOCK_DIR = Path(tempfile.gettempdir()) / "aps_domain_locks"
+
+
+class HarnessError(RuntimeError):
+    """A run could not be completed (a node failed, the graph did not connect, ...)."""
+
+
+@dataclass
+class RunConfig:
+    """Everything that defines a run. Paths may be relative to the working directory."""
+
+    system_file: str
+    scenario_file: str
+    policy: str = "self-triggered"
+    steps: int = 288
+    seed: int = -1
+    mode: str = "lockstep"
+    rate: float = 600.0
+    schedule: list[int] = field(default_factory=lambda: [0])
+    out_dir: str | None = None
+    authenticate: bool = True
+    record: bool = False
+    connect_timeout_s: float = 60.0
+    run_timeout_s: float = 600.0
+    extra_params: dict[str, dict] = field(default_factory=dict)
+
+
+class DomainLease:
+    """An exclusive ROS_DOMAIN_ID for this process, held by an flock on a lock file."""
+
+    def __init__(self) -> None:
+        LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        start = os.getpid() % len(DOMAIN_IDS)
+        for k in range(len(DOMAIN_IDS)):
+            did = DOMAIN_IDS[(start + k) % len(DOMAIN_IDS)]
+            f = open(LOCK_DIR / f"{did}.lock", "w")  # noqa: SIM115 - held for the lease
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                continue
+            self.domain_id, self._file = did, f
+            return
+        raise HarnessError("no free ROS_DOMAIN_ID")
+
+    def release(self) -> None:
+        """Give the domain id back."""
+        fcntl.flock(self._file, fcntl.LOCK_UN)
+        self._file.close()
+
+
+def node_params(cfg: RunConfig, key_file: str | None) -> dict:
+    """The ROS parameter file contents for every node of the run."""
+    common = {"system_file": str(Path(cfg.system_file).resolve()), "steps": cfg.steps,
+              "mode": cfg.mode}
+    auth = {"auth_key_file": key_file or ""}
+    params = {
+        "plant": {**common, "scenario_file": str(Path(cfg.scenario_file).resolve()),
+                  "seed": cfg.seed, "rate": cfg.rate},
+        "cgm": {**common, "use_sim_time": True},
+        "controller": {**common, **auth, "policy": cfg.policy, "schedule": list(cfg.schedule),
+                       "use_sim_time": True},
+        "pump": {**common, **auth, "rate": cfg.rate, "use_sim_time": True},
+    }
+    for node, extra in cfg.extra_params.items():
+        params.setdefault(node, {}).update(extra)
+    return {node: {"ros__parameters": p} for node, p in params.items()}
+
+
+NODE_MODULES = {"plant": "aps_plant.plant_node", "cgm": "aps_cgm.cgm_node",
+                "controller": "aps_controller.controller_node", "pump": "aps_pump.pump_node"}
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    """Environment of a run's processes: isolated discovery on this host."""
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+class Graph:
+    """The node processes of one run."""
+
+    def __init__(self, cfg: RunConfig, workdir: Path, env: dict[str, str],
+                 nodes: list[str]) -> None:
+        self.cfg, self.workdir, self.env = cfg, workdir, env
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+        self.restarts: dict[str, int] = {}
+        for name in nodes:
+            self.start(name)
+
+    def command(self, name: str) -> list[str]:
+        """How a node is started (``ros2 run`` equivalent on this machine)."""
+        return [sys.executable, "-m", NODE_MODULES[name], "--ros-args", "-r", f"__node:={name}",
+                "--params-file", str(self.workdir / "params.yaml")]
+
+    def start(self, name: str) -> None:
+        """Start (or restart) a node process; its output goes to ``<workdir>/<name>.log``."""
+        log = self.workdir / f"{name}.log"
+        if name in self.procs:
+            self.restarts[name] = self.restarts.get(name, 0) + 1
+        with open(log, "ab") as f:
+            self.procs[name] = subprocess.Popen(self.command(name), env=self.env, stdout=f,
+                                                stderr=subprocess.STDOUT,
+                                                start_new_session=True)
+        self.logs[name] = log
+
+    def failed(self) -> tuple[str, int] | None:
+        """The first node that has exited, with its exit code, if any."""
+        for name, p in self.procs.items():
+            rc = p.poll()
+            if rc is not None:
+                return name, rc
+        return None
+
+    def log_tail(self, name: str, lines: int = 5) -> str:
+        """Last lines of a node's log."""
+        try:
+            text = self.logs[name].read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(text[-lines:])
+
+    def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
+        """SIGINT every node, then SIGTERM and SIGKILL those that do not exit in time."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                try:
+                    os.killpg(p.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + grace_s
+            for p in alive:
+                try:
+                    p.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        return {name: p.poll() for name, p in self.procs.items()}
+
+
+def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> dict:
+    """Run the graph for ``cfg.steps`` steps and return the summary (see :class:`Monitor`).
+
+    ``on_step(step, steps)`` is called as the plant advances (progress display). Writes
+    ``summary.json``, ``trace.json``, ``params.yaml`` and node logs into ``cfg.out_dir``
+    (a temporary directory if None).
+    """
+    wall0 = time.monotonic()
+    out = Path(cfg.out_dir) if cfg.out_dir else Path(tempfile.mkdtemp(prefix="aps_run_"))
+    out.mkdir(parents=True, exist_ok=True)
+    from aps_common import auth  # noqa: PLC0415 - keeps `import harness` light
+
+    key_file = None
+    if cfg.authenticate:
+        key_file = str(out / "auth.key")
+        auth.create_key_file(key_file)
+    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, key_file)))
+    lease = DomainLease()
+    graph: Graph | None = None
+    monitor: Monitor | None = None
+    try:
+        env = ros_env(lease.domain_id)
+        os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
+                          ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        nodes = [n for n in GRAPH if n in NODE_MODULES]
+        monitor = Monitor(cfg)
+        graph = Graph(cfg, out, env, nodes)
+        deadline = time.monotonic() + cfg.connect_timeout_s
+        while not monitor.connected(nodes):
+            _check(graph)
+            if time.monotonic() > deadline:
+                raise HarnessError(f"graph not connected after {cfg.connect_timeout_s:g} s: "
+                                   f"{monitor.unmatched(nodes)}")
+            monitor.spin_once(0.05)
+        t_start = time.monotonic()
+        monitor.start_run()
+        deadline = t_start + cfg.run_timeout_s
+        last = -1
+        while not monitor.finished():
+            _check(graph)
+            if time.monotonic() > deadline:
+                raise HarnessError(f"run did not finish in {cfg.run_timeout_s:g} s "
+                                   f"(plant at step {monitor.plant_step})")
+            monitor.spin_once(0.05)
+            if on_step is not None and monitor.plant_step != last:
+                last = monitor.plant_step
+                on_step(last, cfg.steps)
+        run_s = time.monotonic() - t_start
+        codes = graph.stop()
+        graph = None
+        summary = monitor.summary()
+        summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
+                       domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg))
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        (out / "trace.json").write_text(json.dumps(monitor.trace()))
+        summary["out_dir"] = str(out)
+        return summary
+    finally:
+        if graph is not None:
+            graph.stop(grace_s=5.0)
+        if monitor is not None:
+            monitor.close()
+        lease.release()
+
+
+def _check(graph: Graph) -> None:
+    bad = graph.failed()
+    if bad is not None:
+        name, rc = bad
+        raise HarnessError(f"node '{name}' exited with code {rc}: {graph.log_tail(name)}")

@@ -1,0 +1,219 @@
+"""The harness's own node: readiness check, start signal, and the run's summary.
+
+It subscribes to every topic of the graph, so the summary is computed from what was actually
+published (the nodes' StepSync counts) and received here.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from aps_common.graph_node import READY_STEP
+from aps_common.topics import (CGM_MEASUREMENT, DATA_QOS, LATCHED_QOS, PLANT_STATE,
+                               PUMP_DELIVERY, RUN_INFO, SAFETY_EVENTS, SCHEDULE, SYNC,
+                               TRANSMISSION_REQUEST)
+from aps_msgs.msg import (CgmMeasurement, InsulinSchedule, PlantState, PumpDelivery, RunInfo,
+                          SafetyEvent, StepSync, TransmissionRequest)
+from aps_offline.design import load_design
+from aps_offline.schedule import gaps as schedule_gaps
+from aps_offline.schedule import reduction_percent
+from rclpy.executors import SingleThreadedExecutor
+
+#: Which node publishes and subscribes what (counted data topics, plus the sync backbone).
+GRAPH: dict[str, dict[str, list[str]]] = {
+    "plant": {"pub": ["/clock", PLANT_STATE, SYNC], "sub": [PUMP_DELIVERY, SYNC]},
+    "cgm": {"pub": [CGM_MEASUREMENT, SAFETY_EVENTS, SYNC],
+            "sub": [PLANT_STATE, TRANSMISSION_REQUEST, SYNC]},
+    "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS, SYNC],
+                   "sub": [CGM_MEASUREMENT, SYNC]},
+    "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, SYNC], "sub": [SCHEDULE, SYNC]},
+}
+MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
+             TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
+             PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, SYNC: StepSync}
+EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
+               if k.isupper() and isinstance(v, int)}
+
+
+def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str, int]]:
+    """For every node, the matched-endpoint count each of its endpoints must reach.
+
+    ``extra_subscribers``: processes outside ``graph`` that subscribe to every topic (this
+    monitor, a recorder).
+    """
+    subs = Counter(t for n in graph.values() for t in n["sub"])
+    pubs = Counter(t for n in graph.values() for t in n["pub"])
+    out = {}
+    for name, n in graph.items():
+        exp = {f"pub:{t}": subs[t] + (extra_subscribers if t != "/clock" else 0)
+               for t in n["pub"]}
+        exp.update({f"sub:{t}": pubs[t] for t in n["sub"]})
+        out[name] = exp
+    return out
+
+
+class Monitor:
+    """Readiness, start and bookkeeping of one run (runs in the harness process)."""
+
+    def __init__(self, cfg: Any, extra_subscribers: int = 1) -> None:
+        self.cfg = cfg
+        self.design = load_design(cfg.system_file)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("monitor", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        graph = {k: {"pub": list(v["pub"]), "sub": list(v["sub"])} for k, v in GRAPH.items()}
+        if cfg.mode == "realtime":
+            graph["pump"]["sub"].append(PLANT_STATE)
+        self.expected = expected_matches(graph, extra_subscribers)
+        self.heartbeats: dict[str, dict[str, int]] = {}
+        self.received: Counter = Counter()
+        self.syncs: dict[str, StepSync] = {}
+        self.states: dict[int, PlantState] = {}
+        self.deliveries: dict[int, PumpDelivery] = {}
+        self.measurements: list[CgmMeasurement] = []
+        self.schedules: list[InsulinSchedule] = []
+        self.events: list[SafetyEvent] = []
+        self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
+        for topic, typ in MONITORED.items():
+            self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
+
+    def _handler(self, topic: str):  # noqa: ANN202
+        def cb(msg: Any) -> None:
+            if topic == SYNC:
+                if msg.step == READY_STEP:
+                    self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
+                    return
+                self.syncs[msg.node] = msg
+            self.received[topic] += 1
+            if topic == PLANT_STATE:
+                self.states[msg.step] = msg
+            elif topic == PUMP_DELIVERY:
+                self.deliveries[msg.step] = msg
+            elif topic == CGM_MEASUREMENT:
+                self.measurements.append(msg)
+            elif topic == SCHEDULE:
+                self.schedules.append(msg)
+            elif topic == SAFETY_EVENTS:
+                self.events.append(msg)
+        return cb
+
+    def spin_once(self, timeout_s: float) -> None:
+        """Process pending callbacks (waits at most ``timeout_s`` for one)."""
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def unmatched(self, nodes: list[str]) -> dict[str, dict[str, str]]:
+        """Endpoints not yet matched, per node (for error messages)."""
+        out = {}
+        for n in nodes:
+            hb = self.heartbeats.get(n)
+            if hb is None:
+                out[n] = {"heartbeat": "none yet"}
+                continue
+            bad = {k: f"{hb.get(k, 0)}/{v}" for k, v in self.expected[n].items()
+                   if hb.get(k, 0) < v}
+            if bad:
+                out[n] = bad
+        return out
+
+    def connected(self, nodes: list[str]) -> bool:
+        """True when every node's endpoints and this monitor's subscriptions are matched."""
+        if self.unmatched(nodes):
+            return False
+        return self._info_pub.get_subscription_count() >= len(nodes)
+
+    def start_run(self) -> None:
+        """Publish the latched RunInfo: every node starts on it."""
+        sc = Path(self.cfg.scenario_file)
+        self._info_pub.publish(RunInfo(
+            system_name=self.design.system.name, policy=self.cfg.policy,
+            alpha=self.design.alpha, state_dim=self.design.system.n,
+            input_dim=self.design.system.m, config_yaml=Path(self.cfg.system_file).read_text(),
+            scenario_yaml=sc.read_text(), seed=self.cfg.seed, steps=self.cfg.steps))
+
+    @property
+    def plant_step(self) -> int:
+        """The last step the plant has published."""
+        s = self.syncs.get("plant")
+        return -1 if s is None else s.step
+
+    def published(self) -> Counter:
+        """Messages published per topic, from the nodes' latest StepSync counts."""
+        total: Counter = Counter()
+        for s in self.syncs.values():
+            for t, c in zip(s.topics, s.published_counts):
+                total[t] += c
+        return total
+
+    def finished(self) -> bool:
+        """The plant has published its final state and every announced message arrived."""
+        if self.plant_step < self.cfg.steps:
+            return False
+        pub = self.published()
+        return all(self.received[t] >= n for t, n in pub.items() if t in MONITORED)
+
+    def trace(self) -> dict:
+        """Per-step true state, disturbance, delivered input and transmissions."""
+        steps = sorted(self.states)
+        return {
+            "step": steps,
+            "state": [list(self.states[t].state) for t in steps],
+            "disturbance": [list(self.states[t].disturbance) for t in steps],
+            "input": [list(self.deliveries[t].input) if t in self.deliveries else None
+                      for t in steps],
+            "fallback": [bool(self.deliveries[t].source == PumpDelivery.SOURCE_FALLBACK)
+                         if t in self.deliveries else None for t in steps],
+            "transmissions": [m.step for m in self.measurements],
+        }
+
+    def summary(self) -> dict:
+        """The run's summary (the keys `make run` and the tests rely on)."""
+        steps = self.cfg.steps
+        C = self.design.C
+        tx_steps = [m.step for m in self.measurements]
+        g = schedule_gaps(tx_steps)
+        pub = self.published()
+        tx = int(pub.get(CGM_MEASUREMENT, len(tx_steps)))
+        violations = [t for t, s in sorted(self.states.items())
+                      if not C.contains_point(np.asarray(s.state), 1e-6)]
+        fallback = sum(d.source == PumpDelivery.SOURCE_FALLBACK for d in self.deliveries.values())
+        glucose = [s.glucose_mg_dl for _, s in sorted(self.states.items())]
+        return {
+            "system": self.design.system.name,
+            "policy": self.cfg.policy,
+            "mode": self.cfg.mode,
+            "seed": self.cfg.seed,
+            "steps": steps,
+            "alpha": self.design.alpha,
+            "transmissions": tx,
+            "transmissions_received": len(tx_steps),
+            "periodic_transmissions": steps,
+            "reduction_percent": round(reduction_percent(tx, steps), 4),
+            "min_gap": min(g) if g else None,
+            "max_gap": max(g) if g else None,
+            "gap_histogram": {str(k): v for k, v in sorted(Counter(g).items())},
+            "transmission_steps": tx_steps,
+            "state_violations": len(violations),
+            "violation_steps": violations,
+            "fallback_steps": int(fallback),
+            "safety_events": len(self.events),
+            "safety_events_by_kind": dict(Counter(EVENT_KINDS.get(e.kind, str(e.kind))
+                                                  for e in self.events)),
+            "schedules": len(self.schedules),
+            "deliveries": len(self.deliveries),
+            "glucose_min_mg_dl": min(glucose) if glucose else None,
+            "glucose_max_mg_dl": max(glucose) if glucose else None,
+            "published": dict(pub),
+            "received_by_monitor": {t: self.received[t] for t in MONITORED},
+        }
+
+    def close(self) -> None:
+        """Tear down this node and its context."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
