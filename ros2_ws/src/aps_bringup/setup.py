@@ -22,6 +22,7 @@ setup(
     license="MIT",
     entry_points={
         "console_scripts": [
+            "aps-run = aps_bringup.run:main",
         ],
     },
 )

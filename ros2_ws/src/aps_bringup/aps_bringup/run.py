@@ -1,0 +1,119 @@
+"""``aps-run``: one run of the node graph; ``aps-run --compare`` is the main job.
+
+``aps-run --config SYSTEM.yaml --scenario FILE --policy POLICY --steps N --seed S
+--mode lockstep|realtime --out DIR`` writes ``DIR/summary.json`` (and ``DIR/trace.json``).
+``--compare`` runs ``periodic`` and then the chosen policy and prints them side by side.
+Exit codes: 0 ok, 2 bad input, 1 the run failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from aps_offline.schedule import ScheduleError, validate_schedule
+from aps_offline.system import ConfigError, load_system
+
+from .harness import HarnessError, RunConfig, run
+
+POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
+TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
+              "min_gap", "max_gap", "state_violations", "fallback_steps", "safety_events",
+              "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
+
+
+def _progress(label: str):  # noqa: ANN202
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, desc=f"{label:>15s}", unit="step", file=sys.stderr, leave=True,
+               mininterval=0.25)
+
+    def cb(step: int, steps: int) -> None:
+        if bar.total is None:
+            bar.total = steps
+        bar.n = max(step, 0)
+        bar.refresh()
+        if step >= steps:
+            bar.close()
+
+    return cb
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.2f}" if isinstance(v, float) else str(v)
+
+
+def print_table(runs: dict[str, dict]) -> None:
+    """Side-by-side table of run summaries."""
+    names = list(runs)
+    w = max(14, *(len(n) + 2 for n in names))
+    print(f"{'':24s}" + "".join(f"{n:>{w}s}" for n in names))
+    for k in TABLE_KEYS:
+        print(f"{k:24s}" + "".join(f"{_fmt(runs[n].get(k)):>{w}s}" for n in names))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aps-run`` argument parser."""
+    p = argparse.ArgumentParser(prog="aps-run", description=__doc__.splitlines()[0])
+    p.add_argument("--config", default="offline/configs/paper.yaml", help="system YAML file")
+    p.add_argument("--scenario", default="scenarios/paper_day.yaml", help="meal scenario file")
+    p.add_argument("--policy", default="self-triggered", choices=POLICIES)
+    p.add_argument("--schedule", default="0,2,4,7,10",
+                   help="transmission schedule for --policy schedule (comma-separated)")
+    p.add_argument("--steps", type=int, default=288, help="steps of 5 min (288 = one day)")
+    p.add_argument("--seed", type=int, default=-1, help="meal seed (-1: the scenario's)")
+    p.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    p.add_argument("--rate", type=float, default=600.0,
+                   help="realtime speed-up: a 5-min step takes 300/rate wall seconds")
+    p.add_argument("--out", default="runs/latest", help="output directory")
+    p.add_argument("--compare", action="store_true",
+                   help="also run 'periodic' and print both side by side")
+    p.add_argument("--no-auth", action="store_true", help="do not authenticate schedules")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``aps-run``."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.steps < 1:
+            raise ConfigError("--steps", "must be >= 1")
+        if args.rate <= 0:
+            raise ConfigError("--rate", "must be > 0")
+        load_system(args.config)  # validate early: one line, exit 2
+        from aps_plant.scenario import load_scenario
+
+        load_scenario(args.scenario)
+        schedule = [int(s) for s in args.schedule.split(",") if s.strip()]
+        if args.policy == "schedule":
+            from aps_offline.design import load_design
+
+            validate_schedule(schedule, load_design(args.config).alpha)
+    except ValueError as exc:
+        msg = str(exc) if isinstance(exc, (ConfigError, ScheduleError)) else f"--schedule: {exc}"
+        print(f"aps-run: error: {msg}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    policies = ["periodic", args.policy] if args.compare and args.policy != "periodic" else [
+        args.policy]
+    results: dict[str, dict] = {}
+    for pol in policies:
+        run_out = out if pol == args.policy else out.parent / f"{out.name}_{pol}"
+        cfg = RunConfig(system_file=args.config, scenario_file=args.scenario, policy=pol,
+                        steps=args.steps, seed=args.seed, mode=args.mode, rate=args.rate,
+                        schedule=schedule, out_dir=str(run_out),
+                        authenticate=not args.no_auth)
+        try:
+            results[pol] = run(cfg, on_step=_progress(pol))
+        except HarnessError as exc:
+            print(f"aps-run: error: {exc}", file=sys.stderr)
+            return 1
+    print_table(results)
+    main_summary = results[args.policy]
+    print(f"summary: {Path(main_summary['out_dir']) / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
