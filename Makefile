@@ -6,7 +6,7 @@ VENV := $(CURDIR)/.venv
 VPY := $(VENV)/bin/python
 STAMPS := .stamps
 
-.PHONY: all venv run test lint clean
+.PHONY: all venv ros run test lint clean
 
 all: venv
 
@@ -19,6 +19,13 @@ $(STAMPS)/venv: requirements.txt offline/pyproject.toml
 	@touch $@
 
 venv: $(STAMPS)/venv
+
+# ROS 2 workspace: colcon build of ros2_ws/src (+ interface packages into the venv prefix).
+$(STAMPS)/ros: $(STAMPS)/venv tools/build_ros.sh $(shell find ros2_ws/src -type f -not -path '*/__pycache__/*')
+	bash tools/build_ros.sh
+	@touch $@
+
+ros: $(STAMPS)/ros
 
 run: venv
 	$(VENV)/bin/aps-offline reproduce --config offline/configs/paper.yaml --out runs/offline

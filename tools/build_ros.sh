@@ -10,9 +10,13 @@
 #   2. colcon build (no --symlink-install) of all packages under ros2_ws/src, with
 #      CMAKE_PREFIX_PATH and AMENT_PREFIX_PATH set to the venv and the venv's Python and colcon.
 #      Result: ros2_ws/install/<pkg>/..., the layout `ros2 run` expects.
-#   3. Interface packages (ament_cmake packages with msg/) are also installed into the venv prefix
-#      itself, so that `.venv/bin/python -c 'from aps_msgs.msg import CgmMeasurement'` works with
-#      no environment variables. Set APS_VENV_INSTALL=0 to skip this step.
+#   3. Interface packages (ament_cmake packages whose CMakeLists.txt calls
+#      rosidl_generate_interfaces) are also built and installed into the venv prefix itself, so
+#      that `.venv/bin/python -c 'from aps_msgs.msg import CgmMeasurement'` works with no
+#      environment variables. Set APS_VENV_INSTALL=0 to skip this step.
+#
+# Runtime: `source tools/ros_env.sh` for the install tree (what nodes and `ros2 run` use); the
+# plain venv Python for message types only.
 #
 # Environment overrides: VENV (default <repo>/.venv), APS_VENV_INSTALL (default 1),
 # COLCON_EXTRA_ARGS (extra arguments appended to `colcon build`).
@@ -68,7 +72,6 @@ export CMAKE_PREFIX_PATH="$VENV"
 export AMENT_PREFIX_PATH="$VENV"
 unset COLCON_PREFIX_PATH
 export PATH="$VENV/bin:$PATH"
-export PYTHONDONTWRITEBYTECODE=1
 
 cd "$WS"
 mkdir -p src
@@ -77,6 +80,7 @@ if [[ -z "$(find src -name package.xml -print -quit)" ]]; then
 fi
 log "packages: $("$VENV/bin/colcon" list --base-paths src --names-only | tr '\n' ' ')"
 
+t0=$SECONDS
 # shellcheck disable=SC2086  # COLCON_EXTRA_ARGS is split on purpose
 "$VENV/bin/colcon" build \
   --base-paths src \
@@ -85,15 +89,17 @@ log "packages: $("$VENV/bin/colcon" list --base-paths src --names-only | tr '\n'
   --event-handlers console_cohesion- status- summary+ \
   --cmake-args -DPython3_EXECUTABLE="$VPY" -DCMAKE_BUILD_TYPE=Release \
   ${COLCON_EXTRA_ARGS:-}
+log "colcon build: $((SECONDS - t0)) s"
 
 # ---------------------------------------------------------------------------------------------
 # 3. Second install of the interface packages into the venv prefix (zero runtime variables).
 # ---------------------------------------------------------------------------------------------
 # A separate CMake build with CMAKE_INSTALL_PREFIX=<venv> (rather than `cmake --install --prefix`
 # on colcon's build dir) so that every installed file that names its prefix names the venv.
-# Files of the previous venv install (its install_manifest.txt) are removed first, so that the
-# venv copy never keeps messages that were deleted or renamed in the source.
+# Files of the previous venv install (its install_manifest.txt) that the new install no longer
+# has are removed afterwards, so that the venv copy never keeps deleted or renamed messages.
 if [[ "$APS_VENV_INSTALL" == 1 ]]; then
+  t0=$SECONDS
   vbuild="$WS/build/venv_prefix"
   mkdir -p "$vbuild"
   venv_pkgs=()
@@ -104,11 +110,8 @@ if [[ "$APS_VENV_INSTALL" == 1 ]]; then
     grep -q 'rosidl_generate_interfaces' "$path/CMakeLists.txt" || continue
     bdir="$vbuild/$name"
     manifest="$bdir/install_manifest.txt"
-    if [[ -f "$manifest" ]]; then
-      while IFS= read -r f; do
-        case "$f" in "$VENV"/*) rm -f -- "$f" ;; esac
-      done <"$manifest"
-    fi
+    old_manifest="$bdir.previous_manifest.txt"
+    if [[ -f "$manifest" ]]; then cp "$manifest" "$old_manifest"; else : >"$old_manifest"; fi
     cmake -S "$path" -B "$bdir" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" \
       -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF >"$bdir.configure.log" 2>&1 \
       || { cat "$bdir.configure.log" >&2; die "cmake configure of $name for the venv prefix failed"; }
@@ -116,11 +119,17 @@ if [[ "$APS_VENV_INSTALL" == 1 ]]; then
       || { tail -n 60 "$bdir.build.log" >&2; die "cmake build of $name for the venv prefix failed"; }
     cmake --install "$bdir" >"$bdir.install.log" 2>&1 \
       || { cat "$bdir.install.log" >&2; die "cmake install of $name into $VENV failed"; }
+    # Files the previous install had and this one has not (deleted or renamed messages).
+    # Removed only after the new install, so the venv copy is never missing while we work.
+    while IFS= read -r f; do
+      case "$f" in "$VENV"/*) rm -f -- "$f"; log "removed stale $f" ;; esac
+    done < <(LC_ALL=C comm -23 <(LC_ALL=C sort -u "$old_manifest") <(LC_ALL=C sort -u "$manifest"))
     venv_pkgs+=("$name")
-    log "installed $name into the venv prefix $VENV (manifest: $manifest)"
+    log "installed $name into the venv prefix $VENV ($((SECONDS - t0)) s; manifest: $manifest)"
   done 3< <("$VENV/bin/colcon" list --base-paths src --topological-order)
   # A plain venv Python without any ROS variables must import and serialize every message.
   if [[ ${#venv_pkgs[@]} -gt 0 ]]; then
+    cd /  # nothing in the current directory may shadow the installed package
     env -u PYTHONPATH -u LD_LIBRARY_PATH -u AMENT_PREFIX_PATH -u COLCON_PREFIX_PATH \
       -u CMAKE_PREFIX_PATH -u _ROS_WHEELS_BOOTSTRAP_COMPLETE \
       "$VPY" - "${venv_pkgs[@]}" <<'PYEOF' || die "interface packages installed into the venv do not work"
