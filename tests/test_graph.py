@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 import yaml
 from aps_bringup.harness import DomainLease, RunConfig, ros_env, run
+from aps_bringup.loop import simulate
 from aps_offline.design import load_design
 from aps_offline.schedule import extend_schedule
+from aps_plant.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
@@ -65,6 +67,12 @@ def test_self_triggered_day(tmp_path, design):
         x1 = sysm.step(np.asarray(trace["state"][t]), np.asarray(trace["input"][t]),
                        np.asarray(trace["disturbance"][t]))
         assert np.allclose(x1, trace["state"][t + 1], atol=1e-9)
+    # The graph reproduces the same loop run in one process without ROS. Tolerance 1e-6
+    # mg/dL: the QPs are re-solved by Clarabel (relative accuracy ~1e-8) in both.
+    ref = simulate(design, load_scenario(DAY), "self-triggered", STEPS)
+    assert ref["transmissions"] == tx
+    assert np.allclose(ref["state"], trace["state"], rtol=0, atol=1e-6)
+    assert np.allclose(ref["input"][:STEPS], trace["input"][:STEPS], rtol=0, atol=1e-6)
     for f in ("summary.json", "trace.json", "params.yaml"):
         assert (Path(s["out_dir"]) / f).is_file()
 

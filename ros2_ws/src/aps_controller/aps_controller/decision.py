@@ -14,7 +14,8 @@ At a transmission at step t with measured state x:
        minimize   sum_k ||C x̄_k||² + rho ||u_k||²   (x̄: nominal prediction, w = min of W)
        subject to F x + G û <= g                          (x_k in C∞ for every w in W, û in U^τ)
 
-   a cvxpy QP built once per horizon with x as a Parameter and re-solved (Clarabel).
+   a cvxpy QP built once per horizon with x as a Parameter (DPP), compiled once to
+   Clarabel's standard form, and re-solved by Clarabel for each measured state.
 
 The math (C∞, α, τ(x), F/G/g, prediction matrices) comes from ``aps_offline``; this module only
 chooses among its feasible sequences.
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.prediction import prediction_matrices
 from aps_offline.safe_time import open_loop_constraints, tau
@@ -57,11 +59,62 @@ class Decision:
     solve_time_s: float
 
 
+@dataclass(frozen=True)
+class _Compiled:
+    """A cvxpy problem compiled once to Clarabel's form, affine in the parameter x0:
+    minimize ½ zᵀ P z + (c0 + Cx x0)ᵀ z  s.t.  A z + s = b0 + Bx x0, s in cones."""
+
+    P: object
+    A: object
+    cones: list
+    c0: np.ndarray
+    Cx: np.ndarray
+    b0: np.ndarray
+    Bx: np.ndarray
+    u_slice: slice
+
+
+def _compile(prob: cp.Problem, x0: cp.Parameter, u: cp.Variable) -> _Compiled:
+    """Canonicalize ``prob`` once per parameter basis vector.
+
+    cvxpy's DPP canonicalization makes the solver data an affine function of the parameters,
+    so evaluating it at x0 = 0 and x0 = e_i gives that function exactly; every later solve
+    is then one Clarabel call with no cvxpy overhead (about 1 ms less per decision).
+    """
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
+
+    n = x0.shape[0]
+
+    def data_at(x: np.ndarray) -> dict:
+        x0.value = x
+        data = prob.get_problem_data(cp.CLARABEL)[0]  # cvxpy reuses this dict: copy
+        return {k: v.copy() if hasattr(v, "copy") else v for k, v in data.items()}
+
+    d0 = data_at(np.zeros(n))
+    cols_c, cols_b = [], []
+    for i in range(n):
+        di = data_at(np.eye(n)[i])
+        cols_c.append(di["c"] - d0["c"])
+        cols_b.append(di["b"] - d0["b"])
+    _, _, inv = prob.get_problem_data(cp.CLARABEL)
+    # The last reduction with variable offsets (cone matrix stuffing) lays out the solver's z.
+    offsets = [i.var_offsets for i in inv if hasattr(i, "var_offsets")][-1]
+    off = offsets[u.id]
+    # Clarabel takes the upper triangle of P (as cvxpy's own Clarabel interface passes it).
+    P = sp.triu(d0["P"]).tocsc()
+    return _Compiled(P, d0["A"].tocsc(), dims_to_solver_cones(d0["dims"]), d0["c"],
+                     np.column_stack(cols_c), d0["b"], np.column_stack(cols_b),
+                     slice(off, off + u.size))
+
+
 class RobustPlanner:
-    """Parametrized robust open-loop QPs, one per horizon, built lazily once and re-solved."""
+    """Parametrized robust open-loop QPs, one per horizon, built once with cvxpy and
+    re-solved with Clarabel for each measured state."""
 
     def __init__(self, system: System, C: Polytope, rho: float = 1e-2,
                  w_nominal: np.ndarray | None = None) -> None:
+        import clarabel
+
         self.system, self.C, self.rho = system, C.minimal(), float(rho)
         if w_nominal is None:
             # No meal announced: predict with the smallest disturbance (the robust constraints
@@ -69,6 +122,16 @@ class RobustPlanner:
             w_nominal = system.W.vertices().min(axis=0)
         self.w_nominal = np.asarray(w_nominal, dtype=float)
         self._problems: dict[tuple[int, bool], tuple[cp.Problem, cp.Parameter, cp.Variable]] = {}
+        self._compiled: dict[tuple[int, bool], _Compiled] = {}
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+
+    def problem(self, j: int, soft: bool = False) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
+        """The cvxpy problem of horizon ``j`` (built on first use): (problem, x0, u)."""
+        key = (j, soft)
+        if key not in self._problems:
+            self._problems[key] = self._build(j, soft)
+        return self._problems[key]
 
     def _build(self, j: int, soft: bool) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
         s = self.system
@@ -89,24 +152,24 @@ class RobustPlanner:
             cost = cost + SOFT_PENALTY * cp.sum(slack)
         else:
             cons = [olc.F @ x0 + olc.G @ u <= olc.g]
-        prob = cp.Problem(cp.Minimize(cost), cons)
-        return prob, x0, u
+        return cp.Problem(cp.Minimize(cost), cons), x0, u
 
     def plan(self, x: np.ndarray, j: int, soft: bool = False) -> np.ndarray | None:
         """Inputs (j, m) minimizing the cost under the robust constraints, or None if the
         QP is infeasible (never for soft problems)."""
+        import clarabel
+
         key = (j, soft)
-        if key not in self._problems:
-            self._problems[key] = self._build(j, soft)
-        prob, x0, u = self._problems[key]
-        x0.value = np.asarray(x, dtype=float)
-        try:
-            prob.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
+        if key not in self._compiled:
+            self._compiled[key] = _compile(*self.problem(j, soft))
+        c = self._compiled[key]
+        x = np.asarray(x, dtype=float)
+        solver = clarabel.DefaultSolver(c.P, c.c0 + c.Cx @ x, c.A, c.b0 + c.Bx @ x, c.cones,
+                                        self._settings)
+        res = solver.solve()
+        if res.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
             return None
-        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or u.value is None:
-            return None
-        return np.asarray(u.value).reshape(j, self.system.m)
+        return np.asarray(res.x)[c.u_slice].reshape(j, self.system.m)
 
 
 class Controller:

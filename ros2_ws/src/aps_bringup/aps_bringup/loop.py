@@ -1,0 +1,54 @@
+"""The same closed loop in one Python process, without ROS.
+
+Plant, CGM, controller and pump logic are the very classes the nodes use, called in the
+order the lockstep barrier enforces. Used as the reference the graph must reproduce and as
+the baseline of the graph benchmark.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from aps_cgm.sensor import CgmLogic
+from aps_controller.decision import Controller
+from aps_offline.design import Design
+from aps_plant.plant import Plant
+from aps_plant.scenario import Scenario, disturbance_sequence
+from aps_pump.buffer import PumpLogic, ScheduleData
+
+
+def simulate(design: Design, scenario: Scenario, policy: str, steps: int, seed: int = -1,
+             schedule: list[int] | None = None) -> dict:
+    """Run ``steps`` steps; returns a trace shaped like the harness's ``trace.json``."""
+    system = design.system
+    seed = scenario.seed if seed < 0 else seed
+    plant = Plant(system, disturbance_sequence(scenario.disturbance, system.W, steps, seed),
+                  scenario.initial_state)
+    cgm = CgmLogic(system.n)
+    ctrl = Controller(system, design.C, design.alpha, policy, schedule=schedule,
+                      horizon_steps=steps)
+    pump = PumpLogic(system.U, system.m)
+    trace: dict = {"step": [], "state": [], "disturbance": [], "input": [], "fallback": [],
+                   "transmissions": []}
+    seq = 0
+    for t in range(steps + 1):
+        trace["step"].append(t)
+        trace["state"].append(plant.x.tolist())
+        trace["disturbance"].append(
+            plant.disturbance(t).tolist() if t < steps else [0.0] * system.p)
+        if t == steps:
+            break
+        tx = cgm.on_sample(t, plant.x)
+        if tx is not None:
+            trace["transmissions"].append(t)
+            d = ctrl.decide(t, tx.state)
+            seq += 1
+            pump.offer(ScheduleData(t, t, system.m, tuple(d.inputs.reshape(-1)),
+                                    d.next_transmission_step, seq, policy))
+            cgm.on_request(tx.sequence, d.next_transmission_step)
+        dl = pump.deliver(t)
+        trace["input"].append(dl.u.tolist())
+        trace["fallback"].append(dl.fallback)
+        plant.advance(dl.u)
+    trace["input"].append(None)
+    trace["fallback"].append(None)
+    return trace
