@@ -128,12 +128,14 @@ def sample_outside(rng: np.random.Generator, k: int, margin: float = 1e-3) -> li
 
 def assert_robust(x0: np.ndarray, inputs: np.ndarray, horizon: int,
                   rng: np.random.Generator, n_random: int = 20) -> None:
-    """Inputs in U, and x_1..x_horizon in C∞ for every vertex sequence of W and random ones."""
-    assert inputs.shape == (horizon, M)
+    """Inputs in U, and x_1..x_L in C∞ for every vertex sequence of W and random ones, where
+    L = len(inputs) >= horizon (inputs beyond the horizon, if any, must be robust too)."""
+    assert inputs.ndim == 2 and inputs.shape[1] == M and inputs.shape[0] >= horizon
     assert in_U(inputs), f"input outside U: {inputs.ravel()}"
-    seqs = list(itertools.product(W_VERTICES, repeat=horizon))
-    assert len(seqs) == len(W_VERTICES) ** horizon
-    seqs += [list(rng.uniform(W_LO, W_HI, size=(horizon, P))) for _ in range(n_random)]
+    L = inputs.shape[0]
+    seqs = list(itertools.product(W_VERTICES, repeat=L))
+    assert len(seqs) == len(W_VERTICES) ** L
+    seqs += [list(rng.uniform(W_LO, W_HI, size=(L, P))) for _ in range(n_random)]
     for ws in seqs:
         for t, x in enumerate(rollout(x0, inputs, ws), start=1):
             assert in_C(x), (f"x_{t} leaves C∞ by {c_violation(x):.3g} (tol {C_TOL:.1g}) "
@@ -172,6 +174,8 @@ def test_decide_fixed_horizon_policies(policy):
         assert d.horizon == j
         assert d.next_transmission_step == t + j
         assert d.status in ("optimal", "fallback-lp")
+        if policy != "loss-tolerant":  # loss-tolerant may plan beyond its horizon
+            assert d.inputs.shape == (j, M)
         assert_robust(x, np.asarray(d.inputs), j, rng)
         # Everything the controller emits must pass the pump's checks.
         assert PUMP_ACCEPT.check(ScheduleData(t, t, M, tuple(d.inputs.ravel()), t + j, 1,
