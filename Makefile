@@ -6,9 +6,13 @@ VENV := $(CURDIR)/.venv
 VPY := $(VENV)/bin/python
 STAMPS := .stamps
 
-.PHONY: all venv ros run test lint clean
+# The ament_python packages of the workspace, installed editable into the venv too (their
+# console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
+ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-all: venv
+.PHONY: all venv ros pkgs run test lint clean
+
+all: pkgs
 
 $(STAMPS)/venv: requirements.txt offline/pyproject.toml
 	@mkdir -p $(STAMPS)
@@ -27,12 +31,24 @@ $(STAMPS)/ros: $(STAMPS)/venv tools/build_ros.sh $(shell find ros2_ws/src -type 
 
 ros: $(STAMPS)/ros
 
-run: venv
-	$(VENV)/bin/aps-offline reproduce --config offline/configs/paper.yaml --out runs/offline
+$(STAMPS)/pkgs: $(STAMPS)/ros $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
+	$(VPY) -m pip install -q --no-deps --no-build-isolation $(foreach p,$(ROS_PY_PKGS),-e ros2_ws/src/$(p))
+	@touch $@
 
-test: venv
-	$(VENV)/bin/ruff check offline tests bench
-	$(VPY) -m pytest -q tests
+pkgs: $(STAMPS)/pkgs
+
+# The main job: the paper's offline results, then one simulated day of the node graph,
+# periodic and self-triggered side by side (runs/latest is the self-triggered run).
+run: pkgs
+	$(VENV)/bin/aps-offline reproduce --config offline/configs/paper.yaml --out runs/offline
+	$(VENV)/bin/aps-run --config offline/configs/paper.yaml --scenario scenarios/paper_day.yaml \
+		--policy self-triggered --steps 288 --compare --out runs/latest
+
+lint: venv
+	$(VENV)/bin/ruff check offline tests bench ros2_ws/src
+
+test: pkgs lint
+	APS_REQUIRE_ROS=1 $(VPY) -m pytest -q tests
 
 clean:
 	rm -rf $(STAMPS) ros2_ws/build ros2_ws/install ros2_ws/log runs

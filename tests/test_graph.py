@@ -7,6 +7,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The expectations come from the offline 
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import subprocess
@@ -51,7 +52,7 @@ def test_self_triggered_day(tmp_path, design):
     assert s["transmissions"] == len(tx)
     assert math.ceil(STEPS / alpha) <= s["transmissions"] <= math.ceil(STEPS / alpha) + 1
     assert tx[0] == 0
-    assert all(0 < b - a <= alpha for a, b in zip(tx, tx[1:]))
+    assert all(0 < b - a <= alpha for a, b in itertools.pairwise(tx))
     assert s["state_violations"] == 0 and s["fallback_steps"] == 0
     assert s["periodic_transmissions"] == STEPS
     assert s["reduction_percent"] == pytest.approx(100 * (1 - len(tx) / STEPS), abs=1e-3)
@@ -109,7 +110,7 @@ def test_realtime_mode(tmp_path, design):
     # 20 steps at 3000x: 0.1 s per step on the wall clock, nodes on timers.
     s = _run(tmp_path, "self-triggered", steps=20, mode="realtime", rate=3000.0)
     tx = s["transmission_steps"]
-    assert tx[0] == 0 and all(0 < b - a <= design.alpha for a, b in zip(tx, tx[1:]))
+    assert tx[0] == 0 and all(0 < b - a <= design.alpha for a, b in itertools.pairwise(tx))
     assert s["deliveries"] == 20
     assert s["state_violations"] == 0
 
@@ -120,7 +121,7 @@ def _node(module: str, params: dict, tmp_path: Path) -> subprocess.CompletedProc
     f.write_text(yaml.safe_dump({name: {"ros__parameters": params}}))
     env = ros_env(200 + os.getpid() % 30)
     return subprocess.run([sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}",
-                           "--params-file", str(f)], env=env, capture_output=True, text=True,
+                           "--params-file", str(f)], env=env, capture_output=True, text=True, check=False,
                           timeout=120)
 
 
@@ -138,7 +139,7 @@ def test_schedule_with_gap_4_refused(tmp_path):
     _refused(p, "gap of 4")
     r = subprocess.run([sys.executable, "-m", "aps_bringup.run", "--policy", "schedule",
                         "--schedule", "0,3,7", "--config", PAPER, "--scenario", DAY,
-                        "--out", str(tmp_path / "x")], capture_output=True, text=True,
+                        "--out", str(tmp_path / "x")], capture_output=True, text=True, check=False,
                        timeout=120)
     assert r.returncode == 2 and "gap of 4" in r.stderr and len(r.stderr.splitlines()) == 1
 

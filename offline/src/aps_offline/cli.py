@@ -18,8 +18,14 @@ from .invariant import InvariantResult, certify_invariance, max_rci
 from .lp import SOLVER_NAME
 from .polytope import DEFAULT_RTOL, Polytope
 from .safe_time import SafeTimeResult, feasible_set, safe_time
-from .schedule import (ScheduleError, extend_schedule, gaps, reduction_percent,
-                       transmissions_periodic, validate_schedule)
+from .schedule import (
+    ScheduleError,
+    extend_schedule,
+    gaps,
+    reduction_percent,
+    transmissions_periodic,
+    validate_schedule,
+)
 from .system import ConfigError, System, load_system
 
 EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_CHECK_FAILED = 2, 3, 1
@@ -57,8 +63,8 @@ def _print_table(st: SafeTimeResult) -> None:
     print(f"safe time ({st.method} method): alpha = {st.alpha}")
     print("   j  vertices pass  X_j empty  X_j = C∞")
     for r in st.table:
-        print(f"{r.j:4d}  {r.vertices_pass:5d} / {r.n_vertices:<5d}  {str(r.empty):>9}  "
-              f"{str(r.equals_C):>8}")
+        print(f"{r.j:4d}  {r.vertices_pass:5d} / {r.n_vertices:<5d}  {r.empty!s:>9}  "
+              f"{r.equals_C!s:>8}")
 
 
 def _set_json(P: Polytope) -> dict:

@@ -7,12 +7,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-from scipy.spatial import ConvexHull  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from scipy.spatial import ConvexHull
 
-from .polytope import Polytope  # noqa: E402
+from .polytope import Polytope
 
 AXIS_LABELS = ("$x_1$ (mg/dL)", "$x_2$ (mg/dL)", "$x_3$ = glucose dev. (mg/dL)")
 

@@ -129,8 +129,8 @@ class SafeTimeRow:
 
     def as_dict(self) -> dict:
         """Plain-dict form for JSON."""
-        return dict(j=self.j, vertices_pass=self.vertices_pass, n_vertices=self.n_vertices,
-                    empty=self.empty, equals_C=self.equals_C)
+        return {"j": self.j, "vertices_pass": self.vertices_pass, "n_vertices": self.n_vertices,
+                    "empty": self.empty, "equals_C": self.equals_C}
 
 
 @dataclass

@@ -11,6 +11,7 @@ N divisible by 3 that is 2/3 = 66.67 % (the paper prints 67.67 %, a slip).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -34,7 +35,7 @@ def validate_schedule(schedule: Sequence[int], alpha: int) -> list[int]:
         out.append(int(s))
     if out[0] != 0:
         raise ScheduleError(f"schedule must start at step 0, starts at {out[0]}")
-    for a, b in zip(out, out[1:]):
+    for a, b in itertools.pairwise(out):
         if b <= a:
             raise ScheduleError(f"schedule is not strictly increasing at {a} -> {b}")
         if b - a > alpha:
@@ -44,7 +45,7 @@ def validate_schedule(schedule: Sequence[int], alpha: int) -> list[int]:
 
 def gaps(schedule: Sequence[int]) -> list[int]:
     """Differences between consecutive transmission steps."""
-    return [b - a for a, b in zip(schedule, schedule[1:])]
+    return [b - a for a, b in itertools.pairwise(schedule)]
 
 
 def periodic_schedule(period: int, horizon: int) -> list[int]:

@@ -17,7 +17,6 @@ import yaml
 
 from .polytope import Polytope
 
-
 #: The model's glucose set point: states are deviations from 110 mg/dL (van Heusden et al.).
 GLUCOSE_SETPOINT_MG_DL = 110.0
 

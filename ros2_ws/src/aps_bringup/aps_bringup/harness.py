@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from .monitor import GRAPH, Monitor
+from .monitor import GRAPH, RECORDER, Monitor
 
 DOMAIN_IDS = range(1, 101)  # Fast DDS: ids up to 232 are valid; 1..100 leaves room for others
 LOCK_DIR = Path(tempfile.gettempdir()) / "aps_domain_locks"
@@ -85,7 +85,7 @@ class DomainLease:
         self._file.close()
 
 
-def node_params(cfg: RunConfig, key_file: str | None) -> dict:
+def node_params(cfg: RunConfig, key_file: str | None, out_dir: Path | None = None) -> dict:
     """The ROS parameter file contents for every node of the run."""
     common = {"system_file": str(Path(cfg.system_file).resolve()), "steps": cfg.steps,
               "mode": cfg.mode}
@@ -98,13 +98,18 @@ def node_params(cfg: RunConfig, key_file: str | None) -> dict:
                        "use_sim_time": True},
         "pump": {**common, **auth, "rate": cfg.rate, "use_sim_time": True},
     }
+    if cfg.record:
+        bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
+        params[RECORDER] = {"output": str(bag.resolve()), "overwrite": True,
+                            "use_sim_time": True}
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
     return {node: {"ros__parameters": p} for node, p in params.items()}
 
 
 NODE_MODULES = {"plant": "aps_plant.plant_node", "cgm": "aps_cgm.cgm_node",
-                "controller": "aps_controller.controller_node", "pump": "aps_pump.pump_node"}
+                "controller": "aps_controller.controller_node", "pump": "aps_pump.pump_node",
+                RECORDER: "aps_bag.recorder_node"}
 
 
 def ros_env(domain_id: int) -> dict[str, str]:
@@ -161,9 +166,19 @@ class Graph:
         return " | ".join(text[-lines:])
 
     def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
-        """SIGINT every node, then SIGTERM and SIGKILL those that do not exit in time."""
+        """SIGINT every node, then SIGTERM and SIGKILL those that do not exit in time.
+
+        The recorder is stopped last, once the others have exited, so that it drains.
+        """
+        for group in ([p for n, p in self.procs.items() if n != RECORDER],
+                      [p for n, p in self.procs.items() if n == RECORDER]):
+            self._stop(group, grace_s)
+        return {name: p.poll() for name, p in self.procs.items()}
+
+    @staticmethod
+    def _stop(procs: list[subprocess.Popen], grace_s: float) -> None:
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            alive = [p for p in self.procs.values() if p.poll() is None]
+            alive = [p for p in procs if p.poll() is None]
             if not alive:
                 break
             for p in alive:
@@ -177,7 +192,6 @@ class Graph:
                     p.wait(timeout=max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        return {name: p.poll() for name, p in self.procs.items()}
 
 
 def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> dict:
@@ -190,13 +204,13 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
     wall0 = time.monotonic()
     out = Path(cfg.out_dir) if cfg.out_dir else Path(tempfile.mkdtemp(prefix="aps_run_"))
     out.mkdir(parents=True, exist_ok=True)
-    from aps_common import auth  # noqa: PLC0415 - keeps `import harness` light
+    from aps_common import auth
 
     key_file = None
     if cfg.authenticate:
         key_file = str(out / "auth.key")
         auth.create_key_file(key_file)
-    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, key_file)))
+    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, key_file, out)))
     lease = DomainLease()
     graph: Graph | None = None
     monitor: Monitor | None = None
@@ -204,7 +218,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         env = ros_env(lease.domain_id)
         os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        nodes = [n for n in GRAPH if n in NODE_MODULES]
+        nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
         monitor = Monitor(cfg)
         graph = Graph(cfg, out, env, nodes)
         deadline = time.monotonic() + cfg.connect_timeout_s
@@ -233,6 +247,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         summary = monitor.summary()
         summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg))
+        if cfg.record:
+            summary.update(bag_summary(out / "bag", monitor.published()))
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
         (out / "trace.json").write_text(json.dumps(monitor.trace()))
         summary["out_dir"] = str(out)
@@ -243,6 +259,22 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         if monitor is not None:
             monitor.close()
         lease.release()
+
+
+def bag_summary(bag: Path, published: dict[str, int]) -> dict:
+    """The recorded bag's per-topic counts and how many published messages it lacks
+    (``published``: the nodes' counts; ``/run/info`` is published once, by the monitor)."""
+    from aps_common.topics import RUN_INFO
+
+    meta = bag / "metadata.yaml"
+    if not meta.is_file():
+        raise HarnessError(f"the recorder did not finish its bag: no {meta}")
+    info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: int(t["message_count"])
+              for t in info["topics_with_message_count"]}
+    expected = {**published, RUN_INFO: 1}
+    lost = sum(max(0, int(n) - counts.get(t, 0)) for t, n in expected.items())
+    return {"bag_dir": str(bag), "bag_counts": counts, "bag_messages_lost": lost}
 
 
 def _check(graph: Graph) -> None:

@@ -7,7 +7,6 @@ the baseline of the graph benchmark.
 
 from __future__ import annotations
 
-import numpy as np
 from aps_cgm.sensor import CgmLogic
 from aps_controller.decision import Controller
 from aps_offline.design import Design

@@ -13,30 +13,63 @@ from typing import Any
 import numpy as np
 import rclpy
 from aps_common.graph_node import READY_STEP
-from aps_common.topics import (CGM_MEASUREMENT, DATA_QOS, LATCHED_QOS, PLANT_STATE,
-                               PUMP_DELIVERY, RUN_INFO, SAFETY_EVENTS, SCHEDULE, SYNC,
-                               TRANSMISSION_REQUEST)
-from aps_msgs.msg import (CgmMeasurement, InsulinSchedule, PlantState, PumpDelivery, RunInfo,
-                          SafetyEvent, StepSync, TransmissionRequest)
+from aps_common.topics import (
+    CGM_MEASUREMENT,
+    DATA_QOS,
+    LATCHED_QOS,
+    NODES,
+    PLANT_STATE,
+    PUMP_DELIVERY,
+    RUN_INFO,
+    SAFETY_EVENTS,
+    SCHEDULE,
+    TRANSMISSION_REQUEST,
+    sync_topic,
+)
+from aps_msgs.msg import (
+    CgmMeasurement,
+    InsulinSchedule,
+    PlantState,
+    PumpDelivery,
+    RunInfo,
+    SafetyEvent,
+    StepSync,
+    TransmissionRequest,
+)
 from aps_offline.design import load_design
 from aps_offline.schedule import gaps as schedule_gaps
 from aps_offline.schedule import reduction_percent
 from rclpy.executors import SingleThreadedExecutor
 
-#: Which node publishes and subscribes what (counted data topics, plus the sync backbone).
+#: Which node publishes and subscribes what (counted data topics and the lockstep topics).
 GRAPH: dict[str, dict[str, list[str]]] = {
-    "plant": {"pub": ["/clock", PLANT_STATE, SYNC], "sub": [PUMP_DELIVERY, SYNC]},
-    "cgm": {"pub": [CGM_MEASUREMENT, SAFETY_EVENTS, SYNC],
-            "sub": [PLANT_STATE, TRANSMISSION_REQUEST, SYNC]},
-    "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS, SYNC],
-                   "sub": [CGM_MEASUREMENT, SYNC]},
-    "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, SYNC], "sub": [SCHEDULE, SYNC]},
+    "plant": {"pub": ["/clock", PLANT_STATE, sync_topic("plant")],
+              "sub": [PUMP_DELIVERY, sync_topic("pump")]},
+    "cgm": {"pub": [CGM_MEASUREMENT, SAFETY_EVENTS, sync_topic("cgm")],
+            "sub": [PLANT_STATE, TRANSMISSION_REQUEST, sync_topic("plant"),
+                    sync_topic("controller")]},
+    "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS,
+                           sync_topic("controller")],
+                   "sub": [CGM_MEASUREMENT, sync_topic("cgm")]},
+    "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, sync_topic("pump")],
+             "sub": [SCHEDULE, sync_topic("controller"), sync_topic("cgm")]},
 }
+SYNC_TOPICS = {sync_topic(n): StepSync for n in NODES}
 MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
-             PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, SYNC: StepSync}
+             PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, **SYNC_TOPICS}
 EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
                if k.isupper() and isinstance(v, int)}
+#: The bag recorder (aps_bag) of runs with ``record``: subscribes to every graph topic and
+#: publishes nothing but its readiness heartbeat.
+RECORDER = "recorder"
+
+
+def recorder_entry() -> dict[str, list[str]]:
+    """The recorder's GRAPH entry."""
+    from aps_common.topics import GRAPH_TOPICS
+
+    return {"pub": [sync_topic(RECORDER)], "sub": [t for t, _, _ in GRAPH_TOPICS]}
 
 
 def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str, int]]:
@@ -70,6 +103,8 @@ class Monitor:
         graph = {k: {"pub": list(v["pub"]), "sub": list(v["sub"])} for k, v in GRAPH.items()}
         if cfg.mode == "realtime":
             graph["pump"]["sub"].append(PLANT_STATE)
+        if getattr(cfg, "record", False):
+            graph[RECORDER] = recorder_entry()
         self.expected = expected_matches(graph, extra_subscribers)
         self.heartbeats: dict[str, dict[str, int]] = {}
         self.received: Counter = Counter()
@@ -82,10 +117,17 @@ class Monitor:
         self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
+        if getattr(cfg, "record", False):
+            self.node.create_subscription(StepSync, sync_topic(RECORDER),
+                                          self._on_recorder_sync, DATA_QOS)
 
-    def _handler(self, topic: str):  # noqa: ANN202
+    def _on_recorder_sync(self, msg: StepSync) -> None:
+        if msg.step == READY_STEP:
+            self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
+
+    def _handler(self, topic: str):
         def cb(msg: Any) -> None:
-            if topic == SYNC:
+            if topic in SYNC_TOPICS:
                 if msg.step == READY_STEP:
                     self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
                     return

@@ -23,7 +23,7 @@ TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "redu
               "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
 
 
-def _progress(label: str):  # noqa: ANN202
+def _progress(label: str):
     from tqdm import tqdm
 
     bar = tqdm(total=None, desc=f"{label:>15s}", unit="step", file=sys.stderr, leave=True,

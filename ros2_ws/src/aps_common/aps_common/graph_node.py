@@ -1,7 +1,7 @@
 """Base class of the APS nodes: counted publishers, the lockstep barrier and readiness.
 
 Start-up handshake (no sleeps): until the run starts, every node publishes a readiness
-heartbeat on ``/sim/sync``: a StepSync with ``step = -1`` whose ``topics`` are
+heartbeat on its ``/sim/sync/<node>``: a StepSync with ``step = -1`` whose ``topics`` are
 ``pub:<topic>`` / ``sub:<topic>`` and whose counts are the matched endpoint counts of its
 publishers and subscriptions. The harness knows the graph, waits until every expected
 endpoint is matched, then publishes the latched RunInfo on ``/run/info``: that is the start.
@@ -18,7 +18,7 @@ from rclpy.node import Node
 
 from .lockstep import Barrier
 from .stamp import step_time
-from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, SYNC
+from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 
 READY_STEP = -1
 HEARTBEAT_S = 0.02
@@ -35,8 +35,12 @@ class GraphNode(Node):
         self.barrier = Barrier(upstream, frozenset())
         self.sample_time_min = 5.0
         self.run_info: RunInfo | None = None
-        self._sync_pub = self.create_publisher(StepSync, SYNC, DATA_QOS)
-        self._sync_sub = self.create_subscription(StepSync, SYNC, self._on_sync, DATA_QOS)
+        # Each node announces its steps on its own topic and listens only to its upstream's,
+        # so a StepSync reaches just the nodes that wait for it.
+        self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS)
+        self._sync_subs = {
+            sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
+                                                    DATA_QOS) for u in upstream}
         self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS)
         self._heartbeat = self.create_timer(HEARTBEAT_S, self._beat,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -61,8 +65,11 @@ class GraphNode(Node):
 
     # ----- inputs -----------------------------------------------------------------------
     def input(self, topic: str, msg_type: type, callback: Callable[[Any], None],
-              qos: Any = DATA_QOS, counted: bool = True) -> None:
-        """Subscribe; counted inputs feed the barrier, then ``callback`` and ``progress``."""
+              qos: Any = DATA_QOS, counted: bool = True, raw: bool = False) -> None:
+        """Subscribe; counted inputs feed the barrier, then ``callback`` and ``progress``.
+
+        ``raw``: ``callback`` gets the serialized (CDR) bytes instead of a message.
+        """
         if counted:
             self.barrier.listening = self.barrier.listening | {topic}
 
@@ -73,7 +80,7 @@ class GraphNode(Node):
             if self.run_info is not None:
                 self.progress()
 
-        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos)
+        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos, raw=raw)
 
     def _on_sync(self, msg: StepSync) -> None:
         if msg.step == READY_STEP:
@@ -90,8 +97,8 @@ class GraphNode(Node):
             self.progress()
 
     def _beat(self) -> None:
-        pubs = {**self._pubs, SYNC: self._sync_pub}
-        subs = {**self._subs, SYNC: self._sync_sub}
+        pubs = {**self._pubs, sync_topic(self.get_name()): self._sync_pub}
+        subs = {**self._subs, **self._sync_subs}
         topics = [f"pub:{t}" for t in pubs] + [f"sub:{t}" for t in subs]
         counts = [p.get_subscription_count() for p in pubs.values()] + [
             s.get_publisher_count() for s in subs.values()]

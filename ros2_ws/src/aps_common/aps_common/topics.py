@@ -19,7 +19,7 @@ TRANSMISSION_REQUEST = "/controller/transmission_request"
 SCHEDULE = "/controller/schedule"
 PUMP_DELIVERY = "/pump/delivery"
 SAFETY_EVENTS = "/safety/events"
-SYNC = "/sim/sync"
+SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
 START = "/sim/start"
 RUN_INFO = "/run/info"
 
@@ -31,6 +31,15 @@ LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: The nodes of the closed loop.
+NODES = ("plant", "cgm", "controller", "pump")
+
+
+def sync_topic(node: str) -> str:
+    """The lockstep topic on which ``node`` announces its finished steps."""
+    return f"{SYNC}/{node}"
+
+
 #: (topic, type name, latched) of every topic the graph uses; recorders subscribe to these.
 GRAPH_TOPICS: list[tuple[str, str, bool]] = [
     (CLOCK, "rosgraph_msgs/msg/Clock", False),
@@ -40,6 +49,6 @@ GRAPH_TOPICS: list[tuple[str, str, bool]] = [
     (SCHEDULE, "aps_msgs/msg/InsulinSchedule", False),
     (PUMP_DELIVERY, "aps_msgs/msg/PumpDelivery", False),
     (SAFETY_EVENTS, "aps_msgs/msg/SafetyEvent", False),
-    (SYNC, "aps_msgs/msg/StepSync", False),
+    *((sync_topic(n), "aps_msgs/msg/StepSync", False) for n in NODES),
     (RUN_INFO, "aps_msgs/msg/RunInfo", True),
 ]

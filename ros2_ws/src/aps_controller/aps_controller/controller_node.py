@@ -12,7 +12,14 @@ import numpy as np
 from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
-from aps_common.params import ParamError, declare, require_choice, require_file, require_float, require_int
+from aps_common.params import (
+    ParamError,
+    declare,
+    require_choice,
+    require_file,
+    require_float,
+    require_int,
+)
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, SAFETY_EVENTS, SCHEDULE, TRANSMISSION_REQUEST
 from aps_msgs.msg import CgmMeasurement, InsulinSchedule, SafetyEvent, TransmissionRequest

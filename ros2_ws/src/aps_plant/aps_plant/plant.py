@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from aps_offline.system import System
 
+
 class Plant:
     """Integrates the linear model one step at a time from ``x0`` with a known disturbance."""
 

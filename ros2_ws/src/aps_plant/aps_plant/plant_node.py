@@ -10,7 +10,14 @@ from __future__ import annotations
 import numpy as np
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
-from aps_common.params import ParamError, declare, require_choice, require_file, require_float, require_int
+from aps_common.params import (
+    ParamError,
+    declare,
+    require_choice,
+    require_file,
+    require_float,
+    require_int,
+)
 from aps_common.stamp import step_time
 from aps_common.topics import CLOCK, PLANT_STATE, PUMP_DELIVERY
 from aps_msgs.msg import PlantState, PumpDelivery
@@ -67,7 +74,7 @@ class PlantNode(GraphNode):
             input=self.plant.last_u.tolist(), glucose_mg_dl=self.plant.glucose()))
         self.publish_sync(t)
 
-    def on_start(self, info) -> None:  # noqa: ANN001 - RunInfo
+    def on_start(self, info) -> None:
         self._publish_state()
         if self.mode == "realtime":
             period = self.sample_time_min * 60.0 / self.rate

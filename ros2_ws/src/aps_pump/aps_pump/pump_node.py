@@ -10,9 +10,16 @@ from __future__ import annotations
 from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
-from aps_common.params import ParamError, declare, require_choice, require_file, require_float, require_int
+from aps_common.params import (
+    ParamError,
+    declare,
+    require_choice,
+    require_file,
+    require_float,
+    require_int,
+)
 from aps_common.stamp import step_time
-from aps_common.topics import PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
+from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
 from aps_msgs.msg import InsulinSchedule, PlantState, PumpDelivery, SafetyEvent
 from aps_offline.system import ConfigError, load_system
 from rclpy.clock import Clock, ClockType
@@ -34,7 +41,7 @@ class PumpNode(GraphNode):
     """The insulin pump."""
 
     def __init__(self) -> None:
-        super().__init__("pump", upstream=("controller",))
+        super().__init__("pump", upstream=("controller", "cgm"))
         p = declare(self, DEFAULTS)
         try:
             system = load_system(require_file(p, "system_file"))
@@ -91,10 +98,22 @@ class PumpNode(GraphNode):
     def progress(self) -> None:
         if self.mode != "lockstep":
             return
-        while self.t < self.steps and self.barrier.ready(self.t):
-            self.barrier.forget_before(self.t)
+        while self.t < self.steps and self._can_deliver(self.t):
+            self.barrier.forget_before(self.t - 1)
             self._deliver(self.t)
             self.t += 1
+
+    def _can_deliver(self, t: int) -> bool:
+        """u(t) is due once the controller has finished step t, or, sooner, once the CGM has
+        finished step t without transmitting: schedules only answer transmissions, so none
+        can be on its way (the controller's answer to step t-1 was awaited at t-1)."""
+        if self.barrier.ready(t, ("controller",)):
+            return True
+        now = self.barrier.announced.get(("cgm", t))
+        before = self.barrier.announced.get(("cgm", t - 1), {}) if t > 0 else {}
+        if now is None or (t > 0 and ("cgm", t - 1) not in self.barrier.announced):
+            return False
+        return now.get(CGM_MEASUREMENT, 0) == before.get(CGM_MEASUREMENT, 0)
 
     def _on_state(self, msg: PlantState) -> None:
         # Realtime: deliver half a step after the sample, leaving the controller time to act.
