@@ -8,8 +8,8 @@ Expected values are computed independently of the code under test: the model mat
 state box, U and W are read straight from ``offline/configs/paper.yaml``; trajectories are
 simulated here with numpy; membership in C∞ is checked with C.H, C.h normalized here.
 
-Tests marked ``xfail(strict=True)`` document bugs found while writing these tests; each one
-starts to XPASS (and so fails the suite) once the bug is fixed, as a reminder to drop the mark.
+Five tests (loss-tolerant buffering, pump tolerance, malformed integers with a key, worst-case
+lists, scenario validation) were written against bugs found here and now guard their fixes.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import hmac
 import itertools
 import os
 import stat
-import struct
 from pathlib import Path
 
 import numpy as np
@@ -174,9 +173,9 @@ def test_decide_fixed_horizon_policies(policy):
         assert d.horizon == j
         assert d.next_transmission_step == t + j
         assert d.status in ("optimal", "fallback-lp")
-        if policy != "loss-tolerant":  # loss-tolerant may plan beyond its horizon
-            assert d.inputs.shape == (j, M)
-        assert_robust(x, np.asarray(d.inputs), j, rng)
+        # At least α inputs are buffered whatever the horizon (one lost transmission).
+        assert d.inputs.shape == (max(j, ALPHA), M)
+        assert_robust(x, np.asarray(d.inputs), len(d.inputs), rng)
         # Everything the controller emits must pass the pump's checks.
         assert PUMP_ACCEPT.check(ScheduleData(t, t, M, tuple(d.inputs.ravel()), t + j, 1,
                                               policy)) is None
@@ -284,8 +283,6 @@ def test_decide_outside_invariant_schedule_policy():
         assert in_U(d.inputs)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: loss-tolerant plans only α-1 inputs, so the pump "
-                   "falls back to basal at the retry step and x_α can leave C∞")
 def test_loss_tolerant_survives_one_lost_transmission():
     """The point of α-1: the transmission at t+α-1 is lost, the CGM retries at t+α. The pump
     delivers what it holds (basal when the buffer is empty); x_1..x_α must stay in C∞."""
@@ -480,8 +477,6 @@ def test_pump_accepts_inputs_exactly_on_the_bounds():
     assert deliveries(pump, [0, 1]) == [(0, tuple(U_LO), False), (1, tuple(U_HI), False)]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: PumpLogic ignores its rtol argument (check uses a "
-                   "hard-coded 1e-9), so rtol=0 still accepts and delivers inputs outside U")
 def test_pump_rtol_zero_never_delivers_outside_U():
     pump = PumpLogic(SYSTEM.U, M, rtol=0.0)
     pump.offer(sched([float(U_HI[0]) + 5e-8, float(U_LO[0]) - 5e-8], sequence=1))
@@ -490,8 +485,6 @@ def test_pump_rtol_zero_never_delivers_outside_U():
         assert np.all(u <= U_HI) and np.all(u >= U_LO), u
 
 
-@pytest.mark.xfail(strict=True, raises=struct.error, reason="BUG: with a key, ScheduleData.content()"
-                   " raises struct.error (not a rejection reason) for out-of-range integers")
 @pytest.mark.parametrize("field, value", [("sequence", -1), ("input_dim", -1),
                                           ("step", 2**63)])
 def test_pump_with_key_rejects_out_of_range_integers(field, value):
@@ -751,8 +744,6 @@ def test_worst_case_upper_and_lower():
     np.testing.assert_array_equal(lo, np.tile(W_LO, (5, 1)))
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: worst_case with a list value returns early, before "
-                   "the clip into W, so it leaves W without allow_outside_W")
 def test_worst_case_list_value_stays_inside_W():
     w = disturbance_sequence({"type": "worst_case", "value": [50.0]}, W, 5, seed=0)
     assert np.all(w >= W_LO) and np.all(w <= W_HI)
@@ -822,8 +813,6 @@ def test_missing_scenario_file_raises_config_error(tmp_path):
         load_scenario(tmp_path / "nope.yaml")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: load_scenario does not validate worst_case values or "
-                   "meal fields; they fail later (ValueError) or silently drop meals")
 @pytest.mark.parametrize("text", [
     "disturbance: {type: worst_case, value: uper}\n",
     "disturbance: {type: meals, period: -288, meals: [{step: 5, value: 3}]}\n",

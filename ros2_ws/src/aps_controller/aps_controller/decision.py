@@ -9,7 +9,7 @@ At a transmission at step t with measured state x:
    the next entry of a validated schedule; ``adaptive`` τ(x) = max{j : x in X_j} (capped);
    ``loss-tolerant`` α - 1, so that one lost transmission retried a step later still lands
    inside α.
-3. **Inputs** u_t..u_{t+τ-1}: the robust open-loop problem (the paper's eq. (8))
+3. **Inputs** u_t..u_{t+k-1}, k = max(τ, α): the robust open-loop problem (eq. (8))
 
        minimize   sum_k ||C x̄_k||² + rho ||u_k||²   (x̄: nominal prediction, w = min of W)
        subject to F x + G û <= g                          (x_k in C∞ for every w in W, û in U^τ)
@@ -45,7 +45,9 @@ SOFT_PENALTY = 1e4
 class Decision:
     """What the controller sends after a transmission at ``step``.
 
-    ``inputs`` has shape (horizon, m): u at steps step .. step+horizon-1, in model units.
+    ``inputs`` has shape (k, m) with k >= horizon (k = max(horizon, α) normally): u at steps
+    step .. step+k-1, in model units, one robust open-loop plan; the next transmission is at
+    ``step + horizon``.
     ``status``: ``optimal``, ``fallback-lp`` (QP failed, τ(x)'s LP sequence used) or
     ``outside`` (state outside C∞, softened one-step plan).
     """
@@ -224,12 +226,17 @@ class Controller:
                 u = np.zeros((1, self.system.m))
             return Decision(step, u, 1, step + 1, False, "outside", time.perf_counter() - t0)
         j = self.planned_horizon(step, x)
-        u = self.planner.plan(x, j)
+        # Plan (and buffer in the pump) at least α inputs even when the next transmission
+        # is sooner: if that transmission is lost and retried a step later, the pump still
+        # holds inputs of one robust plan instead of falling back to basal.
+        n_plan = max(j, self.alpha)
+        u = self.planner.plan(x, n_plan)
         status = "optimal"
         if u is None:
             # Numerical trouble near the boundary: τ(x)'s LP gives a feasible sequence.
-            jt, useq = tau(self.system, self.C, x, j_max=j, rtol=self.rtol)
-            j, u, status = max(jt, 1), useq if jt else np.zeros((1, self.system.m)), "fallback-lp"
+            jt, useq = tau(self.system, self.C, x, j_max=n_plan, rtol=self.rtol)
+            j = min(j, max(jt, 1))
+            u, status = (useq if jt else np.zeros((1, self.system.m))), "fallback-lp"
         return Decision(step, u, j, step + j, True, status, time.perf_counter() - t0)
 
 

@@ -80,9 +80,38 @@ def load_scenario(path: str | Path) -> Scenario:
         if not isinstance(meals, list) or not meals:
             raise ConfigError("disturbance.meals", "must be a non-empty list", src)
         for i, m in enumerate(meals):
+            f = f"disturbance.meals[{i}]"
             if not isinstance(m, dict) or not {"step", "value"} <= set(m):
-                raise ConfigError(f"disturbance.meals[{i}]", "needs step and value", src)
+                raise ConfigError(f, "needs step and value", src)
+            if not _is_int(m["step"]) or m["step"] < 0:
+                raise ConfigError(f"{f}.step", "must be an integer >= 0", src)
+            if not _is_int(m.get("duration", 1)) or m.get("duration", 1) < 1:
+                raise ConfigError(f"{f}.duration", "must be an integer >= 1", src)
+            if not _is_vector(m["value"]):
+                raise ConfigError(f"{f}.value", "must be a number or a list of numbers", src)
+        if not _is_int(dist.get("period", 0)) or dist.get("period", 0) < 0:
+            raise ConfigError("disturbance.period", "must be an integer >= 0", src)
+        noise = dist.get("noise")
+        if noise is not None and (not isinstance(noise, dict) or not all(
+                _is_vector(noise.get(k, 0.0)) for k in ("low", "high"))):
+            raise ConfigError("disturbance.noise", "must be {low: number, high: number}", src)
+    if dist["type"] == "worst_case":
+        v = dist.get("value", "upper")
+        if v not in ("upper", "lower") and not (isinstance(v, list) and _is_vector(v)):
+            raise ConfigError("disturbance.value", "must be upper, lower or a list of numbers",
+                              src)
     return Scenario(str(doc.get("name", path.stem)), seed, x0, dist, text)
+
+
+def _is_int(v: object) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_vector(v: object) -> bool:
+    """A finite number or a non-empty list of finite numbers."""
+    items = v if isinstance(v, list) else [v]
+    return bool(items) and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in items)
 
 
 def _box(W: Polytope) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +138,8 @@ def disturbance_sequence(spec: dict, W: Polytope, steps: int, seed: int) -> np.n
     if kind == "worst_case":
         v = spec.get("value", "upper")
         w = up if v == "upper" else lo if v == "lower" else np.asarray(v, dtype=float)
-        return np.tile(w, (steps, 1))
+        out = np.tile(w, (steps, 1))
+        return out if spec.get("allow_outside_W", False) else np.clip(out, lo, up)
     out = np.zeros((steps, p))
     period = int(spec.get("period", 0)) or None
     for m in spec["meals"]:

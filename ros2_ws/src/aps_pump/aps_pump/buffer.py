@@ -8,6 +8,7 @@ delivers the basal rate (u = 0 in deviation units) and reports a fallback.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,8 +50,11 @@ class PumpLogic:
 
     def __init__(self, U: Polytope, m: int, key: bytes | None = None,
                  rtol: float = 1e-9) -> None:
-        self.U, self.m, self.key = U, m, key
-        self.tol = U.tol(rtol)
+        self.U, self.m, self.key, self.rtol = U, m, key, rtol
+        # For a box U, accepted inputs are also clipped into it, so that a value accepted
+        # within the tolerance is still delivered exactly inside U.
+        V = U.vertices()
+        self._box = (V.min(axis=0), V.max(axis=0)) if _is_box(U) else None
         self.basal = np.zeros(m)
         if not U.contains_point(self.basal):
             raise ValueError("the basal input u = 0 is outside U")
@@ -61,8 +65,13 @@ class PumpLogic:
 
     def check(self, s: ScheduleData) -> str | None:
         """Why ``s`` must be rejected, or None if it is acceptable."""
-        if self.key is not None and not auth.verify(self.key, s.content(), s.auth_tag):
-            return "authentication tag invalid or missing"
+        if self.key is not None:
+            try:
+                content = s.content()
+            except (struct.error, UnicodeEncodeError, OverflowError, TypeError) as exc:
+                return f"malformed schedule: {exc}"
+            if not auth.verify(self.key, content, s.auth_tag):
+                return "authentication tag invalid or missing"
         if s.input_dim != self.m:
             return f"input_dim {s.input_dim}, expected {self.m}"
         if len(s.inputs) == 0 or len(s.inputs) % self.m:
@@ -70,7 +79,7 @@ class PumpLogic:
         u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
         if not np.all(np.isfinite(u)):
             return "non-finite input"
-        if not all(self.U.contains_point(ui, 1e-9) for ui in u):
+        if not all(self.U.contains_point(ui, self.rtol) for ui in u):
             return "input outside U"
         if s.sequence <= self.last_sequence:
             return f"stale or repeated sequence {s.sequence} (last {self.last_sequence})"
@@ -85,6 +94,8 @@ class PumpLogic:
             return reason
         u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
         self.buffer = {k: v for k, v in self.buffer.items() if k < s.start_step}
+        if self._box is not None:
+            u = np.clip(u, *self._box)
         for i, ui in enumerate(u):
             self.buffer[s.start_step + i] = ui
         self.last_sequence = s.sequence
@@ -100,3 +111,9 @@ class PumpLogic:
         if u is None:
             return Delivery(step, self.basal.copy(), True, self.last_accepted_sequence)
         return Delivery(step, u, False, self.last_accepted_sequence)
+
+
+def _is_box(U: Polytope) -> bool:
+    """True if every (normalized) row of U is ±e_i."""
+    H = U.normalized().H
+    return bool(np.all(np.sum(np.abs(H) > 0, axis=1) == 1))
