@@ -34,12 +34,16 @@ class CgmNode(GraphNode):
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         self.sample_time_min = self.system.sample_time_min
         self.logic = CgmLogic(self.system.n)
+        self.logic.restore(self.persisted.get("logic", {}))
         self.samples: dict[int, np.ndarray] = {}
-        self.t = 0
+        self.t = self.resume_step or 0
         self.output(CGM_MEASUREMENT, CgmMeasurement)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.input(PLANT_STATE, PlantState, self._on_state)
         self.input(TRANSMISSION_REQUEST, TransmissionRequest, self._on_request)
+
+    def persist_extra(self) -> dict:
+        return {"logic": self.logic.snapshot()}
 
     def _on_state(self, msg: PlantState) -> None:
         self.samples[msg.step] = np.asarray(msg.state, dtype=float)
@@ -68,6 +72,7 @@ class CgmNode(GraphNode):
                 self.barrier.ready(self.t, ("plant",))
                 and (self.t == 0 or self.barrier.ready(self.t - 1, ("controller",))))):
             self.barrier.forget_before(self.t - 1)
+            self.release_delayed(self.t)
             self._sample(self.t)
             self.t += 1
 

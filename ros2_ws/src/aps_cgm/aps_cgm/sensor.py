@@ -51,6 +51,18 @@ class CgmLogic:
         self.last_step = step
         return tx
 
+    _STATE = ("next_step", "transmissions", "retries", "sequence", "awaiting_ack", "last_step")
+
+    def snapshot(self) -> dict:
+        """Counters to keep across a restart."""
+        return {k: getattr(self, k) for k in self._STATE}
+
+    def restore(self, state: dict) -> None:
+        """Restore counters saved by :meth:`snapshot` (missing keys keep their defaults)."""
+        for k in self._STATE:
+            if k in state:
+                setattr(self, k, state[k])
+
     def on_request(self, acknowledged: int, next_step: int) -> str | None:
         """The controller's request; returns a rejection reason or None if accepted."""
         if self.awaiting_ack is None or acknowledged != self.awaiting_ack:

@@ -9,14 +9,20 @@ endpoint is matched, then publishes the latched RunInfo on ``/run/info``: that i
 
 from __future__ import annotations
 
+import json
+import os
+from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from aps_msgs.msg import RunInfo, StepSync
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from .faults import FaultError, load_fault_plan
 from .lockstep import Barrier
+from .params import ParamError
 from .stamp import step_time
 from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 
@@ -44,12 +50,29 @@ class GraphNode(Node):
         self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS)
         self._heartbeat = self.create_timer(HEARTBEAT_S, self._beat,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
+        # across a restart (its "non-volatile memory", a JSON file).
+        self.declare_parameter("faults_file", "")
+        self.declare_parameter("state_file", "")
+        try:
+            self.faults = load_fault_plan(self.get_parameter("faults_file").value)
+        except FaultError as exc:
+            raise ParamError("faults_file", str(exc)) from None
+        self.faults_seen: Counter = Counter()
+        self._delayed: list[tuple[int, Callable[[Any], Any], Any]] = []
+        sf = self.get_parameter("state_file").value
+        self.state_file = Path(sf) if sf else None
+        self.persisted: dict = {}
+        if self.state_file is not None and self.state_file.is_file():
+            self.persisted = json.loads(self.state_file.read_text())
+        self.resume_step: int | None = self.persisted.get("resume_step")
+        self.barrier.resume_step = self.resume_step
 
     # ----- outputs ----------------------------------------------------------------------
     def output(self, topic: str, msg_type: type, qos: Any = DATA_QOS) -> None:
         """Create a counted publisher on ``topic``."""
         self._pubs[topic] = self.create_publisher(msg_type, topic, qos)
-        self.counts[topic] = 0
+        self.counts[topic] = int(self.persisted.get("counts", {}).get(topic, 0))
 
     def publish(self, topic: str, msg: Any) -> None:
         """Publish on an output topic and count it."""
@@ -59,6 +82,8 @@ class GraphNode(Node):
     def publish_sync(self, step: int) -> None:
         """Announce that this node has finished ``step`` (and what it has published)."""
         topics = list(self.counts)
+        if self.state_file is not None:
+            self._persist(step)
         self._sync_pub.publish(StepSync(
             stamp=step_time(step, self.sample_time_min), step=step, node=self.get_name(),
             topics=topics, published_counts=[self.counts[t] for t in topics]))
@@ -73,14 +98,51 @@ class GraphNode(Node):
         if counted:
             self.barrier.listening = self.barrier.listening | {topic}
 
+        link = None if raw else self.faults.link_for(topic, self.get_name())
+
         def handler(msg: Any) -> None:
-            if counted:
+            if raw:
+                callback(msg)
+                return
+            if self.resume_step is not None and msg.step < self.resume_step:
+                return  # history from before this process was (re)started
+            if link is not None:
+                action, delay = self.faults.action(link, msg.step, getattr(msg, "sequence", 0))
+                if action != "deliver":
+                    # Sent but lost (or late) on the radio link: counted for the barrier.
+                    self.faults_seen[f"{link}:{action}"] += 1
+                    if counted:
+                        self.barrier.on_message(topic)
+                    if action == "delay":
+                        self._delayed.append((msg.step + delay, callback, msg))
+                    if self.run_info is not None:
+                        self.progress()
+                    return
+            # A callback returning False rejected the message as not from its legitimate
+            # sender (malformed, stale, unauthenticated): it must not advance the barrier.
+            if callback(msg) is not False and counted:
                 self.barrier.on_message(topic)
-            callback(msg)
             if self.run_info is not None:
                 self.progress()
 
         self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos, raw=raw)
+
+    def release_delayed(self, step: int) -> None:
+        """Hand over delayed messages whose delay has expired by ``step``."""
+        due = [d for d in self._delayed if d[0] <= step]
+        self._delayed = [d for d in self._delayed if d[0] > step]
+        for _, callback, msg in due:
+            callback(msg)
+
+    def persist_extra(self) -> dict:
+        """Node state to keep across a restart (override)."""
+        return {}
+
+    def _persist(self, step: int) -> None:
+        state = {"step": step, "counts": self.counts, **self.persist_extra()}
+        tmp = self.state_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps(state))
+        os.replace(tmp, self.state_file)
 
     def _on_sync(self, msg: StepSync) -> None:
         if msg.step == READY_STEP:

@@ -25,6 +25,10 @@ class Barrier:
     listening: frozenset[str]
     received: dict[str, int] = field(default_factory=dict)
     announced: dict[tuple[str, int], dict[str, int]] = field(default_factory=dict)
+    #: Per-topic count of messages sent before this process existed (a restarted node):
+    #: taken from the upstream's StepSync of ``resume_step - 1``.
+    base: dict[str, int] = field(default_factory=dict)
+    resume_step: int | None = None
 
     def on_message(self, topic: str) -> None:
         """Count one message received on ``topic``."""
@@ -34,6 +38,10 @@ class Barrier:
         """Record an upstream node's StepSync (other nodes' syncs are ignored)."""
         if node in self.upstream:
             self.announced[(node, step)] = dict(zip(topics, counts))
+            if self.resume_step is not None and step == self.resume_step - 1:
+                for t, n in zip(topics, counts):
+                    if t in self.listening:
+                        self.base[t] = n
 
     def ready(self, step: int, nodes: tuple[str, ...] | None = None) -> bool:
         """True once every upstream node (or just ``nodes``) has finished ``step`` and all
@@ -42,12 +50,17 @@ class Barrier:
             ann = self.announced.get((node, step))
             if ann is None:
                 return False
+            if self.resume_step is not None and (node, self.resume_step - 1) not in (
+                    self.announced):
+                return False  # a restarted node first needs the upstream's earlier counts
             for topic, n in ann.items():
-                if topic in self.listening and self.received.get(topic, 0) < n:
+                if topic in self.listening and (
+                        self.base.get(topic, 0) + self.received.get(topic, 0) < n):
                     return False
         return True
 
     def forget_before(self, step: int) -> None:
         """Drop bookkeeping of steps older than ``step`` (bounded memory on long runs)."""
-        for key in [k for k in self.announced if k[1] < step]:
+        keep = (self.resume_step or 0) - 1
+        for key in [k for k in self.announced if k[1] < step and k[1] != keep]:
             del self.announced[key]

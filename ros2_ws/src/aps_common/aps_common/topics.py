@@ -23,9 +23,12 @@ SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
 START = "/sim/start"
 RUN_INFO = "/run/info"
 
-#: Data topics: reliable, keep-all, so lockstep runs lose nothing and bags count everything.
-DATA_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL,
-                      durability=DurabilityPolicy.VOLATILE)
+#: Data and lockstep topics: reliable and transient-local with a deep history, so nothing is
+#: lost in a run and a node restarted mid-run still receives the recent messages it needs
+#: (it ignores those older than the step it resumes at).
+HISTORY_DEPTH = 1000
+DATA_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=HISTORY_DEPTH, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Latched topics (run description, start signal): late joiners still get the last message.
 LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, depth=1,

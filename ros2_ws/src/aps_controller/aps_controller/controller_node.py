@@ -63,8 +63,11 @@ class ControllerNode(GraphNode):
             except (OSError, ValueError) as exc:
                 raise ParamError("auth_key_file", str(exc)) from None
         self.sample_time_min = design.system.sample_time_min
-        self.sequence = 0
-        self.t = 0
+        # Restored after a restart: schedules must keep increasing sequence numbers.
+        self.sequence = int(self.persisted.get("sequence", 0))
+        self.last_measurement_seq = int(self.persisted.get("last_measurement_seq", -1))
+        self.expected_step = int(self.persisted.get("expected_step", 0))
+        self.t = self.resume_step or 0
         self.pending: dict[int, CgmMeasurement] = {}
         self.decisions: list[Decision] = []
         # Build and warm the QPs before the run so the first decision is as fast as the rest.
@@ -82,19 +85,30 @@ class ControllerNode(GraphNode):
             stamp=step_time(step, self.sample_time_min), step=step, source_node="controller",
             kind=kind, reason=reason))
 
-    def _on_measurement(self, msg: CgmMeasurement) -> None:
+    def persist_extra(self) -> dict:
+        return {"sequence": self.sequence, "last_measurement_seq": self.last_measurement_seq,
+                "expected_step": self.expected_step}
+
+    def _on_measurement(self, msg: CgmMeasurement) -> bool:
+        """Validate on arrival; False (not from the CGM) for malformed or replayed ones."""
+        reason = check_measurement(list(msg.state), msg.glucose_mg_dl, self.ctrl.system)
+        if reason is None and msg.sequence <= self.last_measurement_seq:
+            reason = (f"stale or repeated sequence {msg.sequence} "
+                      f"(last {self.last_measurement_seq})")
+        if reason is not None:
+            self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
+            return False
+        self.last_measurement_seq = msg.sequence
         if self.mode == "realtime":
             self._handle(msg)
         else:
             self.pending[msg.step] = msg
+        return True
 
     def _handle(self, msg: CgmMeasurement) -> None:
-        reason = check_measurement(list(msg.state), msg.glucose_mg_dl, self.ctrl.system)
-        if reason is not None:
-            self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
-            return
         d = self.ctrl.decide(msg.step, np.asarray(msg.state, dtype=float))
+        self.expected_step = d.next_transmission_step
         self.decisions.append(d)
         if not d.inside_invariant:
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
@@ -121,12 +135,21 @@ class ControllerNode(GraphNode):
         if self.mode != "lockstep":
             return
         while self.t < self.steps and self.barrier.ready(self.t):
-            self.barrier.forget_before(self.t)
-            msg = self.pending.pop(self.t, None)
+            t = self.t
+            self.barrier.forget_before(t)
+            self.release_delayed(t)
+            msg = self.pending.pop(t, None)
+            for old in [k for k in self.pending if k < t]:
+                # A measurement that arrives steps late: its plan would start in the past.
+                self._event(old, SafetyEvent.REJECTED_MESSAGE,
+                            f"measurement of step {old} arrived at step {t}: stale")
+                del self.pending[old]
             if msg is not None:
                 self._handle(msg)
-            self.pending = {k: v for k, v in self.pending.items() if k > self.t}
-            self.publish_sync(self.t)
+            elif t >= self.expected_step:
+                self._event(t, SafetyEvent.MISSED_TRANSMISSION,
+                            f"expected a CGM transmission at step {t}; none arrived")
+            self.publish_sync(t)
             self.t += 1
 
 

@@ -53,6 +53,9 @@ class PlantNode(GraphNode):
             raise ParamError("scenario_file", f"initial_state has {x0.size} entries, "
                              f"expected {system.n}")
         w = disturbance_sequence(scenario.disturbance, system.W, self.steps, seed)
+        for ev in self.faults.disturbance:  # fault injection: meals W does not allow
+            if 0 <= ev["step"] < self.steps:
+                w[ev["step"]] = np.asarray(ev["w"], dtype=float)
         self.plant = Plant(system, w, x0)
         self.sample_time_min = system.sample_time_min
         self.delivered: dict[int, np.ndarray] = {}

@@ -63,6 +63,15 @@ class PumpLogic:
         self.last_accepted_sequence = 0
         self.next_step = 0  # first step not yet delivered
 
+    def authentic(self, s: ScheduleData) -> bool:
+        """Does ``s`` come from the controller? (Valid tag; without a key: well-formed.)"""
+        if self.key is None:
+            return s.input_dim == self.m and len(s.inputs) > 0
+        try:
+            return auth.verify(self.key, s.content(), s.auth_tag)
+        except (struct.error, UnicodeEncodeError, OverflowError, TypeError):
+            return False
+
     def check(self, s: ScheduleData) -> str | None:
         """Why ``s`` must be rejected, or None if it is acceptable."""
         if self.key is not None:

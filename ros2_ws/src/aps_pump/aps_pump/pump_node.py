@@ -61,8 +61,11 @@ class PumpNode(GraphNode):
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.sample_time_min = system.sample_time_min
-        self.t = 0
-        self.rejected: dict[str, int] = {}
+        # After a restart the buffer is gone (basal until the next schedule), but the last
+        # accepted sequence is kept so that no old schedule can be replayed into the pump.
+        self.logic.last_sequence = int(self.persisted.get("last_sequence", -1))
+        self.t = self.resume_step or 0
+        self.logic.next_step = self.t
         self.output(PUMP_DELIVERY, PumpDelivery)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.input(SCHEDULE, InsulinSchedule, self._on_schedule)
@@ -74,16 +77,22 @@ class PumpNode(GraphNode):
             stamp=step_time(step, self.sample_time_min), step=step, source_node="pump",
             kind=kind, reason=reason))
 
-    def _on_schedule(self, msg: InsulinSchedule) -> None:
+    def persist_extra(self) -> dict:
+        return {"last_sequence": self.logic.last_sequence}
+
+    def _on_schedule(self, msg: InsulinSchedule) -> bool:
+        """Offer a schedule to the buffer; False when it is not from the controller
+        (unauthenticated or unreadable), so that it does not advance the barrier."""
         try:
             data = schedule_data(msg)
+            authentic = self.logic.authentic(data)
             reason = self.logic.offer(data)
         except (ValueError, TypeError) as exc:  # never crash on a malformed message
-            reason = f"malformed schedule: {exc}"
+            authentic, reason = False, f"malformed schedule: {exc}"
         if reason is not None:
-            self.rejected[reason.split(" ")[0]] = self.rejected.get(reason.split(" ")[0], 0) + 1
             self.get_logger().warning(f"rejected schedule seq {msg.sequence}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"schedule rejected: {reason}")
+        return authentic
 
     def _deliver(self, t: int) -> None:
         d = self.logic.deliver(t)
@@ -100,6 +109,7 @@ class PumpNode(GraphNode):
             return
         while self.t < self.steps and self._can_deliver(self.t):
             self.barrier.forget_before(self.t - 1)
+            self.release_delayed(self.t)
             self._deliver(self.t)
             self.t += 1
 
