@@ -1,0 +1,123 @@
+"""Fault-injection nodes, each its own process: ``injector`` (malformed messages) and ``rogue``
+(a node that publishes insulin schedules on the pump's topic without the controller's key).
+
+They follow the plant's steps on ``/sim/sync/plant`` and publish what the fault file asks for
+at each step. Receivers must reject all of it; none of it advances the lockstep barrier.
+"""
+
+from __future__ import annotations
+
+import math
+import secrets
+
+from aps_common.graph_node import GraphNode
+from aps_common.node_main import run_node
+from aps_common.stamp import step_time
+from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, SCHEDULE
+from aps_msgs.msg import CgmMeasurement, InsulinSchedule, PlantState, StepSync
+
+ROGUE_SEQUENCE_BASE = 10**12  # far above the controller's: freshness alone would not stop it
+
+
+def malformed_message(kind: str, step: int, state: list[float], last: CgmMeasurement | None
+                      ) -> CgmMeasurement | InsulinSchedule:
+    """The malformed message of ``kind`` for ``step`` (``state``: the plant's true state)."""
+    stamp = step_time(step)
+    x = list(state) or [0.0, 0.0, 0.0]
+    g = 110.0 + x[-1]
+    if kind.endswith("_measurement") or kind in ("glucose_out_of_range", "wrong_state_length",
+                                                 "stale_sequence", "repeated_sequence"):
+        m = CgmMeasurement(stamp=stamp, step=step, state=x, glucose_mg_dl=g, sequence=0)
+        if kind == "nan_measurement":
+            m.state, m.glucose_mg_dl = [math.nan] + x[1:], math.nan
+        elif kind == "inf_measurement":
+            m.state = [math.inf] + x[1:]
+        elif kind == "neg_inf_measurement":
+            m.state = [-math.inf] + x[1:]
+        elif kind == "glucose_out_of_range":
+            m.state, m.glucose_mg_dl = x[:-1] + [900.0], 1010.0
+        elif kind == "wrong_state_length":
+            m.state = x[:-1]
+        elif kind == "repeated_sequence" and last is not None:
+            m.state, m.glucose_mg_dl, m.sequence = list(last.state), last.glucose_mg_dl, last.sequence
+        return m
+    s = InsulinSchedule(stamp=stamp, step=step, start_step=step + 1, input_dim=1,
+                        inputs=[0.0, 0.0, 0.0], next_transmission_step=step + 3,
+                        sequence=ROGUE_SEQUENCE_BASE + step, policy="injected")
+    if kind == "schedule_outside_U":
+        s.inputs = [500.0, 500.0, 500.0]
+    elif kind == "schedule_past":
+        s.start_step = max(step - 5, 0)
+    elif kind == "schedule_nan":
+        s.inputs = [math.nan, 0.0, 0.0]
+    elif kind == "schedule_wrong_dim":
+        s.input_dim = 2
+    return s
+
+
+class InjectorNode(GraphNode):
+    """Publishes malformed messages (``injector``) or rogue schedules (``rogue``)."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name, upstream=("plant",))
+        self.declare_parameter("steps", 288)
+        self.steps = int(self.get_parameter("steps").value)
+        self.role = name
+        self.state: list[float] = []
+        self.last: CgmMeasurement | None = None
+        self.injected = 0
+        self.output(CGM_MEASUREMENT, CgmMeasurement)
+        self.output(SCHEDULE, InsulinSchedule)
+        self.input(PLANT_STATE, PlantState, self._on_state, counted=False)
+        self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement, counted=False)
+        self.done: set[int] = set()
+
+    def _on_state(self, msg: PlantState) -> None:
+        self.state = list(msg.state)
+
+    def _on_measurement(self, msg: CgmMeasurement) -> None:
+        if msg.sequence < ROGUE_SEQUENCE_BASE and math.isfinite(msg.glucose_mg_dl):
+            self.last = msg
+
+    def _on_sync(self, msg: StepSync) -> None:
+        super()._on_sync(msg)
+        if msg.step < 0 or msg.step in self.done or self.run_info is None:
+            return
+        self.done.add(msg.step)
+        step = msg.step
+        if self.role == "injector":
+            for m in self.faults.malformed:
+                if m["step"] == step:
+                    out = malformed_message(m["kind"], step, self.state, self.last)
+                    topic = SCHEDULE if isinstance(out, InsulinSchedule) else CGM_MEASUREMENT
+                    self.publish(topic, out)
+                    self.injected += 1
+        else:
+            r = self.faults.rogue or {}
+            if step >= r.get("from_step", 0) and (step - r.get("from_step", 0)) % r.get(
+                    "every", 1) == 0:
+                # Plausible and dangerous: maximal insulin, a fresh sequence, a random tag.
+                self.publish(SCHEDULE, InsulinSchedule(
+                    stamp=step_time(step), step=step, start_step=step + 1, input_dim=1,
+                    inputs=[100.0, 100.0, 100.0], next_transmission_step=step + 3,
+                    sequence=ROGUE_SEQUENCE_BASE + step, policy="rogue",
+                    auth_tag=list(secrets.token_bytes(32))))
+                self.injected += 1
+        self.publish_sync(step)  # announces what was injected (for the summary and bags)
+
+
+def main_injector(args: list[str] | None = None) -> int:
+    """Entry point of the malformed-message injector."""
+    return run_node(lambda: InjectorNode("injector"), "injector", args)
+
+
+def main_rogue(args: list[str] | None = None) -> int:
+    """Entry point of the rogue schedule publisher."""
+    return run_node(lambda: InjectorNode("rogue"), "rogue", args)
+
+
+if __name__ == "__main__":
+    import sys
+
+    role = "rogue" if "__node:=rogue" in " ".join(sys.argv) else "injector"
+    raise SystemExit(main_rogue() if role == "rogue" else main_injector())
