@@ -242,8 +242,12 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                 last = monitor.plant_step
                 on_step(last, cfg.steps)
         run_s = time.monotonic() - t_start
+        if cfg.record:  # stop the publishers only once the recorder has it all
+            _wait_for_recorder(monitor, graph)
         codes = graph.stop()
         graph = None
+        if cfg.record:
+            _drain(monitor)  # the nodes' last StepSyncs: exact published counts
         summary = monitor.summary()
         summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg))
@@ -259,6 +263,26 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         if monitor is not None:
             monitor.close()
         lease.release()
+
+
+def _wait_for_recorder(monitor: Monitor, graph: Graph, timeout_s: float = 60.0) -> None:
+    """Spin until the recorder reports every published message written (bounded: a recorder
+    that cannot keep up shows as ``bag_messages_lost`` in the summary)."""
+    deadline = time.monotonic() + timeout_s
+    while not monitor.recorder_caught_up() and time.monotonic() < deadline:
+        _check(graph)
+        monitor.spin_once(0.05)
+
+
+def _drain(monitor: Monitor, quiet_s: float = 0.2, max_s: float = 5.0) -> None:
+    """Take what the monitor has already been delivered, until nothing arrives for a while."""
+    last, t0 = sum(monitor.received.values()), time.monotonic()
+    quiet_since = t0
+    while time.monotonic() - quiet_since < quiet_s and time.monotonic() - t0 < max_s:
+        monitor.spin_once(0.05)
+        n = sum(monitor.received.values())
+        if n != last:
+            last, quiet_since = n, time.monotonic()
 
 
 def bag_summary(bag: Path, published: dict[str, int]) -> dict:

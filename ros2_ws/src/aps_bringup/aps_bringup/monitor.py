@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from aps_common.graph_node import READY_STEP
+from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP
 from aps_common.topics import (
     CGM_MEASUREMENT,
     DATA_QOS,
@@ -117,6 +117,7 @@ class Monitor:
         self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
+        self.recorded: dict[str, int] = {}  # the recorder's progress reports
         if getattr(cfg, "record", False):
             self.node.create_subscription(StepSync, sync_topic(RECORDER),
                                           self._on_recorder_sync, DATA_QOS)
@@ -124,6 +125,17 @@ class Monitor:
     def _on_recorder_sync(self, msg: StepSync) -> None:
         if msg.step == READY_STEP:
             self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
+        elif msg.step == RECORDER_STATUS_STEP:
+            self.recorded = dict(zip(msg.topics, msg.published_counts))
+
+    def recorder_caught_up(self) -> bool:
+        """The recorder has written every message published (as far as this monitor knows:
+        the nodes' StepSync counts and what it received itself) and the RunInfo."""
+        want = self.published()
+        for t, n in self.received.items():
+            want[t] = max(want[t], n)
+        want[RUN_INFO] = 1
+        return all(self.recorded.get(t, 0) >= n for t, n in want.items())
 
     def _handler(self, topic: str):
         def cb(msg: Any) -> None:

@@ -1,7 +1,8 @@
 """``aps-run``: one run of the node graph; ``aps-run --compare`` is the main job.
 
 ``aps-run --config SYSTEM.yaml --scenario FILE --policy POLICY --steps N --seed S
---mode lockstep|realtime --out DIR`` writes ``DIR/summary.json`` (and ``DIR/trace.json``).
+--mode lockstep|realtime --out DIR`` writes ``DIR/summary.json`` (and ``DIR/trace.json``) and
+records the run's bag in ``DIR/bag/`` (rosbag2, MCAP; ``--no-bag`` to skip).
 ``--compare`` runs ``periodic`` and then the chosen policy and prints them side by side.
 Exit codes: 0 ok, 2 bad input, 1 the run failed.
 """
@@ -70,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", action="store_true",
                    help="also run 'periodic' and print both side by side")
     p.add_argument("--no-auth", action="store_true", help="do not authenticate schedules")
+    p.add_argument("--no-bag", action="store_true",
+                   help="do not record the run's bag (default: DIR/bag, rosbag2 MCAP)")
     return p
 
 
@@ -103,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = RunConfig(system_file=args.config, scenario_file=args.scenario, policy=pol,
                         steps=args.steps, seed=args.seed, mode=args.mode, rate=args.rate,
                         schedule=schedule, out_dir=str(run_out),
-                        authenticate=not args.no_auth)
+                        authenticate=not args.no_auth, record=not args.no_bag)
         try:
             results[pol] = run(cfg, on_step=_progress(pol))
         except HarnessError as exc:
@@ -112,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     print_table(results)
     main_summary = results[args.policy]
     print(f"summary: {Path(main_summary['out_dir']) / 'summary.json'}")
+    if "bag_dir" in main_summary:
+        print(f"bag: {main_summary['bag_dir']} (messages lost: "
+              f"{main_summary['bag_messages_lost']})")
     return 0
 
 

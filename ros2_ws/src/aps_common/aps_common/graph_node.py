@@ -27,6 +27,8 @@ from .stamp import step_time
 from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 
 READY_STEP = -1
+#: StepSync ``step`` of the bag recorder's progress reports (aps_bag): counts recorded so far.
+RECORDER_STATUS_STEP = -2
 HEARTBEAT_S = 0.02
 
 
