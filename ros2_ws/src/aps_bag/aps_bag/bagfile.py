@@ -1,0 +1,567 @@
+"""rosbag2 bag directories with MCAP storage: writing, reading, recovery.
+
+A bag is a directory holding ``metadata.yaml`` (rosbag2 format version 9) and one ``.mcap``
+file (profile ``ros2``, schema encoding ``ros2msg``, message encoding ``cdr``), as
+``ros2 bag record -s mcap`` writes it. :class:`BagWriter` controls chunking itself: a chunk is
+closed and flushed to the OS every ``chunk_bytes`` of message data (and whenever
+:meth:`BagWriter.flush` is called), so a writer killed with SIGKILL leaves a file whose complete
+chunks are readable; :func:`reindex` recovers those and rebuilds ``metadata.yaml``.
+
+:class:`BagReader` reads bags written here, bags written by rosbag2 (any metadata version from
+4 on) and bare ``.mcap`` files, including truncated ones (complete chunks only).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Footer, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+
+from . import msgdefs
+
+METADATA_FILE = "metadata.yaml"
+METADATA_VERSION = 9
+STORAGE_ID = "mcap"
+SERIALIZATION = "cdr"
+ROS_DISTRO = os.environ.get("ROS_DISTRO", "jazzy")
+LIBRARY = "aps_bag 0.1.0"
+DEFAULT_CHUNK_BYTES = 64 * 1024
+#: DDS's "infinite" duration as rmw reports it (what rosbag2 records for unset durations).
+INFINITE = {"sec": 9223372036, "nsec": 854775807}
+
+
+class BagError(RuntimeError):
+    """A bag cannot be written or read."""
+
+
+# ----- QoS profiles as rosbag2 stores them --------------------------------------------------
+def _duration(d: Any) -> dict[str, int]:
+    ns = int(d.nanoseconds) if hasattr(d, "nanoseconds") else int(d)
+    if ns <= 0:  # rmw "unspecified": DDS treats it as infinite, which rosbag2 records
+        return dict(INFINITE)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def qos_dict(profile: Any) -> dict[str, Any]:
+    """An rclpy ``QoSProfile`` as one entry of rosbag2 v9 ``offered_qos_profiles``."""
+    def name(policy: Any) -> str:
+        return policy.name.lower()
+
+    return {
+        "history": name(profile.history),
+        "depth": int(profile.depth),
+        "reliability": name(profile.reliability),
+        "durability": name(profile.durability),
+        "deadline": _duration(profile.deadline),
+        "lifespan": _duration(profile.lifespan),
+        "liveliness": name(profile.liveliness),
+        "liveliness_lease_duration": _duration(profile.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(profile.avoid_ros_namespace_conventions),
+    }
+
+
+def qos_string(profiles: list[dict[str, Any]]) -> str:
+    """``offered_qos_profiles`` as the YAML string MCAP channel metadata carries."""
+    return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False).strip() \
+        if profiles else ""
+
+
+def parse_qos(value: Any) -> list[dict[str, Any]]:
+    """``offered_qos_profiles`` from any metadata version (string or list, enum names or
+    numbers) as a list of dicts with lower-case names."""
+    if not value:
+        return []
+    items = yaml.safe_load(value) if isinstance(value, str) else value
+    numbers = {
+        "history": ["system_default", "keep_last", "keep_all", "unknown"],
+        "reliability": ["system_default", "reliable", "best_effort", "unknown",
+                        "best_available"],
+        "durability": ["system_default", "transient_local", "volatile", "unknown",
+                       "best_available"],
+        "liveliness": ["system_default", "automatic", "manual_by_node", "manual_by_topic",
+                       "unknown", "best_available"],
+    }
+    out = []
+    for item in items or []:
+        d = dict(item)
+        for key, names in numbers.items():
+            v = d.get(key)
+            if isinstance(v, int):
+                d[key] = names[v] if 0 <= v < len(names) else "unknown"
+            elif isinstance(v, str):
+                d[key] = v.lower()
+        out.append(d)
+    return out
+
+
+# ----- writing --------------------------------------------------------------------------------
+@dataclass
+class TopicRecord:
+    """A topic of a bag: type, offered QoS, hash and how many messages it holds."""
+
+    name: str
+    type: str
+    qos: list[dict[str, Any]] = field(default_factory=list)
+    type_hash: str = ""
+    serialization_format: str = SERIALIZATION
+    count: int = 0
+    channel_id: int | None = None
+
+
+class BagWriter:
+    """Write a rosbag2 bag directory (``metadata.yaml`` + ``<name>_0.mcap``).
+
+    Topics are declared with :meth:`add_topic`; a topic's MCAP channel is created when its
+    first message is written (so its offered QoS can be learnt from discovery first, as
+    rosbag2 does) or at :meth:`close` for topics without messages.
+    """
+
+    def __init__(self, path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+                 compression: str = "zstd", overwrite: bool = False,
+                 custom_data: dict[str, str] | None = None) -> None:
+        self.path = Path(path)
+        if self.path.exists() and any(self.path.iterdir()):
+            if not overwrite:
+                raise BagError(f"{self.path} exists and is not empty")
+            for f in self.path.iterdir():
+                if f.is_file() and (f.suffix == ".mcap" or f.name == METADATA_FILE
+                                    or f.name.endswith(".mcap.truncated")):
+                    f.unlink()
+                else:
+                    raise BagError(f"{self.path} holds {f.name}: not overwriting a non-bag")
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.file = self.path / f"{self.path.name}_0.mcap"
+        self.chunk_bytes = int(chunk_bytes)
+        self.custom_data = dict(custom_data or {})
+        self.topics: dict[str, TopicRecord] = {}
+        self._schemas: dict[str, int] = {}
+        self._stream = open(self.file, "wb")  # noqa: SIM115 - closed in close()
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}.get(compression)
+        if comp is None:
+            raise BagError(f"compression must be zstd, lz4 or none, not {compression!r}")
+        self.compression = "" if comp == CompressionType.NONE else compression
+        # Chunks are closed by flush() only: chunk_size beyond any possible buffer.
+        self._mcap = McapWriter(self._stream, chunk_size=2**62, compression=comp)
+        self._mcap.start(profile="ros2", library=LIBRARY)
+        self._pending = 0
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self.closed = False
+
+    def add_topic(self, name: str, msgtype: str, qos: list[dict[str, Any]] | None = None,
+                  type_hash: str | None = None) -> TopicRecord:
+        """Declare a topic (type resolved now, so an unknown type fails early)."""
+        msgtype = msgdefs.normalize(msgtype)
+        msgdefs.message_definition(msgtype)
+        rec = TopicRecord(name, msgtype, list(qos or []),
+                          type_hash or msgdefs.type_hash(msgtype))
+        self.topics[name] = rec
+        return rec
+
+    def set_qos(self, name: str, qos: list[dict[str, Any]]) -> None:
+        """Set a topic's offered QoS profiles (its channel metadata is fixed once created)."""
+        self.topics[name].qos = list(qos)
+
+    def _channel(self, rec: TopicRecord) -> int:
+        if rec.channel_id is None:
+            sid = self._schemas.get(rec.type)
+            if sid is None:
+                sid = self._mcap.register_schema(
+                    rec.type, "ros2msg", msgdefs.message_definition(rec.type).encode())
+                self._schemas[rec.type] = sid
+            rec.channel_id = self._mcap.register_channel(
+                rec.name, SERIALIZATION, sid,
+                {"offered_qos_profiles": qos_string(rec.qos), "topic_type_hash": rec.type_hash})
+        return rec.channel_id
+
+    def write(self, topic: str, log_time_ns: int, data: bytes,
+              publish_time_ns: int | None = None) -> None:
+        """Append one serialized message (``log_time_ns``: the bag's time axis)."""
+        rec = self.topics[topic]
+        cid = self._channel(rec)
+        rec.count += 1
+        self._mcap.add_message(cid, int(log_time_ns), bytes(data),
+                               int(log_time_ns if publish_time_ns is None else publish_time_ns),
+                               sequence=rec.count)
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns,
+                                                                        log_time_ns)
+        self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+        self._pending += len(data) + 31
+        if self._pending >= self.chunk_bytes:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the current chunk and hand everything written so far to the OS."""
+        if self._pending:
+            self._mcap.flush()
+            self._pending = 0
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return sum(t.count for t in self.topics.values())
+
+    def metadata(self) -> dict[str, Any]:
+        """The ``rosbag2_bagfile_information`` of the bag as written so far."""
+        return build_metadata(self.file.name, list(self.topics.values()), self.start_ns,
+                              self.end_ns, self.compression, self.custom_data)
+
+    def close(self) -> dict[str, Any]:
+        """Finish the MCAP file (summary, indexes) and write ``metadata.yaml``."""
+        if self.closed:
+            return self.metadata()
+        for rec in self.topics.values():
+            self._channel(rec)
+        meta = self.metadata()
+        self._mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(
+            meta, sort_keys=False)})
+        self._mcap.finish()
+        self._stream.close()
+        write_metadata(self.path, meta)
+        self.closed = True
+        return meta
+
+
+def build_metadata(file_name: str, topics: list[TopicRecord], start_ns: int | None,
+                   end_ns: int | None, compression: str = "",
+                   custom_data: dict[str, str] | None = None) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` (version 9) for one storage file."""
+    start = 0 if start_ns is None else int(start_ns)
+    duration = 0 if end_ns is None else int(end_ns) - start
+    count = sum(t.count for t in topics)
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": STORAGE_ID,
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": count,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.name, "type": t.type,
+                                "serialization_format": t.serialization_format,
+                                "offered_qos_profiles": list(t.qos),
+                                "type_description_hash": t.type_hash},
+             "message_count": t.count}
+            for t in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [file_name],
+        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": count}],
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": ROS_DISTRO,
+    }
+
+
+def write_metadata(bag: Path, info: dict[str, Any]) -> Path:
+    """Write ``metadata.yaml`` atomically (temporary file, then rename)."""
+    out = Path(bag) / METADATA_FILE
+    tmp = out.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+    tmp.replace(out)
+    return out
+
+
+# ----- reading --------------------------------------------------------------------------------
+@dataclass
+class BagMessage:
+    """One message of a bag (serialized)."""
+
+    topic: str
+    type: str
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass
+class Scan:
+    """What a record-by-record scan of an MCAP file recovered."""
+
+    header_profile: str = ""
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    messages: list[Message] = field(default_factory=list)
+    complete: bool = False
+    error: str = ""
+    readable_bytes: int = 0
+
+
+def scan_mcap(path: str | Path) -> Scan:
+    """Read an MCAP file record by record, keeping everything up to the first damaged or
+    missing byte: a complete file yields all its messages, a truncated one (writer killed)
+    the messages of its complete chunks (chunk CRCs checked)."""
+    out = Scan()
+    with open(path, "rb") as f:
+        data = f.read()
+    stream = io.BytesIO(data)
+    reader = StreamReader(stream, skip_magic=False, emit_chunks=False, validate_crcs=True)
+    try:
+        for rec in reader.records:
+            if isinstance(rec, Schema):
+                out.schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                out.channels[rec.id] = rec
+            elif isinstance(rec, Message):
+                out.messages.append(rec)
+            elif isinstance(rec, Footer):
+                out.complete = True
+            elif hasattr(rec, "profile"):
+                out.header_profile = rec.profile
+            out.readable_bytes = stream.tell()
+    except (McapError, EOFError, struct.error, ValueError, OSError) as exc:
+        out.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return out
+
+
+def load_metadata(bag: str | Path) -> dict[str, Any] | None:
+    """The ``rosbag2_bagfile_information`` of a bag directory (None if it has no
+    ``metadata.yaml``)."""
+    f = Path(bag) / METADATA_FILE
+    if not f.is_file():
+        return None
+    doc = yaml.safe_load(f.read_text()) or {}
+    info = doc.get("rosbag2_bagfile_information")
+    if not isinstance(info, dict):
+        raise BagError(f"{f}: no rosbag2_bagfile_information")
+    return info
+
+
+class BagReader:
+    """Read a bag directory or a single ``.mcap`` file (metadata.yaml optional)."""
+
+    def __init__(self, bag: str | Path) -> None:
+        self.path = Path(bag)
+        if not self.path.exists():
+            raise BagError(f"{self.path}: no such bag")
+        self.metadata = load_metadata(self.path) if self.path.is_dir() else None
+        if self.metadata is not None and self.metadata.get("storage_identifier") != STORAGE_ID:
+            raise BagError(f"{self.path}: storage {self.metadata.get('storage_identifier')!r} "
+                           "is not supported (mcap only)")
+        self.files = self._files()
+        if not self.files:
+            raise BagError(f"{self.path}: no .mcap file")
+        self.truncated: list[Path] = []
+        self._scans: dict[Path, Scan] = {}
+        self.topics: dict[str, TopicRecord] = self._topics()
+
+    def _files(self) -> list[Path]:
+        if self.path.is_file():
+            return [self.path]
+        if self.metadata is not None:
+            files = [self.path / p for p in self.metadata.get("relative_file_paths", [])]
+            if files and all(f.is_file() for f in files):
+                return files
+        return sorted(self.path.glob("*.mcap"))
+
+    def _summary(self, f: Path):
+        """The file's MCAP summary, or None for a file without one (truncated)."""
+        with open(f, "rb") as s:
+            try:
+                return make_reader(s).get_summary()
+            except (McapError, EOFError, struct.error, ValueError):
+                return None
+
+    def _scan(self, f: Path) -> Scan:
+        if f not in self._scans:
+            self._scans[f] = scan_mcap(f)
+        return self._scans[f]
+
+    def _topics(self) -> dict[str, TopicRecord]:
+        topics: dict[str, TopicRecord] = {}
+        counts: dict[str, int] = {}
+        if self.metadata is not None:  # metadata.yaml: authoritative for types, QoS, hashes
+            for t in self.metadata.get("topics_with_message_count", []):
+                tm = t["topic_metadata"]
+                topics[tm["name"]] = TopicRecord(
+                    tm["name"], tm["type"], parse_qos(tm.get("offered_qos_profiles")),
+                    tm.get("type_description_hash", ""),
+                    tm.get("serialization_format", SERIALIZATION))
+        for f in self.files:
+            summary = self._summary(f)
+            if summary is None:
+                self.truncated.append(f)
+                scan = self._scan(f)
+                channels, schemas = scan.channels, scan.schemas
+                per_channel: dict[int, int] = {}
+                for m in scan.messages:
+                    per_channel[m.channel_id] = per_channel.get(m.channel_id, 0) + 1
+            else:
+                channels, schemas = summary.channels, summary.schemas
+                per_channel = dict(summary.statistics.channel_message_counts) \
+                    if summary.statistics else {}
+            for cid, ch in channels.items():
+                sch = schemas.get(ch.schema_id)
+                rec = topics.setdefault(ch.topic, TopicRecord(ch.topic, sch.name if sch else ""))
+                rec.qos = rec.qos or parse_qos(ch.metadata.get("offered_qos_profiles", ""))
+                rec.type_hash = rec.type_hash or ch.metadata.get("topic_type_hash", "")
+                counts[ch.topic] = counts.get(ch.topic, 0) + per_channel.get(cid, 0)
+        for rec in topics.values():  # counts: what the storage files actually hold
+            rec.count = counts.get(rec.name, 0)
+        return topics
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the storage files (what can actually be read)."""
+        return sum(t.count for t in self.topics.values())
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+        """Messages in log-time order (ties in recorded order), optionally of some topics."""
+        wanted = set(topics) if topics is not None else None
+        for f in self.files:
+            if f in self.truncated:
+                scan = self._scan(f)
+                msgs = sorted(scan.messages, key=lambda m: m.log_time)  # stable
+                for m in msgs:
+                    ch = scan.channels.get(m.channel_id)
+                    if ch is None or (wanted is not None and ch.topic not in wanted):
+                        continue
+                    sch = scan.schemas.get(ch.schema_id)
+                    yield BagMessage(ch.topic, sch.name if sch else "", m.log_time,
+                                     m.publish_time, bytes(m.data))
+                continue
+            with open(f, "rb") as s:
+                reader = make_reader(s)
+                for sch, ch, m in reader.iter_messages(
+                        topics=list(wanted) if wanted is not None else None,
+                        log_time_order=True):
+                    yield BagMessage(ch.topic, sch.name if sch else "", m.log_time,
+                                     m.publish_time, bytes(m.data))
+
+    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
+        """Messages with their decoded content (``mcap_ros2`` dynamic decoder, no ROS types
+        needed)."""
+        from mcap_ros2.decoder import DecoderFactory
+
+        factory = DecoderFactory()
+        decoders: dict[str, Any] = {}
+        for m in self.messages(topics):
+            dec = decoders.get(m.type)
+            if dec is None:
+                schema = Schema(id=len(decoders) + 1, name=m.type, encoding="ros2msg",
+                                data=self._definition(m.type).encode())
+                dec = factory.decoder_for(SERIALIZATION, schema)
+                decoders[m.type] = dec
+            yield m, dec(m.data)
+
+    def _definition(self, msgtype: str) -> str:
+        for f in self.files:
+            if f in self.truncated:
+                schemas = self._scan(f).schemas.values()
+            else:
+                summary = self._summary(f)
+                schemas = summary.schemas.values() if summary else []
+            for sch in schemas:
+                if sch.name == msgtype and sch.encoding == "ros2msg":
+                    return sch.data.decode()
+        return msgdefs.message_definition(msgtype)
+
+    def time_range(self) -> tuple[int, int]:
+        """(first, last) log time in ns, from metadata.yaml or the files."""
+        if self.metadata is not None and not self.truncated:
+            start = int(self.metadata["starting_time"]["nanoseconds_since_epoch"])
+            return start, start + int(self.metadata["duration"]["nanoseconds"])
+        times = [m.log_time for m in self.messages()]
+        return (min(times), max(times)) if times else (0, 0)
+
+
+# ----- recovery ----------------------------------------------------------------------------
+def reindex(bag: str | Path, repair: bool = True) -> dict[str, Any]:
+    """Rebuild ``metadata.yaml`` of a bag directory from its ``.mcap`` file(s).
+
+    A file without a valid summary (writer killed) is scanned record by record; with
+    ``repair`` (default) it is rewritten with the messages of its complete chunks plus a
+    proper summary and index, so every MCAP reader opens it; the original bytes are kept as
+    ``<file>.truncated``. Returns the new metadata.
+    """
+    bag = Path(bag)
+    files = sorted(bag.glob("*.mcap"))
+    if not files:
+        raise BagError(f"{bag}: no .mcap file to reindex")
+    old = None
+    try:
+        old = load_metadata(bag)
+    except (BagError, yaml.YAMLError):
+        old = None
+    old_topics = {t["topic_metadata"]["name"]: t["topic_metadata"]
+                  for t in (old or {}).get("topics_with_message_count", [])}
+    topics: dict[str, TopicRecord] = {}
+    file_infos = []
+    start_all: int | None = None
+    end_all: int | None = None
+    for f in files:
+        scan = scan_mcap(f)
+        if not scan.complete and repair:
+            _rewrite(f, scan)
+        first = min((m.log_time for m in scan.messages), default=None)
+        last = max((m.log_time for m in scan.messages), default=None)
+        for ch in scan.channels.values():
+            sch = scan.schemas.get(ch.schema_id)
+            prev = old_topics.get(ch.topic, {})
+            topics.setdefault(ch.topic, TopicRecord(
+                ch.topic, sch.name if sch else prev.get("type", ""),
+                parse_qos(ch.metadata.get("offered_qos_profiles", ""))
+                or parse_qos(prev.get("offered_qos_profiles")),
+                ch.metadata.get("topic_type_hash", "") or prev.get("type_description_hash", ""),
+                ch.message_encoding))
+        by_channel = {cid: ch.topic for cid, ch in scan.channels.items()}
+        for m in scan.messages:
+            topics[by_channel[m.channel_id]].count += 1
+        for rec in topics.values():
+            if not rec.type_hash and rec.type:
+                try:
+                    rec.type_hash = msgdefs.type_hash(rec.type)
+                except KeyError:
+                    pass
+        n = len(scan.messages)
+        file_infos.append({"path": f.name,
+                           "starting_time": {"nanoseconds_since_epoch": first or 0},
+                           "duration": {"nanoseconds": (last - first) if n else 0},
+                           "message_count": n})
+        if first is not None:
+            start_all = first if start_all is None else min(start_all, first)
+            end_all = last if end_all is None else max(end_all, last)
+    for name, tm in old_topics.items():  # declared topics that never got a message
+        topics.setdefault(name, TopicRecord(name, tm.get("type", ""),
+                                            parse_qos(tm.get("offered_qos_profiles")),
+                                            tm.get("type_description_hash", "")))
+    meta = build_metadata(files[0].name, list(topics.values()), start_all, end_all,
+                          custom_data=(old or {}).get("custom_data"))
+    meta["relative_file_paths"] = [f.name for f in files]
+    meta["files"] = file_infos
+    write_metadata(bag, meta)
+    return meta
+
+
+def _rewrite(f: Path, scan: Scan) -> None:
+    """Rewrite a truncated MCAP file from what a scan recovered (original kept)."""
+    tmp = f.with_suffix(".mcap.tmp")
+    with open(tmp, "wb") as s:
+        w = McapWriter(s, compression=CompressionType.ZSTD)
+        w.start(profile=scan.header_profile or "ros2", library=f"{LIBRARY} (reindex)")
+        schema_ids = {}
+        for sid, sch in scan.schemas.items():
+            schema_ids[sid] = w.register_schema(sch.name, sch.encoding, sch.data)
+        channel_ids = {}
+        for cid, ch in scan.channels.items():
+            channel_ids[cid] = w.register_channel(ch.topic, ch.message_encoding,
+                                                  schema_ids.get(ch.schema_id, 0),
+                                                  dict(ch.metadata))
+        for m in scan.messages:
+            w.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.publish_time,
+                          m.sequence)
+        w.finish()
+    f.replace(f.with_suffix(".mcap.truncated"))
+    tmp.replace(f)
