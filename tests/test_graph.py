@@ -53,7 +53,7 @@ def test_self_triggered_day(tmp_path, design):
     assert math.ceil(STEPS / alpha) <= s["transmissions"] <= math.ceil(STEPS / alpha) + 1
     assert tx[0] == 0
     assert all(0 < b - a <= alpha for a, b in itertools.pairwise(tx))
-    assert s["state_violations"] == 0 and s["fallback_steps"] == 0
+    assert s["state_violations_total"] == 0 and s["fallback_steps"] == 0
     assert s["periodic_transmissions"] == STEPS
     assert s["reduction_percent"] == pytest.approx(100 * (1 - len(tx) / STEPS), abs=1e-3)
     # Independent check of the trace: every true state inside C∞, every input inside U.
@@ -82,7 +82,7 @@ def test_periodic_day(tmp_path):
     s = _run(tmp_path, "periodic")
     assert s["transmissions"] == STEPS
     assert s["transmission_steps"] == list(range(STEPS))
-    assert s["state_violations"] == 0 and s["fallback_steps"] == 0
+    assert s["state_violations_total"] == 0 and s["fallback_steps"] == 0
 
 
 def test_lambda1_schedule(tmp_path, design):
@@ -90,7 +90,7 @@ def test_lambda1_schedule(tmp_path, design):
     s = _run(tmp_path, "schedule", steps=60, schedule=lam1)
     assert s["transmission_steps"] == extend_schedule(lam1, 60)
     assert s["max_gap"] <= design.alpha
-    assert s["state_violations"] == 0 and s["fallback_steps"] == 0
+    assert s["state_violations_total"] == 0 and s["fallback_steps"] == 0
 
 
 def test_lockstep_determinism(tmp_path):
@@ -112,7 +112,7 @@ def test_realtime_mode(tmp_path, design):
     tx = s["transmission_steps"]
     assert tx[0] == 0 and all(0 < b - a <= design.alpha for a, b in itertools.pairwise(tx))
     assert s["deliveries"] == 20
-    assert s["state_violations"] == 0
+    assert s["state_violations_total"] == 0
 
 
 def _node(module: str, params: dict, tmp_path: Path) -> subprocess.CompletedProcess:

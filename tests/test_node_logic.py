@@ -271,7 +271,7 @@ def test_decide_outside_invariant(policy):
         assert d.horizon == 1
         assert d.next_transmission_step == 100 + i + 1
         assert d.status == "outside"
-        assert d.inputs.shape == (1, M)
+        assert d.inputs.shape == (ALPHA, M)  # a recovery plan over α steps
         assert in_U(d.inputs), d.inputs
 
 
@@ -311,9 +311,9 @@ def glucose_of(x) -> float:
     ([0.0, 0.0, 0.0], np.nan),
     ([0.0, 0.0, 0.0], np.inf),
     ([0.0, 0.0, 0.0], -np.inf),
-    ([0.0, 0.0, 19.999 - 110.0], 19.999),   # consistent but below the sensor range
-    ([0.0, 0.0, 600.001 - 110.0], 600.001),  # consistent but above the sensor range
-    ([0.0, 0.0, -100.0], 10.0),
+    ([0.0, 0.0, -0.001 - 110.0], -0.001),   # consistent but below the plausible range
+    ([0.0, 0.0, 1000.001 - 110.0], 1000.001),  # consistent but above the plausible range
+    ([0.0, 0.0, -200.0], -90.0),
     ([0.0, 0.0, 0.0], 111.0),              # inconsistent with the state
     ([1.0, 2.0, 3.0], 110.0),
     ([0.0, 0.0, 5.0], 115.01),
@@ -324,7 +324,7 @@ def test_check_measurement_rejects(state, glucose):
 
 
 @pytest.mark.parametrize("state", [[0.0, 0.0, 0.0], [12.5, -3.0, 7.25], [30.0, 30.0, -30.0],
-                                   [0.0, 0.0, 20.0 - 110.0], [0.0, 0.0, 600.0 - 110.0],
+                                   [0.0, 0.0, 0.0 - 110.0], [0.0, 0.0, 1000.0 - 110.0],
                                    [1e6, -1e6, 100.0]])
 def test_check_measurement_accepts_consistent(state):
     assert check_measurement(state, glucose_of(state), SYSTEM) is None

@@ -6,7 +6,7 @@
   documented rules (reject whole on any bad field; replace the buffer from start_step on;
   basal when empty) predicts every acceptance and every delivered input.
 * check_measurement never raises and returns None exactly for well-formed, consistent
-  measurements (length n, finite, glucose in [20, 600], glucose = 110 + C x).
+  measurements (length n, finite, glucose in [0, 1000], glucose = 110 + C x).
 * CgmLogic never raises on random request sequences; transmission index and sequence count up
   by one, it transmits at 0, then exactly at the accepted next step, and retries every step
   while unacknowledged.
@@ -213,7 +213,7 @@ def expected_ok(state: list[float], glucose: float) -> bool | None:
     x = np.array(state, dtype=float)
     if not (np.all(np.isfinite(x)) and math.isfinite(glucose)):
         return False
-    if not 20.0 <= glucose <= 600.0:
+    if not 0.0 <= glucose <= 1000.0:
         return False
     g = 110.0 + float(CY[0] @ x)
     tol = 1e-6 * max(1.0, abs(g))
@@ -259,7 +259,7 @@ def test_check_measurement_accepts_what_the_cgm_sends(state):
     the controller must accept it."""
     g = SYSTEM.glucose(np.array(state))
     reason = check_measurement(state, g, SYSTEM)
-    assert (reason is None) == (20.0 <= g <= 600.0), (state, g, reason)
+    assert (reason is None) == (0.0 <= g <= 1000.0), (state, g, reason)
 
 
 # ----- CgmLogic ----------------------------------------------------------------------------

@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "aps-run = aps_bringup.run:main",
+            "aps-cohort = aps_bringup.cohort:main",
         ],
     },
 )

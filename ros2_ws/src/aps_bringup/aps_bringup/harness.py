@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import yaml
+from aps_common.faults import FaultPlan, load_fault_plan
 
 from .monitor import GRAPH, RECORDER, Monitor
 
@@ -59,6 +60,7 @@ class RunConfig:
     connect_timeout_s: float = 60.0
     run_timeout_s: float = 600.0
     extra_params: dict[str, dict] = field(default_factory=dict)
+    faults_file: str | None = None
 
 
 class DomainLease:
@@ -102,14 +104,35 @@ def node_params(cfg: RunConfig, key_file: str | None, out_dir: Path | None = Non
         bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
         params[RECORDER] = {"output": str(bag.resolve()), "overwrite": True,
                             "use_sim_time": True}
+    plan = load_fault_plan(cfg.faults_file)
+    if cfg.faults_file:
+        faults = str(Path(cfg.faults_file).resolve())
+        for p in params.values():
+            p["faults_file"] = faults
+        for role in injector_roles(plan):
+            params[role] = {"steps": cfg.steps, "faults_file": faults, "use_sim_time": True}
+        for k in plan.kills:  # nodes that may restart keep their state in a file
+            if k["node"] != RECORDER:
+                params[k["node"]]["state_file"] = str(
+                    ((out_dir or Path(cfg.out_dir or ".")) / f"state_{k['node']}.json").resolve())
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
     return {node: {"ros__parameters": p} for node, p in params.items()}
 
 
+def injector_roles(plan: FaultPlan) -> list[str]:
+    """The fault-injection processes a plan needs (``injector``, ``rogue``)."""
+    return (["injector"] if plan.malformed else []) + (["rogue"] if plan.rogue else [])
+
+
 NODE_MODULES = {"plant": "aps_plant.plant_node", "cgm": "aps_cgm.cgm_node",
                 "controller": "aps_controller.controller_node", "pump": "aps_pump.pump_node",
-                RECORDER: "aps_bag.recorder_node"}
+                RECORDER: "aps_bag.recorder_node", "injector": "aps_bringup.injector",
+                "rogue": "aps_bringup.injector"}
+#: What a dead node's stand-in waits for before announcing step t: (upstream, offset) pairs,
+#: i.e. the upstream must have finished step t + offset (mirrors each node's own barrier).
+PROXY_NEEDS = {"cgm": (("plant", 0), ("controller", -1)), "controller": (("cgm", 0),),
+               "pump": (("controller", 0),)}
 
 
 def ros_env(domain_id: int) -> dict[str, str]:
@@ -130,6 +153,7 @@ class Graph:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
         self.restarts: dict[str, int] = {}
+        self.down: set[str] = set()
         for name in nodes:
             self.start(name)
 
@@ -141,17 +165,33 @@ class Graph:
     def start(self, name: str) -> None:
         """Start (or restart) a node process; its output goes to ``<workdir>/<name>.log``."""
         log = self.workdir / f"{name}.log"
+        cmd = self.command(name)
         if name in self.procs:
             self.restarts[name] = self.restarts.get(name, 0) + 1
+            self.down.discard(name)
+            if name == RECORDER:  # a restarted recorder writes a second bag
+                cmd += ["-p", f"output:={self.workdir / f'bag_{self.restarts[name]}'}"]
         with open(log, "ab") as f:
-            self.procs[name] = subprocess.Popen(self.command(name), env=self.env, stdout=f,
+            self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=f,
                                                 stderr=subprocess.STDOUT,
                                                 start_new_session=True)
         self.logs[name] = log
 
+    def kill(self, name: str) -> None:
+        """SIGKILL a node (fault injection); it counts as down until :meth:`start`."""
+        p = self.procs[name]
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        p.wait(timeout=30)
+        self.down.add(name)
+
     def failed(self) -> tuple[str, int] | None:
-        """The first node that has exited, with its exit code, if any."""
+        """The first node that has exited (other than one killed on purpose), if any."""
         for name, p in self.procs.items():
+            if name in self.down:
+                continue
             rc = p.poll()
             if rc is not None:
                 return name, rc
@@ -218,8 +258,10 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         env = ros_env(lease.domain_id)
         os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        plan = load_fault_plan(cfg.faults_file)
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
-        monitor = Monitor(cfg)
+        nodes += injector_roles(plan)
+        monitor = Monitor(cfg, plan=plan, key_file=key_file)
         graph = Graph(cfg, out, env, nodes)
         deadline = time.monotonic() + cfg.connect_timeout_s
         while not monitor.connected(nodes):
@@ -232,7 +274,9 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         monitor.start_run()
         deadline = t_start + cfg.run_timeout_s
         last = -1
+        killer = Killer(plan, graph, monitor, out)
         while not monitor.finished():
+            killer.step()
             _check(graph)
             if time.monotonic() > deadline:
                 raise HarnessError(f"run did not finish in {cfg.run_timeout_s:g} s "
@@ -250,7 +294,14 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             _drain(monitor)  # the nodes' last StepSyncs: exact published counts
         summary = monitor.summary()
         summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
-                       domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg))
+                       domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
+                       node_restarts=sum(killer.restarts.values()),
+                       node_restarts_by_node=dict(killer.restarts),
+                       recorder_down_steps=killer.recorder_down_steps)
+        kills = len(plan.kills) - len(killer.pending)
+        if kills:
+            summary["faults_injected_by_kind"]["node_kill"] = kills
+            summary["faults_injected"] += kills
         if cfg.record:
             summary.update(bag_summary(out / "bag", monitor.published()))
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -263,6 +314,63 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         if monitor is not None:
             monitor.close()
         lease.release()
+
+
+class Killer:
+    """Kills and restarts nodes as the fault plan says, standing in for a dead node.
+
+    While a lockstep node is down, its downstream would wait for it forever; the stand-in
+    announces the dead node's steps with its last counts (it publishes nothing), exactly as if
+    the node had been there and silent. On restart the node resumes at the next step with its
+    counts and its own saved state (sequence numbers); its buffers are gone.
+    """
+
+    def __init__(self, plan: FaultPlan, graph: Graph, monitor: Monitor, out: Path) -> None:
+        self.plan, self.graph, self.monitor, self.out = plan, graph, monitor, out
+        self.pending = sorted(plan.kills, key=lambda k: k["at_step"])
+        self.dead: dict[str, dict] = {}  # node -> {"until": plant step, "last": StepSync}
+        self.restarts: dict[str, int] = {}
+        self.recorder_down_steps = 0
+
+    def step(self) -> None:
+        """Act on the monitor's view of the run (called from the harness loop)."""
+        m = self.monitor
+        for k in list(self.pending):
+            name, at = k["node"], k["at_step"]
+            if m.step_of(name if name != RECORDER else "plant") >= at:
+                self.pending.remove(k)
+                self.graph.kill(name)
+                self.dead[name] = {"until": at + k.get("restart_after", 0),
+                                   "last": m.syncs.get(name), "since": m.plant_step}
+        for name, d in list(self.dead.items()):
+            if name in PROXY_NEEDS and d["last"] is not None:
+                self._stand_in(name, d)
+            if m.plant_step >= d["until"]:
+                self._restart(name, d)
+
+    def _stand_in(self, name: str, d: dict) -> None:
+        last = d["last"]
+        while True:
+            t = self.monitor.step_of(name) + 1
+            if t > self.monitor.cfg.steps or not all(
+                    self.monitor.step_of(u) >= t + off for u, off in PROXY_NEEDS[name]):
+                return
+            self.monitor.announce_for(name, t, list(last.topics), list(last.published_counts))
+
+    def _restart(self, name: str, d: dict) -> None:
+        del self.dead[name]
+        if name == RECORDER:
+            self.recorder_down_steps += self.monitor.plant_step - d["since"]
+        else:
+            f = self.out / f"state_{name}.json"
+            state = json.loads(f.read_text()) if f.is_file() else {}
+            last = d["last"]
+            step = self.monitor.step_of(name)
+            state.update(resume_step=step + 1,
+                         counts=dict(zip(last.topics, last.published_counts)) if last else {})
+            f.write_text(json.dumps(state))
+        self.graph.start(name)
+        self.restarts[name] = self.restarts.get(name, 0) + 1
 
 
 def _wait_for_recorder(monitor: Monitor, graph: Graph, timeout_s: float = 60.0) -> None:

@@ -15,13 +15,22 @@ from aps_plant.scenario import Scenario, disturbance_sequence
 from aps_pump.buffer import PumpLogic, ScheduleData
 
 
-def simulate(design: Design, scenario: Scenario, policy: str, steps: int, seed: int = -1,
-             schedule: list[int] | None = None) -> dict:
-    """Run ``steps`` steps; returns a trace shaped like the harness's ``trace.json``."""
+def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
+             seed: int = -1, schedule: list[int] | None = None, plant=None,
+             on_step=None) -> dict:
+    """Run ``steps`` steps; returns a trace shaped like the harness's ``trace.json``.
+
+    ``plant``: any object with :class:`Plant`'s interface (``x``, ``disturbance(t)``,
+    ``advance(u)``), e.g. a virtual patient (:class:`aps_plant.patient.PatientPlant`); None
+    (default) is the linear model driven by ``scenario``. ``on_step(t, plant, decision,
+    delivery)`` is called after the plant has advanced past step t (``decision`` is None at
+    steps without a transmission).
+    """
     system = design.system
-    seed = scenario.seed if seed < 0 else seed
-    plant = Plant(system, disturbance_sequence(scenario.disturbance, system.W, steps, seed),
-                  scenario.initial_state)
+    if plant is None:
+        seed = scenario.seed if seed < 0 else seed
+        plant = Plant(system, disturbance_sequence(scenario.disturbance, system.W, steps, seed),
+                      scenario.initial_state)
     cgm = CgmLogic(system.n)
     ctrl = Controller(system, design.C, design.alpha, policy, schedule=schedule,
                       horizon_steps=steps)
@@ -37,6 +46,7 @@ def simulate(design: Design, scenario: Scenario, policy: str, steps: int, seed: 
         if t == steps:
             break
         tx = cgm.on_sample(t, plant.x)
+        d = None
         if tx is not None:
             trace["transmissions"].append(t)
             d = ctrl.decide(t, tx.state)
@@ -48,6 +58,8 @@ def simulate(design: Design, scenario: Scenario, policy: str, steps: int, seed: 
         trace["input"].append(dl.u.tolist())
         trace["fallback"].append(dl.fallback)
         plant.advance(dl.u)
+        if on_step is not None:
+            on_step(t, plant, d, dl)
     trace["input"].append(None)
     trace["fallback"].append(None)
     return trace

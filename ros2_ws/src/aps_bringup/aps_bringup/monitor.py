@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP
+from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
     DATA_QOS,
@@ -54,10 +55,28 @@ GRAPH: dict[str, dict[str, list[str]]] = {
     "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, sync_topic("pump")],
              "sub": [SCHEDULE, sync_topic("controller"), sync_topic("cgm")]},
 }
-SYNC_TOPICS = {sync_topic(n): StepSync for n in NODES}
+#: Fault-injection processes: they follow the plant and publish on the modeled links.
+INJECTOR_ENTRY = {"pub": [CGM_MEASUREMENT, SCHEDULE], "sub": [PLANT_STATE, CGM_MEASUREMENT]}
+SYNC_TOPICS = {sync_topic(n): StepSync for n in (*NODES, "injector", "rogue")}
 MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
              PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, **SYNC_TOPICS}
+#: Rejection reasons (SafetyEvent texts of the nodes) by category, first match wins.
+REJECT_CATEGORIES = (
+    ("authentication", "unauthenticated"), ("non-finite", "non_finite"),
+    ("sensor range", "glucose_out_of_range"), ("entries, expected", "wrong_state_length"),
+    ("does not match", "inconsistent_glucose"), ("stale or repeated", "stale_or_repeated"),
+    ("already past", "past_start"), ("outside U", "outside_U"), ("input_dim", "wrong_input_dim"),
+    ("arrived at step", "late"), ("acknowledges", "unexpected_ack"), ("malformed", "malformed"),
+)
+
+
+def reject_category(reason: str) -> str:
+    """The category of a rejection reason."""
+    for needle, cat in REJECT_CATEGORIES:
+        if needle in reason:
+            return cat
+    return "other"
 EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
                if k.isupper() and isinstance(v, int)}
 #: The bag recorder (aps_bag) of runs with ``record``: subscribes to every graph topic and
@@ -92,8 +111,17 @@ def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str,
 class Monitor:
     """Readiness, start and bookkeeping of one run (runs in the harness process)."""
 
-    def __init__(self, cfg: Any, extra_subscribers: int = 1) -> None:
+    def __init__(self, cfg: Any, extra_subscribers: int = 1, plan: Any = None,
+                 key_file: str | None = None) -> None:
+        from aps_common.faults import FaultPlan
+
         self.cfg = cfg
+        self.plan = plan if plan is not None else FaultPlan()
+        self.key = None
+        if key_file:
+            from aps_common.auth import read_key_file
+
+            self.key = read_key_file(key_file)
         self.design = load_design(cfg.system_file)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -105,7 +133,13 @@ class Monitor:
             graph["pump"]["sub"].append(PLANT_STATE)
         if getattr(cfg, "record", False):
             graph[RECORDER] = recorder_entry()
+        from .harness import injector_roles
+
+        for role in injector_roles(self.plan):
+            graph[role] = {"pub": [*INJECTOR_ENTRY["pub"], sync_topic(role)],
+                           "sub": [*INJECTOR_ENTRY["sub"], sync_topic("plant")]}
         self.expected = expected_matches(graph, extra_subscribers)
+        self._stand_in_pubs: dict[str, Any] = {}
         self.heartbeats: dict[str, dict[str, int]] = {}
         self.received: Counter = Counter()
         self.syncs: dict[str, StepSync] = {}
@@ -114,6 +148,7 @@ class Monitor:
         self.measurements: list[CgmMeasurement] = []
         self.schedules: list[InsulinSchedule] = []
         self.events: list[SafetyEvent] = []
+        self.requests: list[TransmissionRequest] = []
         self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
@@ -155,6 +190,8 @@ class Monitor:
                 self.schedules.append(msg)
             elif topic == SAFETY_EVENTS:
                 self.events.append(msg)
+            elif topic == TRANSMISSION_REQUEST:
+                self.requests.append(msg)
         return cb
 
     def spin_once(self, timeout_s: float) -> None:
@@ -190,6 +227,21 @@ class Monitor:
             input_dim=self.design.system.m, config_yaml=Path(self.cfg.system_file).read_text(),
             scenario_yaml=sc.read_text(), seed=self.cfg.seed, steps=self.cfg.steps))
 
+    def step_of(self, node: str) -> int:
+        """The last step ``node`` (or its stand-in) has announced; -1 before any."""
+        s = self.syncs.get(node)
+        return -1 if s is None else s.step
+
+    def announce_for(self, node: str, step: int, topics: list[str], counts: list[int]) -> None:
+        """Publish a StepSync on behalf of a dead node (the harness's stand-in)."""
+        if node not in self._stand_in_pubs:
+            self._stand_in_pubs[node] = self.node.create_publisher(
+                StepSync, sync_topic(node), DATA_QOS)
+        msg = StepSync(stamp=step_time(step, self.design.system.sample_time_min), step=step,
+                       node=node, topics=topics, published_counts=counts)
+        self._stand_in_pubs[node].publish(msg)
+        self.syncs[node] = msg
+
     @property
     def plant_step(self) -> int:
         """The last step the plant has published."""
@@ -222,21 +274,90 @@ class Monitor:
                       for t in steps],
             "fallback": [bool(self.deliveries[t].source == PumpDelivery.SOURCE_FALLBACK)
                          if t in self.deliveries else None for t in steps],
-            "transmissions": [m.step for m in self.measurements],
+            "transmissions": [m.step for m in self.cgm_measurements()],
+        }
+
+    def cgm_measurements(self) -> list[CgmMeasurement]:
+        """The CGM's own transmissions among what was seen on /cgm/measurement: well-formed,
+        consistent, with strictly increasing sequence numbers (injected ones are not)."""
+        from aps_controller.decision import check_measurement
+
+        out, last = [], -1
+        for m in self.measurements:
+            if m.sequence > last and check_measurement(
+                    list(m.state), m.glucose_mg_dl, self.design.system) is None:
+                out.append(m)
+                last = m.sequence
+        return out
+
+    def controller_schedules(self) -> list[InsulinSchedule]:
+        """Schedules the controller sent (authentic when the run authenticates)."""
+        from aps_common.auth import verify
+        from aps_pump.pump_node import schedule_data
+
+        if self.key is None:
+            return [s for s in self.schedules if s.policy not in ("rogue", "injected")]
+        return [s for s in self.schedules
+                if verify(self.key, schedule_data(s).content(), bytes(s.auth_tag))]
+
+    def fault_summary(self, tx: list[CgmMeasurement], sched: list[InsulinSchedule]) -> dict:
+        """The fault-related summary fields (issue 5)."""
+        from .guarantee import beyond_alpha_since_received, classify_violations, guaranteed_steps
+
+        steps, C, s = self.cfg.steps, self.design.C, self.design.system
+        by_kind: Counter = Counter()
+        for link, msgs in (("cgm_to_controller", tx), ("controller_to_pump", sched),
+                           ("controller_to_cgm", self.requests)):
+            for m in msgs:
+                act, _ = self.plan.action(link, m.step, getattr(m, "sequence", 0))
+                if act != "deliver":
+                    by_kind[f"{link}_{act}"] += 1
+        by_kind["disturbance_outside_W"] = sum(1 for d in self.plan.disturbance
+                                               if 0 <= d["step"] < steps)
+        by_kind["malformed"] = sum(1 for m in self.plan.malformed if m["step"] <= steps)
+        by_kind["rogue_schedules"] = len([x for x in self.schedules if x.policy == "rogue"])
+        authentic = {x.sequence: x.step for x in sched}
+        states = [list(self.states[t].state) for t in sorted(self.states)]
+        dist = [list(self.states[t].disturbance) for t in sorted(self.states)]
+        delivered = [self.deliveries[t] for t in sorted(self.deliveries)]
+        from_plan = [None if d.source == PumpDelivery.SOURCE_FALLBACK else d.schedule_sequence
+                     for d in delivered]
+        inside = [C.contains_point(np.asarray(x), 1e-6) for x in states]
+        guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
+        U = s.U
+        rejected = Counter(reject_category(e.reason) for e in self.events
+                           if e.kind == SafetyEvent.REJECTED_MESSAGE)
+        return {
+            "faults": self.plan.name,
+            "faults_injected": sum(by_kind.values()),
+            "faults_injected_by_kind": {k: v for k, v in by_kind.items() if v},
+            "deliveries_outside_U": sum(not U.contains_point(np.asarray(d.input), 1e-9)
+                                        for d in delivered),
+            "rejected_messages": dict(rejected),
+            "unauthenticated_accepted": sum(
+                1 for q in from_plan if q is not None and q not in authentic and q != 0),
+            "unguaranteed_steps": steps - len(guaranteed),
+            "steps_beyond_alpha_since_received": beyond_alpha_since_received(
+                steps, [x.step for x in sched], self.design.alpha),
+            "state_violations": classify_violations(states, dist, C, s.W, guaranteed),
         }
 
     def summary(self) -> dict:
         """The run's summary (the keys `make run` and the tests rely on)."""
         steps = self.cfg.steps
         C = self.design.C
-        tx_steps = [m.step for m in self.measurements]
+        cgm_tx = self.cgm_measurements()
+        tx_steps = [m.step for m in cgm_tx]
         g = schedule_gaps(tx_steps)
         pub = self.published()
-        tx = int(pub.get(CGM_MEASUREMENT, len(tx_steps)))
+        cgm_sync = self.syncs.get("cgm")
+        tx = (dict(zip(cgm_sync.topics, cgm_sync.published_counts)).get(CGM_MEASUREMENT, 0)
+              if cgm_sync is not None else len(tx_steps))
         violations = [t for t, s in sorted(self.states.items())
                       if not C.contains_point(np.asarray(s.state), 1e-6)]
         fallback = sum(d.source == PumpDelivery.SOURCE_FALLBACK for d in self.deliveries.values())
         glucose = [s.glucose_mg_dl for _, s in sorted(self.states.items())]
+        faults = self.fault_summary(cgm_tx, self.controller_schedules())
         return {
             "system": self.design.system.name,
             "policy": self.cfg.policy,
@@ -252,7 +373,7 @@ class Monitor:
             "max_gap": max(g) if g else None,
             "gap_histogram": {str(k): v for k, v in sorted(Counter(g).items())},
             "transmission_steps": tx_steps,
-            "state_violations": len(violations),
+            "state_violations_total": len(violations),
             "violation_steps": violations,
             "fallback_steps": int(fallback),
             "safety_events": len(self.events),
@@ -264,6 +385,7 @@ class Monitor:
             "glucose_max_mg_dl": max(glucose) if glucose else None,
             "published": dict(pub),
             "received_by_monitor": {t: self.received[t] for t in MONITORED},
+            **faults,
         }
 
     def close(self) -> None:

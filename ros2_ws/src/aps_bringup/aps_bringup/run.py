@@ -13,6 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from aps_common.faults import FaultError
 from aps_offline.schedule import ScheduleError, validate_schedule
 from aps_offline.system import ConfigError, load_system
 
@@ -20,8 +21,11 @@ from .harness import HarnessError, RunConfig, run
 
 POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
 TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
-              "min_gap", "max_gap", "state_violations", "fallback_steps", "safety_events",
-              "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
+              "min_gap", "max_gap", "state_violations_total", "fallback_steps", "safety_events",
+              "unguaranteed_steps", "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
+FAULT_KEYS = ("faults_injected", "deliveries_outside_U", "rejected_messages",
+              "unauthenticated_accepted", "node_restarts", "state_violations",
+              "bag_messages_lost")
 
 
 def _progress(label: str):
@@ -52,6 +56,11 @@ def print_table(runs: dict[str, dict]) -> None:
     print(f"{'':24s}" + "".join(f"{n:>{w}s}" for n in names))
     for k in TABLE_KEYS:
         print(f"{k:24s}" + "".join(f"{_fmt(runs[n].get(k)):>{w}s}" for n in names))
+    for n in names:
+        if runs[n].get("faults") not in (None, "none"):
+            print(f"faults ({runs[n]['faults']}) in {n}:")
+            for k in FAULT_KEYS:
+                print(f"  {k:28s} {runs[n].get(k)}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,7 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aps-run", description=__doc__.splitlines()[0])
     p.add_argument("--config", default="offline/configs/paper.yaml", help="system YAML file")
     p.add_argument("--scenario", default="scenarios/paper_day.yaml", help="meal scenario file")
-    p.add_argument("--policy", default="self-triggered", choices=POLICIES)
+    p.add_argument("--policy", default=None, choices=POLICIES,
+                   help="default: the fault file's policy, else self-triggered")
+    p.add_argument("--faults", default=None, help="fault file (scenarios/faults/*.yaml)")
     p.add_argument("--schedule", default="0,2,4,7,10",
                    help="transmission schedule for --policy schedule (comma-separated)")
     p.add_argument("--steps", type=int, default=288, help="steps of 5 min (288 = one day)")
@@ -88,13 +99,20 @@ def main(argv: list[str] | None = None) -> int:
         from aps_plant.scenario import load_scenario
 
         load_scenario(args.scenario)
+        from aps_common.faults import load_fault_plan
+
+        plan = load_fault_plan(args.faults)
+        args.policy = args.policy or plan.policy or "self-triggered"
+        if args.policy not in POLICIES:
+            raise ConfigError("policy", f"unknown policy {args.policy!r} in {args.faults}")
         schedule = [int(s) for s in args.schedule.split(",") if s.strip()]
         if args.policy == "schedule":
             from aps_offline.design import load_design
 
             validate_schedule(schedule, load_design(args.config).alpha)
     except ValueError as exc:
-        msg = str(exc) if isinstance(exc, (ConfigError, ScheduleError)) else f"--schedule: {exc}"
+        msg = str(exc) if isinstance(exc, (ConfigError, ScheduleError, FaultError)) else (
+            f"--schedule: {exc}")
         print(f"aps-run: error: {msg}", file=sys.stderr)
         return 2
     out = Path(args.out)
@@ -106,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = RunConfig(system_file=args.config, scenario_file=args.scenario, policy=pol,
                         steps=args.steps, seed=args.seed, mode=args.mode, rate=args.rate,
                         schedule=schedule, out_dir=str(run_out),
-                        authenticate=not args.no_auth, record=not args.no_bag)
+                        authenticate=not args.no_auth, record=not args.no_bag,
+                        faults_file=args.faults if pol == args.policy else None)
         try:
             results[pol] = run(cfg, on_step=_progress(pol))
         except HarnessError as exc:

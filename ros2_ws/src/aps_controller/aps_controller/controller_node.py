@@ -8,6 +8,8 @@ The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from aps_common import auth
 from aps_common.graph_node import GraphNode
@@ -71,8 +73,9 @@ class ControllerNode(GraphNode):
         self.pending: dict[int, CgmMeasurement] = {}
         self.decisions: list[Decision] = []
         # Build and warm the QPs before the run so the first decision is as fast as the rest.
-        for j in sorted({1, self.ctrl.alpha, max(self.ctrl.alpha - 1, 1)}):
-            self.ctrl.planner.plan(np.zeros(design.system.n), j)
+        x0 = np.zeros(design.system.n)
+        self.ctrl.decide(0, x0)  # the problem this policy solves inside C∞
+        self.ctrl.planner.plan(x0, self.ctrl.alpha + self.ctrl.tail_steps, hard_steps=0)
         self.output(SCHEDULE, InsulinSchedule)
         self.output(TRANSMISSION_REQUEST, TransmissionRequest)
         self.output(SAFETY_EVENTS, SafetyEvent)
@@ -90,16 +93,23 @@ class ControllerNode(GraphNode):
                 "expected_step": self.expected_step}
 
     def _on_measurement(self, msg: CgmMeasurement) -> bool:
-        """Validate on arrival; False (not from the CGM) for malformed or replayed ones."""
+        """Validate on arrival. Returns False (not the CGM's: it must not advance the
+        barrier) for unreadable or replayed messages: wrong length, non-finite values, a stale
+        or repeated sequence number. Readable ones with implausible content are rejected
+        too, but still count as the CGM's transmission."""
         reason = check_measurement(list(msg.state), msg.glucose_mg_dl, self.ctrl.system)
-        if reason is None and msg.sequence <= self.last_measurement_seq:
+        readable = len(msg.state) == self.ctrl.system.n and all(
+            math.isfinite(v) for v in (*msg.state, msg.glucose_mg_dl))
+        fresh = msg.sequence > self.last_measurement_seq
+        if readable and not fresh:
             reason = (f"stale or repeated sequence {msg.sequence} "
                       f"(last {self.last_measurement_seq})")
+        if readable and fresh:
+            self.last_measurement_seq = msg.sequence
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
-            return False
-        self.last_measurement_seq = msg.sequence
+            return readable and fresh
         if self.mode == "realtime":
             self._handle(msg)
         else:

@@ -3,16 +3,16 @@
 At a transmission at step t with measured state x:
 
 1. **Inside C∞?** If not (a disturbance outside W, model error, an attack), raise a safety
-   event and plan one step with softened constraints; the next transmission is t + 1, and
+   event and plan with softened state constraints; the next transmission is t + 1, and
    self-triggering resumes once a measurement is back inside C∞.
 2. **Horizon τ** from the policy: ``periodic`` 1; ``self-triggered`` α; ``schedule`` the gap to
    the next entry of a validated schedule; ``adaptive`` τ(x) = max{j : x in X_j} (capped);
    ``loss-tolerant`` α - 1, so that one lost transmission retried a step later still lands
    inside α.
-3. **Inputs** u_t..u_{t+k-1}, k = max(τ, α): the robust open-loop problem (eq. (8))
+3. **Inputs** u_t..u_{t+k-1}, k = max(τ, α) + tail: the robust open-loop problem (eq. (8))
 
        minimize   sum_k ||C x̄_k||² + rho ||u_k||²   (x̄: nominal prediction, w = min of W)
-       subject to F x + G û <= g                          (x_k in C∞ for every w in W, û in U^τ)
+       subject to F x + G û <= g   (x_1..x_k in C∞ for every w in W; û in U; tail rows soft)
 
    a cvxpy QP built once per horizon with x as a Parameter (DPP), compiled once to
    Clarabel's standard form, and re-solved by Clarabel for each measured state.
@@ -45,11 +45,11 @@ SOFT_PENALTY = 1e4
 class Decision:
     """What the controller sends after a transmission at ``step``.
 
-    ``inputs`` has shape (k, m) with k >= horizon (k = max(horizon, α) normally): u at steps
-    step .. step+k-1, in model units, one robust open-loop plan; the next transmission is at
-    ``step + horizon``.
+    ``inputs`` has shape (k, m), k = max(horizon, α) + tail (tail 0 by default): u at steps
+    step .. step+k-1 in model units, one open-loop plan, robust for its first max(horizon, α)
+    steps, best effort after; the next transmission is at ``step + horizon``.
     ``status``: ``optimal``, ``fallback-lp`` (QP failed, τ(x)'s LP sequence used) or
-    ``outside`` (state outside C∞, softened one-step plan).
+    ``outside`` (state outside C∞, softened plan).
     """
 
     step: int
@@ -128,14 +128,16 @@ class RobustPlanner:
         self._settings = clarabel.DefaultSettings()
         self._settings.verbose = False
 
-    def problem(self, j: int, soft: bool = False) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
-        """The cvxpy problem of horizon ``j`` (built on first use): (problem, x0, u)."""
-        key = (j, soft)
+    def problem(self, j: int, hard_steps: int | None = None
+                ) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
+        """The cvxpy problem of horizon ``j`` whose first ``hard_steps`` (default all) state
+        constraints are hard, the rest softened (built on first use): (problem, x0, u)."""
+        key = (j, j if hard_steps is None else hard_steps)
         if key not in self._problems:
-            self._problems[key] = self._build(j, soft)
+            self._problems[key] = self._build(*key)
         return self._problems[key]
 
-    def _build(self, j: int, soft: bool) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
+    def _build(self, j: int, hard_steps: int) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
         s = self.system
         olc = open_loop_constraints(s, self.C, j)
         pred = prediction_matrices(s, j)
@@ -146,24 +148,26 @@ class RobustPlanner:
         y = Cbig @ pred.Phi @ x0 + Cbig @ pred.Gamma @ u + Cbig @ pred.Psi @ w_hat
         cost = cp.sum_squares(y) + self.rho * cp.sum_squares(u)
         ns = olc.n_state_rows
-        if soft:
-            # Input rows stay hard (the pump never gets an input outside U); state rows soft.
-            slack = cp.Variable(ns, nonneg=True)
-            cons = [olc.F[:ns] @ x0 + olc.G[:ns] @ u <= olc.g[:ns] + slack,
-                    olc.G[ns:] @ u <= olc.g[ns:]]
+        nh = ns // j * hard_steps  # rows of x_1..x_hard_steps
+        # Input rows are always hard: the pump never gets an input outside U.
+        cons = [olc.G[ns:] @ u <= olc.g[ns:]]
+        if nh:
+            cons.append(olc.F[:nh] @ x0 + olc.G[:nh] @ u <= olc.g[:nh])
+        if nh < ns:
+            slack = cp.Variable(ns - nh, nonneg=True)
+            cons.append(olc.F[nh:ns] @ x0 + olc.G[nh:ns] @ u <= olc.g[nh:ns] + slack)
             cost = cost + SOFT_PENALTY * cp.sum(slack)
-        else:
-            cons = [olc.F @ x0 + olc.G @ u <= olc.g]
         return cp.Problem(cp.Minimize(cost), cons), x0, u
 
-    def plan(self, x: np.ndarray, j: int, soft: bool = False) -> np.ndarray | None:
-        """Inputs (j, m) minimizing the cost under the robust constraints, or None if the
-        QP is infeasible (never for soft problems)."""
+    def plan(self, x: np.ndarray, j: int, hard_steps: int | None = None) -> np.ndarray | None:
+        """Inputs (j, m) minimizing the cost with the robust constraints of x_1..x_hard_steps
+        hard (default: all j) and those of later steps softened; None if infeasible (never
+        when ``hard_steps`` is 0)."""
         import clarabel
 
-        key = (j, soft)
+        key = (j, j if hard_steps is None else hard_steps)
         if key not in self._compiled:
-            self._compiled[key] = _compile(*self.problem(j, soft))
+            self._compiled[key] = _compile(*self.problem(*key))
         c = self._compiled[key]
         x = np.asarray(x, dtype=float)
         solver = clarabel.DefaultSolver(c.P, c.c0 + c.Cx @ x, c.A, c.b0 + c.Bx @ x, c.cones,
@@ -180,13 +184,14 @@ class Controller:
     def __init__(self, system: System, C: Polytope, alpha: int, policy: str,
                  schedule: Sequence[int] | None = None, horizon_steps: int = 288,
                  adaptive_max: int | None = None, rho: float = 1e-2,
-                 rtol: float = DEFAULT_RTOL) -> None:
+                 rtol: float = DEFAULT_RTOL, tail_steps: int | None = None) -> None:
         if policy not in POLICIES:
             raise ValueError(f"unknown policy {policy!r}; expected one of {', '.join(POLICIES)}")
         if alpha < 1:
             raise ValueError(f"safe time alpha = {alpha}: no self-triggered schedule exists")
         self.system, self.C, self.alpha, self.policy = system, C.minimal(), alpha, policy
         self.rtol = rtol
+        self.tail_steps = 0 if tail_steps is None else int(tail_steps)
         self.planner = RobustPlanner(system, self.C, rho)
         self.adaptive_max = adaptive_max or alpha + 2
         self.schedule: list[int] = []
@@ -220,17 +225,23 @@ class Controller:
         """The decision after a transmission of state ``x`` at ``step``."""
         t0 = time.perf_counter()
         x = np.asarray(x, dtype=float)
+        n_tail = self.tail_steps
         if not self.inside(x):
-            u = self.planner.plan(x, 1, soft=True)
+            # Steer back over α (+ tail) steps with all state constraints softened (one step
+            # is too greedy: u reaches glucose only through the model's delays); transmit
+            # again at the next step.
+            u = self.planner.plan(x, self.alpha + n_tail, hard_steps=0)
             if u is None:  # the soft QP cannot be infeasible; guard against solver failure
-                u = np.zeros((1, self.system.m))
+                u = np.zeros((self.alpha, self.system.m))
             return Decision(step, u, 1, step + 1, False, "outside", time.perf_counter() - t0)
         j = self.planned_horizon(step, x)
-        # Plan (and buffer in the pump) at least α inputs even when the next transmission
-        # is sooner: if that transmission is lost and retried a step later, the pump still
-        # holds inputs of one robust plan instead of falling back to basal.
+        # Plan (and buffer in the pump) at least α robust inputs even when the next
+        # transmission is sooner: a transmission lost and retried a step later still finds
+        # inputs of one robust plan. An optional tail of best-effort inputs may follow (state
+        # constraints softened: beyond α no open-loop plan is robust for all of C∞); it is off
+        # by default because under 30 % loss it did worse than basal on the paper's model.
         n_plan = max(j, self.alpha)
-        u = self.planner.plan(x, n_plan)
+        u = self.planner.plan(x, n_plan + n_tail, hard_steps=n_plan)
         status = "optimal"
         if u is None:
             # Numerical trouble near the boundary: τ(x)'s LP gives a feasible sequence.
@@ -241,7 +252,7 @@ class Controller:
 
 
 def check_measurement(state: Sequence[float], glucose_mg_dl: float, system: System,
-                      glucose_range: tuple[float, float] = (20.0, 600.0)) -> str | None:
+                      glucose_range: tuple[float, float] = (0.0, 1000.0)) -> str | None:
     """Why a CGM measurement must be rejected (wrong length, non-finite, glucose outside
     the range a CGM can report, glucose inconsistent with the state), or None."""
     if len(state) != system.n:
