@@ -3,6 +3,12 @@
 Parameters: ``system_file``, ``scenario_file``, ``seed`` (-1: the scenario's), ``steps``,
 ``mode`` (``lockstep``: advance when the pump has delivered u(t); ``realtime``: one step per
 ``sample_time_min * 60 / rate`` wall seconds, with whatever the pump delivered), ``rate``.
+
+Virtual patients: ``backend`` (``linear``: the system file's model; ``simglucose``: a UVa/Padova
+patient, :mod:`aps_plant.patient`, with ``scenario_file`` a patient scenario), ``patient``
+(``adolescent#001`` .. ``child#010``), ``estimator`` (``kalman`` or ``deadbeat``: how the
+published state is built from the CGM samples), ``max_basal_multiple`` (pump limit, x basal),
+``gain_safety_factor`` (F of the van Heusden gain).
 """
 
 from __future__ import annotations
@@ -28,6 +34,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from .plant import Plant
 from .scenario import disturbance_sequence, load_scenario
 
+BACKENDS = ("linear", "simglucose")
+PATIENT_DEFAULTS = {"backend": "linear", "patient": "adolescent#001", "estimator": "kalman",
+                    "max_basal_multiple": 4.0, "gain_safety_factor": 1.0}
+
 DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
             "mode": "lockstep", "rate": 600.0}
 
@@ -38,31 +48,59 @@ class PlantNode(GraphNode):
     def __init__(self) -> None:
         super().__init__("plant", upstream=("pump",))
         p = declare(self, DEFAULTS)
+        q = declare(self, PATIENT_DEFAULTS)
+        backend = require_choice(q, "backend", BACKENDS)
         try:
             system = load_system(require_file(p, "system_file"))
-            scenario = load_scenario(require_file(p, "scenario_file"))
+            scenario = (load_scenario(require_file(p, "scenario_file"))
+                        if backend == "linear" else None)
         except ConfigError as exc:
             raise ParamError("system_file/scenario_file", str(exc)) from None
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         self.rate = require_float(p, "rate", positive=True)
         seed = require_int(p, "seed", -1)
-        seed = scenario.seed if seed < 0 else seed
-        x0 = scenario.initial_state
-        if x0 is not None and x0.size != system.n:
-            raise ParamError("scenario_file", f"initial_state has {x0.size} entries, "
-                             f"expected {system.n}")
-        w = disturbance_sequence(scenario.disturbance, system.W, self.steps, seed)
-        for ev in self.faults.disturbance:  # fault injection: meals W does not allow
-            if 0 <= ev["step"] < self.steps:
-                w[ev["step"]] = np.asarray(ev["w"], dtype=float)
-        self.plant = Plant(system, w, x0)
+        if backend == "simglucose":
+            self.plant = self._patient_plant(system, p, q, seed)
+        else:
+            seed = scenario.seed if seed < 0 else seed
+            x0 = scenario.initial_state
+            if x0 is not None and x0.size != system.n:
+                raise ParamError("scenario_file", f"initial_state has {x0.size} entries, "
+                                 f"expected {system.n}")
+            w = disturbance_sequence(scenario.disturbance, system.W, self.steps, seed)
+            for ev in self.faults.disturbance:  # fault injection: meals W does not allow
+                if 0 <= ev["step"] < self.steps:
+                    w[ev["step"]] = np.asarray(ev["w"], dtype=float)
+            self.plant = Plant(system, w, x0)
         self.sample_time_min = system.sample_time_min
         self.delivered: dict[int, np.ndarray] = {}
         self.output(CLOCK, ClockMsg)
         self.output(PLANT_STATE, PlantState)
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
         self._timer = None
+
+    def _patient_plant(self, system, p: dict, q: dict, seed: int):
+        """The simglucose backend (imported only when selected)."""
+        from .estimator import KINDS
+        from .patient import PatientPlant, load_patient_scenario, patient_names
+
+        patient = q["patient"]
+        if patient not in patient_names():
+            raise ParamError("patient", f"unknown virtual patient {patient!r}")
+        estimator = require_choice(q, "estimator", KINDS)
+        mult = require_float(q, "max_basal_multiple", minimum=1.0)
+        factor = require_float(q, "gain_safety_factor", positive=True)
+        if self.faults.disturbance:
+            raise ParamError("faults_file", "disturbance faults need the linear backend")
+        try:
+            scenario = load_patient_scenario(require_file(p, "scenario_file"))
+            return PatientPlant(system, patient, scenario, self.steps, seed, estimator, mult,
+                                factor)
+        except ConfigError as exc:
+            raise ParamError("scenario_file", str(exc)) from None
+        except ValueError as exc:
+            raise ParamError("system_file", str(exc)) from None
 
     def _on_delivery(self, msg: PumpDelivery) -> None:
         self.delivered[msg.step] = np.asarray(msg.input, dtype=float)

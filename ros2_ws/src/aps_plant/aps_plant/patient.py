@@ -1,0 +1,272 @@
+"""A simglucose (UVa/Padova) virtual patient as the plant, in place of the linear model.
+
+:class:`PatientPlant` has the role of :class:`aps_plant.plant.Plant`: ``advance(u)`` takes the
+input in model units, delivers it as an insulin rate for one 5-min step (constant rate, the
+patient's ODE integrated at simglucose's 1-min steps, meals eaten at 5 g/min as simglucose
+does), then takes one CGM sample (simglucose's sensor model, GuardianRT by default: 5-min
+sample time, seeded noise). Units (see :mod:`aps_plant.mapping`):
+
+* ``rate = clip(basal + scale * u, 0, max_basal_multiple * basal)`` U/min, ``scale`` from the
+  patient's total daily insulin; the delivered rate in model units is ``last_u``.
+* ``glucose()`` is the CGM reading [mg/dL]; ``bg`` is simglucose's blood glucose (its
+  ``BG``, the subcutaneous glucose Gsub) used for the outcome metrics.
+* ``x`` is the estimated model state (:mod:`aps_plant.estimator`) from every CGM sample and
+  the delivered insulin (its glucose entry kept within the sensor's 39..600 mg/dL): what the
+  CGM transmits and what "outside C∞" is judged on.
+* ``disturbance(t)`` is the carbohydrate [g] the scenario announces in step t (the meal, not
+  a model-unit w; meals are unannounced to the controller).
+
+The first sample is taken at t = 0 with the patient at its steady state on basal
+(simglucose's initial state, glucose Gb, which is not 110 mg/dL for most patients).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import yaml
+from aps_offline.system import ConfigError, System
+
+from . import mapping
+from .estimator import KINDS as ESTIMATORS
+from .estimator import StateEstimator
+
+#: OpenAPS's "current basal safety multiplier": the highest temporary basal rate is 4x basal.
+MAX_BASAL_MULTIPLE = 4.0
+MINUTES_PER_DAY = 1440
+START_TIME = datetime(2025, 1, 1, 0, 0)  # runs start at midnight (meal times are clock times)
+
+
+@functools.lru_cache(maxsize=1)
+def _tables():
+    """simglucose's parameter tables (shipped inside the package: no download)."""
+    from importlib.resources import files
+
+    import pandas as pd
+
+    base = files("simglucose") / "params"
+    return (pd.read_csv(base / "vpatient_params.csv"), pd.read_csv(base / "Quest.csv"),
+            pd.read_csv(base / "sensor_params.csv"))
+
+
+def patient_names() -> list[str]:
+    """The 30 virtual patients: adolescent#001..010, adult#001..010, child#001..010."""
+    return [str(n) for n in _tables()[0]["Name"]]
+
+
+def patient_info(name: str) -> dict:
+    """Body weight, basal [U/min], TDI [U/day], CR, CF and Gb of a virtual patient."""
+    vp, quest, _ = _tables()
+    if name not in set(vp["Name"]):
+        raise ValueError(f"unknown patient {name!r}; expected one of adolescent#001..010, "
+                         "adult#001..010, child#001..010")
+    p = vp.loc[vp["Name"] == name].iloc[0]
+    q = quest.loc[quest["Name"] == name].iloc[0]
+    return {"name": name, "body_weight_kg": float(p["BW"]),
+            "basal_u_per_min": mapping.basal_u_per_min(float(p["u2ss"]), float(p["BW"])),
+            "tdi_u_per_day": float(q["TDI"]), "cr_g_per_u": float(q["CR"]),
+            "cf_mg_dl_per_u": float(q["CF"]), "gb_mg_dl": float(p["Gb"])}
+
+
+def make_patient(name: str):
+    """simglucose's ``T1DPatient`` for ``name``, with its parameters as plain floats.
+
+    ``T1DPatient.withName`` keeps them in a pandas Series, and the ODE right-hand side reads
+    about 45 of them per evaluation through ``Series.__getattr__``: 90% of the run time. The
+    same values in a namespace give the same trajectory about ten times faster.
+    """
+    from types import SimpleNamespace
+
+    from simglucose.patient.t1dpatient import T1DPatient
+
+    vp = _tables()[0]
+    if name not in set(vp["Name"]):
+        raise ValueError(f"unknown patient {name!r}")
+    row = vp.loc[vp["Name"] == name].squeeze()
+    init = row.iloc[2:15].to_numpy(dtype=float)
+    params = SimpleNamespace(**{k: (v if isinstance(v, str) else float(v))
+                                for k, v in row.items()})
+    return T1DPatient(params, init_state=init)
+
+
+# ----- scenarios ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PatientScenario:
+    """A meal scenario for virtual patients (``scenarios/patient_day.yaml``).
+
+    Schema::
+
+        name: patient_day
+        seed: 1                 # CGM noise and (if random) meals; a run's seed overrides it
+        sensor: GuardianRT      # simglucose sensor (sample time must equal the model's 5 min)
+        meals:
+          random: true          # simglucose's RandomScenario, seeded: a new day every 24 h
+          # or a fixed daily list (clock time in minutes after midnight, grams):
+          # list: [{time_min: 420, carbs_g: 45}, {time_min: 720, carbs_g: 70}]
+    """
+
+    name: str
+    seed: int
+    sensor: str
+    random_meals: bool
+    meal_list: tuple[tuple[int, float], ...]
+    text: str
+
+    def meals(self, steps: int, sample_time_min: float, seed: int | None = None
+              ) -> list[tuple[int, float]]:
+        """(minute from the start, grams) of every meal in ``steps`` steps, deterministic."""
+        seed = self.seed if seed is None or seed < 0 else seed
+        horizon = round(steps * sample_time_min)
+        days = horizon // MINUTES_PER_DAY + 1
+        out: list[tuple[int, float]] = []
+        if self.random_meals:
+            from simglucose.simulation.scenario_gen import RandomScenario
+
+            logging.getLogger("simglucose.simulation.scenario_gen").setLevel(logging.WARNING)
+            sc = RandomScenario(start_time=START_TIME, seed=seed)
+            for d in range(days):
+                day = sc.scenario if d == 0 else sc.create_scenario()
+                for t, g in zip(day["meal"]["time"], day["meal"]["amount"]):
+                    out.append((d * MINUTES_PER_DAY + int(t), float(g)))
+        else:
+            for d in range(days):
+                out.extend((d * MINUTES_PER_DAY + t, g) for t, g in self.meal_list)
+        return sorted((t, g) for t, g in out if 0 <= t < horizon and g > 0)
+
+
+def load_patient_scenario(path: str | Path) -> PatientScenario:
+    """Read and validate a patient scenario file (errors are one-line ConfigErrors)."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text()
+        doc = yaml.safe_load(text)
+    except OSError as exc:
+        raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
+    except yaml.YAMLError:
+        raise ConfigError("<yaml>", "not valid YAML", src) from None
+    if not isinstance(doc, dict):
+        raise ConfigError("<top>", "the file must be a YAML mapping", src)
+    seed = doc.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed", "must be an integer >= 0", src)
+    sensor = doc.get("sensor", "GuardianRT")
+    if sensor not in set(_tables()[2]["Name"]):
+        raise ConfigError("sensor", f"unknown simglucose sensor {sensor!r}", src)
+    meals = doc.get("meals")
+    if not isinstance(meals, dict):
+        raise ConfigError("meals", "missing or not a mapping (random: true, or list: [...])",
+                          src)
+    random_meals = meals.get("random", False) is True
+    items: list[tuple[int, float]] = []
+    if not random_meals:
+        lst = meals.get("list")
+        if not isinstance(lst, list) or not lst:
+            raise ConfigError("meals.list", "must be a non-empty list (or set random: true)",
+                              src)
+        for i, m in enumerate(lst):
+            f = f"meals.list[{i}]"
+            if not isinstance(m, dict) or not {"time_min", "carbs_g"} <= set(m):
+                raise ConfigError(f, "needs time_min and carbs_g", src)
+            t, g = m["time_min"], m["carbs_g"]
+            if isinstance(t, bool) or not isinstance(t, int) or not 0 <= t < MINUTES_PER_DAY:
+                raise ConfigError(f"{f}.time_min", "must be an integer in [0, 1440)", src)
+            if isinstance(g, bool) or not isinstance(g, (int, float)) or not (
+                    np.isfinite(g) and g >= 0):
+                raise ConfigError(f"{f}.carbs_g", "must be a number >= 0", src)
+            items.append((t, float(g)))
+    return PatientScenario(str(doc.get("name", path.stem)), seed, sensor, random_meals,
+                           tuple(items), text)
+
+
+# ----- the plant ------------------------------------------------------------------------------
+
+class PatientPlant:
+    """One virtual patient stepped 5 min at a time; same interface as ``Plant``."""
+
+    def __init__(self, system: System, patient: str, scenario: PatientScenario, steps: int,
+                 seed: int = -1, estimator: str = "kalman",
+                 max_basal_multiple: float = MAX_BASAL_MULTIPLE,
+                 safety_factor: float = 1.0) -> None:
+        from simglucose.sensor.cgm import CGMSensor
+
+        for name in ("simglucose.patient.t1dpatient", "simglucose.sensor.cgm"):
+            logging.getLogger(name).setLevel(logging.WARNING)
+        if estimator not in ESTIMATORS:
+            raise ValueError(f"unknown estimator {estimator!r}")
+        if not max_basal_multiple >= 1.0:
+            raise ValueError("max_basal_multiple must be >= 1")
+        self.system = system
+        k_model = mapping.check_vh_structure(system.A, system.B, system.C)
+        self.info = patient_info(patient)
+        self.seed = scenario.seed if seed < 0 else seed
+        self.basal = self.info["basal_u_per_min"]
+        self.scale = mapping.model_unit(k_model, self.info["tdi_u_per_day"], safety_factor)
+        self.max_rate = max_basal_multiple * self.basal
+        self.k_i = mapping.vh_gain(self.info["tdi_u_per_day"], safety_factor)
+        self.patient = make_patient(patient)
+        self.sensor = CGMSensor.withName(scenario.sensor, seed=self.seed)
+        if float(self.sensor.sample_time) != float(system.sample_time_min):
+            raise ValueError(f"sensor {scenario.sensor} samples every "
+                             f"{self.sensor.sample_time:g} min, the model every "
+                             f"{system.sample_time_min:g} min")
+        self.minutes = round(system.sample_time_min)
+        self.meals = scenario.meals(steps, system.sample_time_min, self.seed)
+        self._meal_at: dict[int, float] = {}
+        for minute, grams in self.meals:  # meals in the same minute add up
+            self._meal_at[minute] = self._meal_at.get(minute, 0.0) + grams
+        self.estimator = StateEstimator(system.A, system.B, system.C, system.E, estimator)
+        self.t = 0
+        self.cgm = float(self.sensor.measure(self.patient))
+        self.bg = float(self.patient.observation.Gsub)
+        lo, hi = float(self.sensor._params["min"]), float(self.sensor._params["max"])
+        self._y_range = (mapping.deviation(lo), mapping.deviation(hi))
+        self.x = self._published(self.estimator.update(mapping.deviation(self.cgm)))
+        self.last_u = np.zeros(system.m)
+        self.last_rate = self.basal
+        self.saturated = False  # the last command was outside what the pump can deliver
+
+    def disturbance(self, t: int) -> np.ndarray:
+        """Carbohydrate [g] announced during step t (one entry per disturbance input)."""
+        lo, hi = t * self.minutes, (t + 1) * self.minutes
+        g = sum(v for k, v in self._meal_at.items() if lo <= k < hi)
+        return np.full(self.system.p, float(g))
+
+    def glucose(self) -> float:
+        """The current CGM reading in mg/dL."""
+        return self.cgm
+
+    def advance(self, u: np.ndarray) -> np.ndarray:
+        """Deliver u(t) (model units) for one step; returns the new state estimate."""
+        from simglucose.patient.t1dpatient import Action
+
+        u = np.asarray(u, dtype=float).reshape(self.system.m)
+        wanted = mapping.to_rate(u[0], self.basal, self.scale)
+        rate = mapping.clip_rate(wanted, self.max_rate)
+        self.saturated = not np.isclose(rate, wanted, rtol=1e-9, atol=1e-12)
+        start = self.t * self.minutes
+        for k in range(self.minutes):
+            self.patient.step(Action(CHO=self._meal_at.get(start + k, 0.0), insulin=rate))
+        self.t += 1
+        self.cgm = float(self.sensor.measure(self.patient))
+        self.bg = float(self.patient.observation.Gsub)
+        self.last_rate = rate
+        self.last_u = np.array([mapping.to_model(rate, self.basal, self.scale)])
+        self.x = self._published(self.estimator.update(mapping.deviation(self.cgm),
+                                                       self.last_u))
+        return self.x
+
+    def _published(self, x: np.ndarray) -> np.ndarray:
+        """The estimate with its glucose component inside the sensor's range (a CGM reports
+        39..600 mg/dL; the filter may overshoot a saturated reading), so the transmitted
+        glucose ``110 + C x`` is always one the CGM could send. The filter keeps its own
+        unclipped state."""
+        x = np.array(x, dtype=float)
+        x[2] = float(np.clip(x[2], *self._y_range))
+        return x
