@@ -187,10 +187,11 @@ class Graph:
         p.wait(timeout=30)
         self.down.add(name)
 
-    def failed(self) -> tuple[str, int] | None:
-        """The first node that has exited (other than one killed on purpose), if any."""
+    def failed(self, planned: set[str] = frozenset()) -> tuple[str, int] | None:
+        """The first node that has exited (other than one killed on purpose), if any;
+        ``planned``: nodes whose death by SIGKILL the fault plan foresees."""
         for name, p in self.procs.items():
-            if name in self.down:
+            if name in self.down or (name in planned and p.poll() == -signal.SIGKILL):
                 continue
             rc = p.poll()
             if rc is not None:
@@ -277,7 +278,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         killer = Killer(plan, graph, monitor, out)
         while not monitor.finished():
             killer.step()
-            _check(graph)
+            _check(graph, {k["node"] for k in killer.pending})
             if time.monotonic() > deadline:
                 raise HarnessError(f"run did not finish in {cfg.run_timeout_s:g} s "
                                    f"(plant at step {monitor.plant_step})")
@@ -337,11 +338,19 @@ class Killer:
         m = self.monitor
         for k in list(self.pending):
             name, at = k["node"], k["at_step"]
-            if m.step_of(name if name != RECORDER else "plant") >= at:
-                self.pending.remove(k)
-                self.graph.kill(name)
-                self.dead[name] = {"until": at + k.get("restart_after", 0),
-                                   "last": m.syncs.get(name), "since": m.plant_step}
+            if name == RECORDER:  # not in the barrier: killed from outside when due
+                if m.plant_step >= at:
+                    self.graph.kill(name)
+                else:
+                    continue
+            elif self.graph.procs[name].poll() is None or m.step_of(name) < at:
+                # Lockstep nodes kill themselves (SIGKILL) right after finishing `at`, so the
+                # kill lands at an exact step; wait for the death and its last StepSync.
+                continue
+            self.graph.down.add(name)
+            self.pending.remove(k)
+            self.dead[name] = {"until": at + k.get("restart_after", 0),
+                               "last": m.syncs.get(name), "since": m.plant_step}
         for name, d in list(self.dead.items()):
             if name in PROXY_NEEDS and d["last"] is not None:
                 self._stand_in(name, d)
@@ -409,8 +418,8 @@ def bag_summary(bag: Path, published: dict[str, int]) -> dict:
     return {"bag_dir": str(bag), "bag_counts": counts, "bag_messages_lost": lost}
 
 
-def _check(graph: Graph) -> None:
-    bad = graph.failed()
+def _check(graph: Graph, planned: set[str] = frozenset()) -> None:
+    bad = graph.failed(planned)
     if bad is not None:
         name, rc = bad
         raise HarnessError(f"node '{name}' exited with code {rc}: {graph.log_tail(name)}")

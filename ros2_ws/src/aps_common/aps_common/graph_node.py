@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -89,6 +90,18 @@ class GraphNode(Node):
         self._sync_pub.publish(StepSync(
             stamp=step_time(step, self.sample_time_min), step=step, node=self.get_name(),
             topics=topics, published_counts=[self.counts[t] for t in topics]))
+        if self.resume_step is None and any(
+                k["node"] == self.get_name() and k["at_step"] == step for k in self.faults.kills):
+            self._die()
+
+    def _die(self) -> None:
+        """Fault injection: SIGKILL this process right after finishing the planned step (so
+        the kill lands at an exact step), once what it published has been acknowledged."""
+        from rclpy.duration import Duration
+
+        for pub in (*self._pubs.values(), self._sync_pub):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+        os.kill(os.getpid(), signal.SIGKILL)
 
     # ----- inputs -----------------------------------------------------------------------
     def input(self, topic: str, msg_type: type, callback: Callable[[Any], None],
