@@ -1,0 +1,2 @@
+# an empty document
+# expect-field: <top>

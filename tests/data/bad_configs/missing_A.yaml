@@ -1,0 +1,10 @@
+# A is missing
+# expect-field: A
+name: bad
+sample_time_min: 5
+B: [[-2.0], [0.0], [0.0]]
+E: [[0.0], [0.0], [1.0]]
+C: [[0, 0, 1]]
+state:       {lower: [-30, -30, -30], upper: [30, 30, 30]}
+input:       {lower: [-10], upper: [100]}
+disturbance: {lower: [0], upper: [10]}
