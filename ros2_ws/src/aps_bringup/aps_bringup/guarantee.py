@@ -53,10 +53,14 @@ def beyond_alpha_since_received(steps: int, received: Sequence[int], alpha: int)
 
 
 def classify_violations(states: Sequence[Sequence[float]], disturbances: Sequence[Sequence[float]],
-                        C: Polytope, W: Polytope, guaranteed: set[int]) -> dict[str, int]:
+                        C: Polytope, W: Polytope, guaranteed: set[int],
+                        plan_start: Sequence[int | None] | None = None) -> dict[str, int]:
     """Steps whose true state left C∞, by cause.
 
-    ``outside_W``: a disturbance outside W occurred since the state was last inside C∞;
+    ``outside_W``: a disturbance outside W occurred since the state was last inside C∞, or
+    since the start of the plan the pump was applying then (``plan_start[k]``: the step at
+    which the plan delivered at step k was made; a plan made before a big meal is void
+    even if the state still looks inside);
     ``inside_W_guaranteed``: the guarantee covered the step (a broken promise);
     ``inside_W_unguaranteed``: it did not (loss, fallback, a gap longer than α).
     """
@@ -67,7 +71,12 @@ def classify_violations(states: Sequence[Sequence[float]], disturbances: Sequenc
         if C.contains_point(np.asarray(x), RTOL):
             last_inside = t
             continue
-        if any(w_outside[last_inside:t]):
+        start = last_inside
+        if plan_start is not None and last_inside < len(plan_start):
+            ps = plan_start[last_inside]
+            if ps is not None:
+                start = min(start, ps)
+        if any(w_outside[start:t]):
             out["outside_W"] += 1
         elif t in guaranteed:
             out["inside_W_guaranteed"] += 1

@@ -339,7 +339,9 @@ class Monitor:
             "unguaranteed_steps": steps - len(guaranteed),
             "steps_beyond_alpha_since_received": beyond_alpha_since_received(
                 steps, [x.step for x in sched], self.design.alpha),
-            "state_violations": classify_violations(states, dist, C, s.W, guaranteed),
+            "state_violations": classify_violations(
+                states, dist, C, s.W, guaranteed,
+                [None if q is None else authentic.get(q) for q in from_plan]),
         }
 
     def summary(self) -> dict:

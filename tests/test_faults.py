@@ -1,0 +1,111 @@
+"""The fault matrix: runs through the harness (separate processes) with injected faults.
+
+Expectations come from the fault plans and the paper's guarantee, not from the code under
+test: what a plan injects is counted here from the plan itself.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from aps_bringup.harness import RunConfig, run
+from aps_common.faults import load_fault_plan
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = str(ROOT / "offline/configs/paper.yaml")
+DAY = str(ROOT / "scenarios/paper_day.yaml")
+FAULTS = ROOT / "scenarios/faults"
+STEPS = 288
+
+
+def _run(tmp_path: Path, name: str, faults: Path, policy: str, steps: int = STEPS) -> dict:
+    s = run(RunConfig(system_file=PAPER, scenario_file=DAY, policy=policy, steps=steps,
+                      out_dir=str(tmp_path / name), faults_file=str(faults), record=True))
+    # Nothing outside U, ever, and no node crashed (killed nodes were restarted).
+    assert s["deliveries_outside_U"] == 0
+    assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]
+    # Every step has a delivery record, except while the pump itself is down.
+    pump_down = sum(k.get("restart_after", 0) for k in load_fault_plan(faults).kills
+                    if k["node"] == "pump")
+    assert steps - pump_down <= s["deliveries"] <= steps
+    return s
+
+
+@pytest.mark.parametrize("name", ["loss10", "loss30"])
+def test_loss_guarantee_and_loss_tolerant_policy(tmp_path, name):
+    f = FAULTS / f"{name}.yaml"
+    plan = load_fault_plan(f)
+    assert plan.policy == "loss-tolerant"
+    tol = _run(tmp_path, "tolerant", f, "loss-tolerant")
+    plain = _run(tmp_path, "plain", f, "self-triggered")
+    for s in (tol, plain):
+        # With every disturbance inside W, the guarantee is honoured wherever it applies.
+        assert s["state_violations"]["inside_W_guaranteed"] == 0
+        assert s["state_violations"]["outside_W"] == 0
+        assert s["faults_injected"] > 0
+        assert s["bag_messages_lost"] == 0
+    if name == "loss10":
+        # At 30 % loss on every link both policies lose the loop (the pump's basal fallback
+        # lets this model's near-triple-integrator dynamics run away; see the README), so
+        # the policies are compared where the loop survives.
+        assert tol["unguaranteed_steps"] < plain["unguaranteed_steps"]
+        assert tol["fallback_steps"] < plain["fallback_steps"]
+
+
+def test_rogue_schedules_are_never_accepted(tmp_path):
+    f = FAULTS / "rogue.yaml"
+    plan = load_fault_plan(f)
+    s = _run(tmp_path, "rogue", f, "self-triggered")
+    r = plan.rogue
+    expected = len(range(r["from_step"], STEPS + 1, r["every"]))
+    assert s["faults_injected_by_kind"]["rogue_schedules"] == expected
+    assert s["rejected_messages"].get("unauthenticated", 0) == expected
+    assert s["unauthenticated_accepted"] == 0
+    assert s["state_violations"] == {"inside_W_guaranteed": 0, "inside_W_unguaranteed": 0,
+                                     "outside_W": 0}
+
+
+def test_every_malformed_message_is_rejected(tmp_path):
+    f = FAULTS / "malformed.yaml"
+    plan = load_fault_plan(f)
+    s = _run(tmp_path, "malformed", f, "self-triggered")
+    assert s["faults_injected_by_kind"]["malformed"] == len(plan.malformed)
+    assert sum(s["rejected_messages"].values()) == len(plan.malformed)
+    assert s["unauthenticated_accepted"] == 0
+    # The real loop is undisturbed: the same transmissions as a clean self-triggered day.
+    assert s["transmissions"] == STEPS // 3 and s["fallback_steps"] == 0
+    assert s["state_violations_total"] == 0
+
+
+def test_controller_killed_and_restarted(tmp_path):
+    f = FAULTS / "kill-controller.yaml"
+    plan = load_fault_plan(f)
+    s = _run(tmp_path, "kill", f, "self-triggered")
+    assert s["node_restarts"] == len(plan.kills) == 1
+    assert s["state_violations"]["inside_W_guaranteed"] == 0
+    assert s["bag_messages_lost"] == 0
+    # While the controller is down the CGM keeps transmitting (retries), no schedule comes.
+    assert s["transmissions"] >= STEPS // 3
+
+
+def test_disturbance_outside_W_switches_to_every_step(tmp_path):
+    f = FAULTS / "big-meal.yaml"
+    s = _run(tmp_path, "meal", f, "self-triggered")
+    v = s["state_violations"]
+    assert v["inside_W_guaranteed"] == 0 and v["outside_W"] > 0
+    assert s["safety_events_by_kind"].get("STATE_OUTSIDE_INVARIANT", 0) > 0
+    assert s["min_gap"] == 1  # transmitting every step while outside C∞
+    assert s["transmissions"] > STEPS // 3
+
+
+@pytest.mark.parametrize("node", ["cgm", "pump"])
+def test_cgm_and_pump_kills_are_survived(tmp_path, node):
+    f = tmp_path / f"kill-{node}.yaml"
+    f.write_text(yaml.safe_dump({"name": f"kill-{node}",
+                                 "kill": [{"node": node, "at_step": 30, "restart_after": 3}]}))
+    s = _run(tmp_path, node, f, "self-triggered", steps=72)
+    assert s["node_restarts"] == 1
+    assert s["state_violations"]["inside_W_guaranteed"] == 0
+    assert s["bag_messages_lost"] == 0
