@@ -212,9 +212,6 @@ def test_directory_as_config(tmp_path):
     assert_one_line_error(proc, "<file>")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="library bug: load_system reads the file as UTF-8 without catching "
-                   "UnicodeDecodeError (a Traceback)")
 def test_binary_file_as_config(tmp_path):
     path = tmp_path / "binary.yaml"
     path.write_bytes(b"\xff\xfe\x00\x81 A: [[1]]\n")
@@ -226,9 +223,6 @@ def _paper_doc() -> dict:
     return yaml.safe_load((CONFIGS / "paper.yaml").read_text())
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="library bug: a system without disturbance columns (E is n x 0) "
-                   "passes validation, then max_rci raises ValueError (a Traceback)")
 def test_no_disturbance_columns(tmp_path):
     doc = _paper_doc()
     doc["E"] = [[], [], []]
@@ -240,9 +234,6 @@ def test_no_disturbance_columns(tmp_path):
     assert proc.returncode in (0, 2, 3)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="library bug: Polytope.support_rows enumerates vertices of a flat "
-                   "disturbance box (one channel with lower == upper) and raises ValueError")
 def test_disturbance_channel_fixed_at_zero(tmp_path):
     doc = _paper_doc()
     doc["E"] = [[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]

@@ -10,12 +10,11 @@ Polytopes: P and Q are convex hulls of random points (H-form from scipy's Convex
 "Q ⊆ P" is decided independently by checking Q's generating points against P's inequalities.
 
 Examples are derandomized (fixed by hypothesis from the test source) so the suite is
-reproducible; set APS_HYPOTHESIS_RANDOM=1 to explore fresh examples (the known-bug xfail on
-the certificate property is then not strict, as a random run may miss the bug).
+reproducible; set APS_HYPOTHESIS_RANDOM=1 to explore fresh examples.
 
-Known library bug (reported): max_rci can report convergence for a set that fails the
-certificate. ``test_converged_set_is_certified`` and ``test_regression_*`` are strict xfails
-until it is fixed; they turn into failures (XPASS) once it is, to remind removing the marks.
+``test_converged_set_is_certified`` and ``test_regression_*`` were written against a bug
+(max_rci reporting convergence for a set that fails the certificate: near-duplicate rows,
+far-away rows setting the tolerance, an unbounded lift in pre_set); they guard its fix.
 """
 
 from __future__ import annotations
@@ -177,10 +176,6 @@ def _reference_table(case: Case, C: Polytope, j_max: int) -> list[tuple[int, boo
     return table
 
 
-@pytest.mark.xfail(strict=DERANDOMIZE, raises=AssertionError,
-                   reason="library bug: max_rci reports convergence for sets that fail the "
-                   "invariance certificate (minimal() drops or loosens rows; see "
-                   "test_regression_* below)")
 @NO_SHRINK
 @given(systems())
 def test_converged_set_is_certified(case):
@@ -231,9 +226,6 @@ REGRESSIONS = {
 }
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="library bug: max_rci reports convergence to a set that is not "
-                   "robust control invariant")
 @pytest.mark.parametrize("name", sorted(REGRESSIONS))
 def test_regression_converged_set_is_certified(name):
     system = REGRESSIONS[name]
@@ -258,10 +250,6 @@ FAR_ROW_CASE = Case(
     np.array([-0.572]), np.array([1.294]), np.array([-0.3, -0.153]), np.array([0.191, 0.079]))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="library bug: scale() counts far-away redundant rows, so the "
-                   "projection method's X_1 loses its facets (see test_polytope "
-                   "test_far_redundant_row_does_not_change_tolerance)")
 def test_regression_projection_stays_inside_C():
     system = FAR_ROW_CASE.system
     res = max_rci(system, max_iter=30, time_budget_s=10)

@@ -147,10 +147,7 @@ def test_minimal_simplex_with_redundant_rows(s):
 
 
 @pytest.mark.parametrize(
-    "s", [1e-3, 1.0, pytest.param(1e3, marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError,
-        reason="library bug: minimal() merges distinct near-parallel facets at large scale "
-        "(row dedup bins normals with the offset tolerance rtol*scale)"))])
+    "s", [1e-3, 1.0, 1e3])
 def test_minimal_keeps_a_thin_corner_cut(s):
     """Box [-s, s]^2 with its corner (s, s) cut by a facet tilted by 4e-4 rad from x1 <= s.
 
@@ -286,9 +283,6 @@ def test_containment_of_lower_dimensional_sets(s):
     assert not seg_in.contains(box)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="library bug: contains() enumerates the vertices of an "
-                   "unbounded full-dimensional set and raises ValueError")
 @pytest.mark.parametrize("which", ["halfplane", "strip"])
 def test_box_does_not_contain_unbounded_set(which):
     box = Polytope.from_box([-1, -1], [1, 1])
@@ -419,9 +413,6 @@ def test_pontryagin_difference_of_boxes(s):
     assert Polytope.from_box(lo, up).pontryagin_difference(wide).is_empty()
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="library bug: support_rows() enumerates vertices of a "
-                   "bounded but flat set (dim <= 3) and raises ValueError")
 def test_support_rows_and_pontryagin_with_flat_set():
     # W = [0, 1] x {0}: a segment in R^2 (e.g. a disturbance channel fixed at 0)
     W = Polytope.from_box([0.0, 0.0], [1.0, 0.0])

@@ -30,11 +30,13 @@ def robust_tightening(S: Polytope, E: np.ndarray, W: Polytope) -> np.ndarray:
     return W.support_rows(S.H @ E)
 
 
-def pre_set(system: System, S: Polytope) -> Polytope:
+def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Polytope:
     """Robust one-step predecessor set of ``S`` (irredundant), for any number of inputs.
 
     Builds ``{(x, u) : H (A x + B u) <= h - max_w H E w, u in U}`` and projects out ``u``:
-    one Fourier-Motzkin elimination for m = 1, the general projection for m > 1.
+    one Fourier-Motzkin elimination for m = 1, the general projection for m > 1. With
+    ``within``, returns ``Pre(S) ∩ within``; bounding x in the lifted polytope keeps it at
+    the scale of ``within`` (without it, x is bounded only through A and can be huge).
     """
     S = S.minimal()
     h_tight = S.h - robust_tightening(S, system.E, system.W)
@@ -43,6 +45,10 @@ def pre_set(system: System, S: Polytope) -> Polytope:
     H = np.vstack([np.hstack([S.H @ system.A, S.H @ system.B]),
                    np.hstack([np.zeros((HU.n_constraints, n)), HU.H])])
     h = np.concatenate([h_tight, HU.h])
+    if within is not None:
+        Wn = within.normalized()
+        H = np.vstack([H, np.hstack([Wn.H, np.zeros((Wn.n_constraints, m))])])
+        h = np.concatenate([h, Wn.h])
     return Polytope(H, h).project(list(range(n)), method="fm" if m == 1 else "auto")
 
 
@@ -88,7 +94,7 @@ def max_rci(
     omega = system.X.minimal()
     facets = [omega.n_constraints]
     for k in range(1, max_iter + 1):
-        nxt = omega.intersect(pre_set(system, omega)).minimal()
+        nxt = omega.intersect(pre_set(system, omega, within=omega)).minimal()
         if nxt.is_empty(rtol) or not nxt.is_full_dim(rtol):
             return InvariantResult("empty", None, k, facets, time.perf_counter() - t0,
                                    "an iterate became empty: no robust control invariant set")

@@ -28,7 +28,7 @@ DEFAULT_RTOL = 1e-7
 #: Coefficients below ``ZERO_COEF * ||row||`` count as zero in Fourier-Motzkin elimination.
 ZERO_COEF = 1e-12
 #: Rows of norm below this, combined from unit rows, are treated as ``0 @ x <= h``.
-CANCEL_TOL = 1e-9
+CANCEL_TOL = 1e-6
 _TINY = 1e-300
 
 
@@ -83,7 +83,13 @@ class Polytope:
         return self.H.shape[0]
 
     def scale(self) -> float:
-        """Characteristic magnitude ``max_i |h_i|`` of the normalized rows."""
+        """Characteristic magnitude of the set: the largest |coordinate| of its vertices when
+        they are known (a property of the set: far-away redundant rows, which
+        Fourier-Motzkin makes many of, must not loosen every tolerance), else ``max_i |h_i|``
+        of the normalized rows."""
+        V = self._cache.get("vertices")
+        if V is not None and V.size:
+            return max(float(np.max(np.abs(V))), _TINY)
         P = self.normalized()
         return max(float(np.max(np.abs(P.h))) if P.h.size else 0.0, _TINY)
 
@@ -125,7 +131,7 @@ class Polytope:
         which is exact; others solve one LP per row.
         """
         D = np.atleast_2d(np.asarray(D, dtype=float))
-        if self.dim <= 3 and self.is_bounded():
+        if self.dim <= 3 and self.is_bounded() and (self.dim == 1 or self.is_full_dim()):
             V = self.vertices()
             if V.shape[0]:
                 return np.max(D @ V.T, axis=1)
@@ -200,7 +206,7 @@ class Polytope:
             return False
         P = self.normalized()
         tol = rtol * max(P.scale(), other.scale())
-        V = other.vertices() if other.is_full_dim(rtol) else None
+        V = other.vertices() if other.is_full_dim(rtol) and other.is_bounded() else None
         if V is not None and V.size:
             return bool(np.all(P.H @ V.T <= P.h[:, None] + tol))
         for Hi, hi in zip(P.H, P.h):
@@ -298,8 +304,13 @@ class Polytope:
         P = self.normalized()
         if P.n_constraints == 0:
             return P
-        Hh = _unique_rows(np.hstack([P.H, P.h[:, None]]), P.tol(rtol))
-        P = Polytope(Hh[:, :-1], Hh[:, -1])
+        # Near-duplicate rows: normals compared without units (scaled by the set's scale, so
+        # that the bin is rtol for normals and rtol * scale for offsets), and the tightest
+        # row of each group is the one kept (sorted by offset first).
+        s = P.scale()
+        order = np.argsort(P.h, kind="stable")
+        Hh = _unique_rows(np.hstack([P.H[order] * s, P.h[order, None]]), P.tol(rtol))
+        P = Polytope(Hh[:, :-1] / s, Hh[:, -1])
         hs = P._qhull()
         if hs is not None and np.all(np.isfinite(hs.intersections)):
             V = _unique_rows(hs.intersections, P.tol(rtol))
@@ -307,6 +318,12 @@ class Polytope:
             # tight vertices per row (Qhull's dual_vertices can keep near-degenerate rows).
             tight = np.abs(P.H @ V.T - P.h[:, None]) <= P.tol(rtol) * 10
             keep = np.array([_spans_facet(V[t], P.dim, P.tol(rtol)) for t in tight], bool)
+            # The vertex test has an absolute tolerance: drop a row only if an LP confirms
+            # that the kept rows imply it (never enlarge the set by more than the tolerance).
+            for i in np.flatnonzero(~keep):
+                rest = Polytope(P.H[keep], P.h[keep])
+                if rest.n_constraints == 0 or rest.support(P.H[i]) > P.h[i] + P.tol(rtol):
+                    keep[i] = True
             out = Polytope(P.H[keep], P.h[keep])
             out._cache["vertices"] = V
             return out

@@ -139,9 +139,12 @@ def parse_set(doc: dict, field: str, dim: int, src: str | None = None) -> Polyto
             raise ConfigError(field, f"lower[{i}] = {lo[i]:g} > upper[{i}] = {up[i]:g}", src)
         P = Polytope.from_box(lo, up)
     elif "H" in spec or "h" in spec:
-        H = _matrix(spec, "H", None, dim, src) if "H" in spec else None
-        if H is None:
+        if "H" not in spec:
             raise ConfigError(f"{field}.H", "missing key", src)
+        try:
+            H = _matrix(spec, "H", None, dim, src)
+        except ConfigError as exc:
+            raise ConfigError(f"{field}.H", exc.problem, src) from None
         h = _vector(spec, "h", field, H.shape[0], src)
         P = Polytope(H, h)
     else:
@@ -169,6 +172,9 @@ def system_from_dict(doc: object, src: str | None = None) -> System:
         raise ConfigError("A", f"must be square, got {A.shape[0]}x{A.shape[1]}", src)
     B = _matrix(doc, "B", n, None, src)
     E = _matrix(doc, "E", n, None, src)
+    if E.shape[1] == 0:
+        raise ConfigError("E", "needs at least one column (a zero column with disturbance "
+                          "bounds [0, 0] means no disturbance)", src)
     C = _matrix(doc, "C", None, n, src)
     X = parse_set(doc, "state", n, src)
     U = parse_set(doc, "input", B.shape[1], src)
@@ -184,6 +190,8 @@ def load_system(path: str | Path) -> System:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
+    except UnicodeDecodeError:
+        raise ConfigError("<file>", "not a text file (invalid UTF-8)", src) from None
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -1,6 +1,5 @@
 # disturbance H has 2 columns, E has 1
 # expect-field: disturbance.H
-# known-bug: the field is reported as "H", not "disturbance.H" (which set?)
 name: bad
 sample_time_min: 5
 A: [[2.91, -2.822625, 0.9126005],
