@@ -1,21 +1,24 @@
 """One place where linear programs are solved.
 
 Every LP in the package goes through :func:`solve_lp`, so the solver and its tolerances are
-stated once: HiGHS (``scipy.optimize.linprog(method="highs")``) with primal and dual
+stated once: HiGHS (through highspy, one reused ``Highs`` object) with primal and dual
 feasibility tolerances of 1e-9. Results that depend on an LP therefore depend on HiGHS.
 """
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 
+import highspy
 import numpy as np
-from scipy.optimize import linprog
+from scipy import sparse
 from scipy.sparse import spmatrix
 
 #: HiGHS feasibility tolerances (absolute, on the scaled problem HiGHS builds internally).
 HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
-SOLVER_NAME = "HiGHS (scipy.optimize.linprog, method='highs')"
+SOLVER_NAME = "HiGHS (highspy, one reused Highs object)"
 
 
 @dataclass(frozen=True)
@@ -25,6 +28,37 @@ class LPResult:
     status: str
     x: np.ndarray | None
     value: float
+
+
+def _new_highs() -> highspy.Highs:
+    """A silent Highs object (its constructor prints a banner on fd 1, hidden here)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            h = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    h.setOptionValue("output_flag", False)
+    for k, v in HIGHS_OPTIONS.items():
+        h.setOptionValue(k, v)
+    return h
+
+
+_HIGHS: list[highspy.Highs] = []
+
+
+def _bounds(bounds: object, n: int) -> tuple[np.ndarray, np.ndarray]:
+    inf = highspy.kHighsInf
+    if isinstance(bounds, tuple) and len(bounds) == 2 and not isinstance(bounds[0], tuple):
+        pairs = [bounds] * n
+    else:
+        pairs = list(bounds)  # type: ignore[call-overload]
+    lo = np.array([-inf if b[0] is None else float(b[0]) for b in pairs])
+    up = np.array([inf if b[1] is None else float(b[1]) for b in pairs])
+    return lo, up
 
 
 def solve_lp(
@@ -37,17 +71,49 @@ def solve_lp(
 ) -> LPResult:
     """Minimize ``c @ x`` subject to ``A_ub x <= b_ub``, ``A_eq x = b_eq`` and ``bounds``.
 
-    Variables are free unless ``bounds`` says otherwise (scipy's default is ``x >= 0``;
-    polytope code almost always wants free variables).
+    Variables are free unless ``bounds`` says otherwise. One reused highspy.Highs object.
     """
-    res = linprog(
-        c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
-        method="highs", options=HIGHS_OPTIONS,
-    )
-    if res.status == 0:
-        return LPResult("optimal", np.asarray(res.x), float(res.fun))
-    if res.status == 2:
+    if not _HIGHS:
+        _HIGHS.append(_new_highs())
+    h = _HIGHS[0]
+    c = np.asarray(c, dtype=float).reshape(-1)
+    n = c.size
+    inf = highspy.kHighsInf
+    blocks, lo_r, up_r = [], [], []
+    if A_ub is not None and np.shape(A_ub)[0] > 0:
+        blocks.append(sparse.csr_matrix(A_ub))
+        b = np.asarray(b_ub, dtype=float).reshape(-1)
+        lo_r.append(np.full(b.size, -inf))
+        up_r.append(b)
+    if A_eq is not None and np.shape(A_eq)[0] > 0:
+        blocks.append(sparse.csr_matrix(A_eq))
+        b = np.asarray(b_eq, dtype=float).reshape(-1)
+        lo_r.append(b)
+        up_r.append(b)
+    A = sparse.vstack(blocks, format="csc") if blocks else sparse.csc_matrix((0, n))
+    lo_c, up_c = _bounds(bounds, n)
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n, A.shape[0]
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = c, lo_c, up_c
+    lp.row_lower_ = np.concatenate(lo_r) if lo_r else np.zeros(0)
+    lp.row_upper_ = np.concatenate(up_r) if up_r else np.zeros(0)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
+    h.clearSolver()
+    h.passModel(lp)
+    h.setOptionValue("presolve", "choose")
+    h.run()
+    st = h.getModelStatus()
+    if st == highspy.HighsModelStatus.kUnboundedOrInfeasible:
+        h.setOptionValue("presolve", "off")
+        h.clearSolver()
+        h.run()
+        st = h.getModelStatus()
+    if st == highspy.HighsModelStatus.kOptimal:
+        return LPResult("optimal", np.array(h.getSolution().col_value),
+                        float(h.getInfo().objective_function_value))
+    if st == highspy.HighsModelStatus.kInfeasible:
         return LPResult("infeasible", None, np.inf)
-    if res.status == 3:
+    if st == highspy.HighsModelStatus.kUnbounded:
         return LPResult("unbounded", None, -np.inf)
-    raise RuntimeError(f"LP solver failed: {res.message}")
+    raise RuntimeError(f"LP solver failed: {h.modelStatusToString(st)}")
