@@ -182,8 +182,8 @@ def system_from_dict(doc: object, src: str | None = None) -> System:
     return System(name, float(ts), A, B, E, C, X, U, W)
 
 
-def load_system(path: str | Path) -> System:
-    """Read and validate a YAML system file."""
+def read_yaml(path: str | Path) -> tuple[object, str, str]:
+    """Read a YAML file: ``(document, text, source name)``; problems are ConfigErrors."""
     path = Path(path)
     src = str(path)
     try:
@@ -198,4 +198,18 @@ def load_system(path: str | Path) -> System:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError("<yaml>", f"not valid YAML{line}", src) from None
+    return doc, text, src
+
+
+def read_yaml_mapping(path: str | Path) -> tuple[dict, str, str]:
+    """:func:`read_yaml` for files whose top level must be a mapping."""
+    doc, text, src = read_yaml(path)
+    if not isinstance(doc, dict):
+        raise ConfigError("<top>", "the file must be a YAML mapping", src)
+    return doc, text, src
+
+
+def load_system(path: str | Path) -> System:
+    """Read and validate a YAML system file."""
+    doc, _, src = read_yaml(path)
     return system_from_dict(doc, src)

@@ -29,8 +29,7 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-import yaml
-from aps_offline.system import ConfigError, System
+from aps_offline.system import ConfigError, System, read_yaml_mapping
 
 from . import mapping
 from .estimator import KINDS as ESTIMATORS
@@ -142,17 +141,7 @@ class PatientScenario:
 
 def load_patient_scenario(path: str | Path) -> PatientScenario:
     """Read and validate a patient scenario file (errors are one-line ConfigErrors)."""
-    path = Path(path)
-    src = str(path)
-    try:
-        text = path.read_text()
-        doc = yaml.safe_load(text)
-    except OSError as exc:
-        raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
-    except yaml.YAMLError:
-        raise ConfigError("<yaml>", "not valid YAML", src) from None
-    if not isinstance(doc, dict):
-        raise ConfigError("<top>", "the file must be a YAML mapping", src)
+    doc, text, src = read_yaml_mapping(path)
     seed = doc.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", "must be an integer >= 0", src)
@@ -181,7 +170,7 @@ def load_patient_scenario(path: str | Path) -> PatientScenario:
                     np.isfinite(g) and g >= 0):
                 raise ConfigError(f"{f}.carbs_g", "must be a number >= 0", src)
             items.append((t, float(g)))
-    return PatientScenario(str(doc.get("name", path.stem)), seed, sensor, random_meals,
+    return PatientScenario(str(doc.get("name", Path(path).stem)), seed, sensor, random_meals,
                            tuple(items), text)
 
 

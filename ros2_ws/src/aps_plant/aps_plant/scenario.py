@@ -27,9 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from aps_offline.polytope import Polytope
-from aps_offline.system import ConfigError
+from aps_offline.system import ConfigError, read_yaml_mapping
 
 KINDS = ("random", "meals", "worst_case")
 
@@ -47,17 +46,7 @@ class Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (errors are one-line :class:`ConfigError`)."""
-    path = Path(path)
-    src = str(path)
-    try:
-        text = path.read_text()
-        doc = yaml.safe_load(text)
-    except OSError as exc:
-        raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
-    except yaml.YAMLError:
-        raise ConfigError("<yaml>", "not valid YAML", src) from None
-    if not isinstance(doc, dict):
-        raise ConfigError("<top>", "the file must be a YAML mapping", src)
+    doc, text, src = read_yaml_mapping(path)
     seed = doc.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ConfigError("seed", "must be an integer", src)
@@ -100,7 +89,7 @@ def load_scenario(path: str | Path) -> Scenario:
         if v not in ("upper", "lower") and not (isinstance(v, list) and _is_vector(v)):
             raise ConfigError("disturbance.value", "must be upper, lower or a list of numbers",
                               src)
-    return Scenario(str(doc.get("name", path.stem)), seed, x0, dist, text)
+    return Scenario(str(doc.get("name", Path(path).stem)), seed, x0, dist, text)
 
 
 def _is_int(v: object) -> bool:
