@@ -34,7 +34,8 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
     """Robust one-step predecessor set of ``S`` (irredundant), for any number of inputs.
 
     Builds ``{(x, u) : H (A x + B u) <= h - max_w H E w, u in U}`` and projects out ``u``:
-    one Fourier-Motzkin elimination for m = 1, the general projection for m > 1. With
+    Fourier-Motzkin elimination for m <= 2 (measured much faster than vertex projection for
+    m = 2), the general projection for m > 2. With
     ``within``, returns ``Pre(S) ∩ within``; bounding x in the lifted polytope keeps it at
     the scale of ``within`` (without it, x is bounded only through A and can be huge).
     """
@@ -49,7 +50,7 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
         Wn = within.normalized()
         H = np.vstack([H, np.hstack([Wn.H, np.zeros((Wn.n_constraints, m))])])
         h = np.concatenate([h, Wn.h])
-    return Polytope(H, h).project(list(range(n)), method="fm" if m == 1 else "auto")
+    return Polytope(H, h).project(list(range(n)), method="fm" if m <= 2 else "auto")
 
 
 @dataclass
