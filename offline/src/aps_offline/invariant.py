@@ -149,7 +149,7 @@ def certify_invariance(system: System, C: Polytope, rtol: float = DEFAULT_RTOL) 
     HB = C.H @ system.B
     blk = np.vstack([np.hstack([HB, -np.ones((k, 1))]),
                      np.hstack([U.H, np.zeros((U.n_constraints, 1))])])
-    A_ub = sparse.block_diag([sparse.csr_matrix(blk)] * nv, format="csr")
+    A_ub = sparse.kron(sparse.identity(nv, format="csr"), sparse.csr_matrix(blk), format="csr")
     rhs = [np.concatenate([C.h - t - C.H @ system.A @ v, U.h]) for v in V]
     c = np.tile(np.r_[np.zeros(m), 1.0], nv)
     res = solve_lp(c, A_ub, np.concatenate(rhs))

@@ -78,8 +78,8 @@ def _min_slack(olc: OpenLoopConstraints, X0: np.ndarray) -> tuple[np.ndarray, np
     slack_col = np.zeros((olc.G.shape[0], 1))
     slack_col[:ns] = -1.0
     blk = sparse.csr_matrix(np.hstack([olc.G, slack_col]))
-    A_ub = sparse.block_diag([blk] * nv, format="csr")
-    b_ub = np.concatenate([olc.g - olc.F @ x0 for x0 in X0])
+    A_ub = sparse.kron(sparse.identity(nv, format="csr"), blk, format="csr")
+    b_ub = (olc.g[None, :] - X0 @ olc.F.T).ravel()
     c = np.tile(np.r_[np.zeros(q), 1.0], nv)
     res = solve_lp(c, A_ub, b_ub)
     if res.status != "optimal":
