@@ -43,6 +43,7 @@ run: pkgs
 	$(VENV)/bin/aps-offline reproduce --config offline/configs/paper.yaml --out runs/offline
 	$(VENV)/bin/aps-run --config offline/configs/paper.yaml --scenario scenarios/paper_day.yaml \
 		--policy self-triggered --steps 288 --compare --out runs/latest
+	$(VENV)/bin/aps-bag count runs/latest/bag
 
 lint: venv
 	$(VENV)/bin/ruff check offline tests bench ros2_ws/src
