@@ -260,6 +260,11 @@ class Monitor:
         """The plant has published its final state and every announced message arrived."""
         if self.plant_step < self.cfg.steps:
             return False
+        # Every loop node's last step announced too (so the counts below are final); in
+        # realtime the controller answers measurements as they come and announces no steps.
+        loop = ("cgm", "controller", "pump") if self.cfg.mode == "lockstep" else ("cgm", "pump")
+        if any(self.step_of(n) < self.cfg.steps - 1 for n in loop):
+            return False
         pub = self.published()
         return all(self.received[t] >= n for t, n in pub.items() if t in MONITORED)
 
