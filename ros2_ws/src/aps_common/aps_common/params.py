@@ -66,3 +66,16 @@ def require_float(params: dict, name: str, minimum: float | None = None,
     if minimum is not None and v < minimum:
         raise ParamError(name, f"must be >= {minimum}, got {v}")
     return float(v)
+
+
+def require_key_file(params: dict, name: str) -> bytes | None:
+    """The authentication key in the file ``name`` names (None when the value is empty)."""
+    if not params[name]:
+        return None
+    path = require_file(params, name)
+    from .auth import read_key_file
+
+    try:
+        return read_key_file(path)
+    except (OSError, ValueError) as exc:
+        raise ParamError(name, str(exc)) from None

@@ -21,6 +21,7 @@ from aps_common.params import (
     require_file,
     require_float,
     require_int,
+    require_key_file,
 )
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, SAFETY_EVENTS, SCHEDULE, TRANSMISSION_REQUEST
@@ -58,12 +59,7 @@ class ControllerNode(GraphNode):
         except (ScheduleError, ValueError) as exc:
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None
-        self.key = None
-        if p["auth_key_file"]:
-            try:
-                self.key = auth.read_key_file(require_file(p, "auth_key_file"))
-            except (OSError, ValueError) as exc:
-                raise ParamError("auth_key_file", str(exc)) from None
+        self.key = require_key_file(p, "auth_key_file")
         self.sample_time_min = design.system.sample_time_min
         # Restored after a restart: schedules must keep increasing sequence numbers.
         self.sequence = int(self.persisted.get("sequence", 0))

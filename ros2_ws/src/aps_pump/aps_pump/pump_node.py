@@ -7,7 +7,6 @@ controller has finished step t; ``realtime``: deliver half a step after the plan
 
 from __future__ import annotations
 
-from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -17,6 +16,7 @@ from aps_common.params import (
     require_file,
     require_float,
     require_int,
+    require_key_file,
 )
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
@@ -50,12 +50,7 @@ class PumpNode(GraphNode):
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         self.rate = require_float(p, "rate", positive=True)
-        key = None
-        if p["auth_key_file"]:
-            try:
-                key = auth.read_key_file(require_file(p, "auth_key_file"))
-            except (OSError, ValueError) as exc:
-                raise ParamError("auth_key_file", str(exc)) from None
+        key = require_key_file(p, "auth_key_file")
         try:
             self.logic = PumpLogic(system.U, system.m, key)
         except ValueError as exc:
