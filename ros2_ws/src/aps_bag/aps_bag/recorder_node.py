@@ -3,9 +3,12 @@
 ``ros2 run aps_bag recorder --ros-args -p output:=BAG_DIR`` (or ``aps-recorder``) subscribes,
 with serialized (raw) subscriptions, to every topic in :data:`aps_common.topics.GRAPH_TOPICS`
 and writes what arrives, as it arrives, with :class:`aps_bag.bagfile.BagWriter`. Subscription
-QoS: reliable and keep-all (a slow recorder applies back-pressure instead of dropping), volatile
-durability (matches volatile and transient-local publishers alike), except ``/run/info``:
-transient-local, so its latched message is recorded even by a late recorder.
+QoS: reliable and keep-all (a slow recorder applies back-pressure instead of dropping) and
+transient-local like every other subscriber of the graph, so that a publisher the recorder
+matches late (a restarted node acts as soon as it has the latched start signal) still hands
+over the history it published before the match (up to its depth,
+:data:`aps_common.topics.HISTORY_DEPTH`) instead of losing it; every graph publisher is
+transient-local. ``/run/info`` is latched (depth 1).
 
 Parameters: ``output`` (bag directory; default ``rosbag2_<date-time>`` as rosbag2 names it),
 ``overwrite`` (replace an existing bag there), ``chunk_bytes`` (an MCAP chunk is closed and
@@ -58,7 +61,7 @@ DRAIN_QUIET_S = 0.3
 DRAIN_MAX_S = 3.0
 #: What the recorder asks for on data topics (see the module docstring).
 RECORD_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL,
-                        durability=DurabilityPolicy.VOLATILE)
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STAMPED_FIRST = ("builtin_interfaces/Time", "builtin_interfaces/msg/Time", "std_msgs/Header",
                  "std_msgs/msg/Header", "Header")
 

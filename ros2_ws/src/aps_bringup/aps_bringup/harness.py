@@ -376,7 +376,8 @@ class Killer:
             last = d["last"]
             step = self.monitor.step_of(name)
             state.update(resume_step=step + 1,
-                         counts=dict(zip(last.topics, last.published_counts)) if last else {})
+                         counts=dict(zip(last.topics, last.published_counts)) if last else {},
+                         ready_matches=self.monitor.expected_without(name, self.graph.down))
             f.write_text(json.dumps(state))
         self.graph.start(name)
         self.restarts[name] = self.restarts.get(name, 0) + 1

@@ -139,6 +139,7 @@ class Monitor:
             graph[role] = {"pub": [*INJECTOR_ENTRY["pub"], sync_topic(role)],
                            "sub": [*INJECTOR_ENTRY["sub"], sync_topic("plant")]}
         self.expected = expected_matches(graph, extra_subscribers)
+        self._graph, self._extra_subscribers = graph, extra_subscribers
         self._stand_in_pubs: dict[str, Any] = {}
         self.heartbeats: dict[str, dict[str, int]] = {}
         self.received: Counter = Counter()
@@ -211,6 +212,12 @@ class Monitor:
             if bad:
                 out[n] = bad
         return out
+
+    def expected_without(self, name: str, down: set[str]) -> dict[str, int]:
+        """What ``name`` must see matched when the nodes in ``down`` are not running (the
+        restart handshake, :mod:`aps_common.graph_node`)."""
+        graph = {n: e for n, e in self._graph.items() if n not in down or n == name}
+        return expected_matches(graph, self._extra_subscribers)[name]
 
     def connected(self, nodes: list[str]) -> bool:
         """True when every node's endpoints and this monitor's subscriptions are matched."""

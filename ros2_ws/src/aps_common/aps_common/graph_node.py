@@ -5,6 +5,13 @@ heartbeat on its ``/sim/sync/<node>``: a StepSync with ``step = -1`` whose ``top
 ``pub:<topic>`` / ``sub:<topic>`` and whose counts are the matched endpoint counts of its
 publishers and subscriptions. The harness knows the graph, waits until every expected
 endpoint is matched, then publishes the latched RunInfo on ``/run/info``: that is the start.
+
+A node restarted mid-run (fault injection) finds the latched RunInfo at once; it repeats the
+same check before it acts: the harness writes the endpoint counts the node must see matched
+(``ready_matches``, its downstream nodes, the monitor and the recorder) into its state file,
+and the node keeps beating, and does not start, until its own endpoints reach them. Without
+this, what it publishes before a subscriber has matched it reaches that subscriber only
+through the transient-local history, and not at all where a subscriber has none.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ class GraphNode(Node):
         self.barrier = Barrier(upstream, frozenset())
         self.sample_time_min = 5.0
         self.run_info: RunInfo | None = None
+        self._pending_info: RunInfo | None = None
         # Each node announces its steps on its own topic and listens only to its upstream's,
         # so a StepSync reaches just the nodes that wait for it.
         self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS)
@@ -167,20 +175,39 @@ class GraphNode(Node):
             self.progress()
 
     def _on_run_info(self, msg: RunInfo) -> None:
-        if self.run_info is None:
-            self.run_info = msg
-            self._heartbeat.cancel()
-            self.on_start(msg)
-            self.progress()
+        if self.run_info is not None or self._pending_info is not None:
+            return
+        self._pending_info = msg
+        self._start_if_matched()
 
-    def _beat(self) -> None:
+    def _start_if_matched(self) -> None:
+        """Start the run once the RunInfo is here and (after a restart) every endpoint the
+        harness listed in ``ready_matches`` is matched."""
+        if self._pending_info is None or self.run_info is not None:
+            return
+        matched = self._matches()
+        want = self.persisted.get("ready_matches", {}) if self.resume_step is not None else {}
+        if any(matched.get(k, 0) < n for k, n in want.items()):
+            return  # checked again on the next heartbeat
+        self.run_info, self._pending_info = self._pending_info, None
+        self._heartbeat.cancel()
+        self.on_start(self.run_info)
+        self.progress()
+
+    def _matches(self) -> dict[str, int]:
+        """Matched endpoint counts: ``pub:<topic>`` subscribers, ``sub:<topic>`` publishers."""
         pubs = {**self._pubs, sync_topic(self.get_name()): self._sync_pub}
         subs = {**self._subs, **self._sync_subs}
-        topics = [f"pub:{t}" for t in pubs] + [f"sub:{t}" for t in subs]
-        counts = [p.get_subscription_count() for p in pubs.values()] + [
-            s.get_publisher_count() for s in subs.values()]
-        self._sync_pub.publish(StepSync(step=READY_STEP, node=self.get_name(), topics=topics,
-                                        published_counts=counts))
+        out = {f"pub:{t}": p.get_subscription_count() for t, p in pubs.items()}
+        out.update({f"sub:{t}": s.get_publisher_count() for t, s in subs.items()})
+        return out
+
+    def _beat(self) -> None:
+        matched = self._matches()
+        self._sync_pub.publish(StepSync(step=READY_STEP, node=self.get_name(),
+                                        topics=list(matched),
+                                        published_counts=list(matched.values())))
+        self._start_if_matched()
 
     # ----- hooks ------------------------------------------------------------------------
     def on_start(self, info: RunInfo) -> None:
