@@ -10,7 +10,7 @@ STAMPS := .stamps
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
 ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-.PHONY: all venv ros pkgs run test lint clean
+.PHONY: all venv ros pkgs run test lint soak clean
 
 all: pkgs
 
@@ -50,6 +50,11 @@ lint: venv
 
 test: pkgs lint
 	APS_REQUIRE_ROS=1 $(VPY) -m pytest -q tests
+
+# The whole fault matrix N times in a row (a flaky fault test is a product bug).
+N ?= 10
+soak: pkgs
+	bash tools/soak.sh $(N)
 
 clean:
 	rm -rf $(STAMPS) ros2_ws/build ros2_ws/install ros2_ws/log runs

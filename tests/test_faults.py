@@ -109,3 +109,16 @@ def test_cgm_and_pump_kills_are_survived(tmp_path, node):
     assert s["node_restarts"] == 1
     assert s["state_violations"]["inside_W_guaranteed"] == 0
     assert s["bag_messages_lost"] == 0
+
+
+def test_recorder_killed_and_restarted_loses_nothing(tmp_path):
+    f = FAULTS / "kill-recorder.yaml"
+    plan = load_fault_plan(f)
+    assert [k["node"] for k in plan.kills] == ["recorder"]
+    s = _run(tmp_path, "krec", f, "self-triggered")
+    assert s["node_restarts"] == 1
+    # The loop does not wait for the recorder: a clean self-triggered day.
+    assert s["transmissions"] == STEPS // 3 and s["state_violations_total"] == 0
+    # Two bags (the killed one reindexed); together they hold every published message.
+    assert len(s["bag_dirs"]) == 2 and s["bags_reindexed"] == [s["bag_dirs"][0]]
+    assert s["bag_messages_lost"] == 0

@@ -405,18 +405,42 @@ def _drain(monitor: Monitor, quiet_s: float = 0.2, max_s: float = 5.0) -> None:
 
 def bag_summary(bag: Path, published: dict[str, int]) -> dict:
     """The recorded bag's per-topic counts and how many published messages it lacks
-    (``published``: the nodes' counts; ``/run/info`` is published once, by the monitor)."""
+    (``published``: the nodes' counts; ``/run/info`` is published once, by the monitor).
+
+    A run whose recorder was killed and restarted has several bags (``bag``, ``bag_1``, ...):
+    a killed bag (no ``metadata.yaml``) is reindexed first, and the messages lost are those
+    in none of them (a message both hold, e.g. history the restarted recorder received, is
+    counted once: messages are told apart by their serialized bytes, which carry the step).
+    """
+    from aps_bag.bagfile import BagReader, reindex
     from aps_common.topics import RUN_INFO
 
-    meta = bag / "metadata.yaml"
-    if not meta.is_file():
-        raise HarnessError(f"the recorder did not finish its bag: no {meta}")
-    info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+    bags = [bag] + sorted((p for p in bag.parent.glob(f"{bag.name}_*") if p.is_dir()),
+                          key=lambda p: int(p.name.rsplit("_", 1)[1]))
+    reindexed = []
+    for b in bags:
+        if not (b / "metadata.yaml").is_file():
+            if len(bags) == 1:
+                raise HarnessError(f"the recorder did not finish its bag: no {b / 'metadata.yaml'}")
+            reindex(b, repair=True)
+            reindexed.append(str(b))
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: int(t["message_count"])
               for t in info["topics_with_message_count"]}
     expected = {**published, RUN_INFO: 1}
-    lost = sum(max(0, int(n) - counts.get(t, 0)) for t, n in expected.items())
-    return {"bag_dir": str(bag), "bag_counts": counts, "bag_messages_lost": lost}
+    if len(bags) == 1:
+        held = counts
+    else:
+        distinct: dict[str, set[bytes]] = {}
+        for b in bags:
+            for m in BagReader(b).messages():
+                distinct.setdefault(m.topic, set()).add(m.data)
+        held = {t: len(v) for t, v in distinct.items()}
+    lost = sum(max(0, int(n) - held.get(t, 0)) for t, n in expected.items())
+    out = {"bag_dir": str(bag), "bag_counts": counts, "bag_messages_lost": lost}
+    if len(bags) > 1:
+        out.update(bag_dirs=[str(b) for b in bags], bags_reindexed=reindexed)
+    return out
 
 
 def _check(graph: Graph, planned: set[str] = frozenset()) -> None:
