@@ -6,7 +6,9 @@ find_package(builtin_interfaces REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 
 set(msg_files
+  "msg/CgmSample.msg"
   "msg/CgmMeasurement.msg"
+  "msg/StateEstimate.msg"
   "msg/InsulinSchedule.msg"
   "msg/TransmissionRequest.msg"
   "msg/PumpDelivery.msg"

@@ -61,23 +61,26 @@ def run_one(config: str, scenario_file: str, patient: str, policy: str, steps: i
 
     design = _design(config)
     sc = load_patient_scenario(scenario_file)
-    plant = PatientPlant(design.system, patient, sc, steps, seed, estimator,
+    plant = PatientPlant(design.system, patient, sc, steps, seed,
                          max_basal_multiple, gain_safety_factor)
-    rec = {"bg": [plant.bg], "cgm": [plant.cgm], "rate_u_per_h": [], "saturated": [],
+    rec = {"bg": [plant.bg], "cgm": [plant.cgm()], "rate_u_per_h": [], "saturated": [],
            "status": {}}
 
     def on_step(t, p, d, dl) -> None:
         rec["bg"].append(p.bg)
-        rec["cgm"].append(p.cgm)
+        rec["cgm"].append(p.cgm())
         rec["rate_u_per_h"].append(p.last_rate * 60.0)
         rec["saturated"].append(bool(p.saturated))
         if d is not None:
             rec["status"][t] = d.status
 
-    tr = simulate(design, None, policy, steps, plant=plant, on_step=on_step)
+    tr = simulate(design, None, policy, steps, plant=plant, on_step=on_step,
+                  estimator=estimator)
     trace = {"patient": patient, "policy": policy, "steps": steps, "seed": plant.seed,
              "meals": plant.meals, "basal_u_per_h": plant.basal * 60.0,
-             "max_rate_u_per_h": plant.max_rate * 60.0, "state": tr["state"],
+             "max_rate_u_per_h": plant.max_rate * 60.0,
+             # the controller's estimate: a patient has no state in model coordinates
+             "state": tr["estimate_all"] + [tr["estimate_all"][-1]],
              "input": tr["input"], "fallback": tr["fallback"],
              "transmissions": tr["transmissions"], "bg": rec["bg"], "cgm": rec["cgm"],
              "rate_u_per_h": rec["rate_u_per_h"], "saturated": rec["saturated"],

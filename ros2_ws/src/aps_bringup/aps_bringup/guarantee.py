@@ -68,7 +68,7 @@ def classify_violations(states: Sequence[Sequence[float]], disturbances: Sequenc
     w_outside = [not W.contains_point(np.asarray(w), RTOL) for w in disturbances]
     last_inside = 0
     for t, x in enumerate(states):
-        if C.contains_point(np.asarray(x), RTOL):
+        if len(x) == 0 or C.contains_point(np.asarray(x), RTOL):  # no truth: patients
             last_inside = t
             continue
         start = last_inside

@@ -117,6 +117,11 @@ def node_params(cfg: RunConfig, key_file: str | None, out_dir: Path | None = Non
                     ((out_dir or Path(cfg.out_dir or ".")) / f"state_{k['node']}.json").resolve())
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
+    plant, ctrl = params["plant"], params["controller"]
+    if "estimator" in plant:  # the estimator moved to the controller (it was a plant option)
+        ctrl.setdefault("estimator", plant.pop("estimator"))
+    if plant.get("backend") == "simglucose":  # a patient: noisy CGM, model error
+        ctrl.setdefault("estimator", "kalman")
     return {node: {"ros__parameters": p} for node, p in params.items()}
 
 
@@ -131,8 +136,8 @@ NODE_MODULES = {"plant": "aps_plant.plant_node", "cgm": "aps_cgm.cgm_node",
                 "rogue": "aps_bringup.injector"}
 #: What a dead node's stand-in waits for before announcing step t: (upstream, offset) pairs,
 #: i.e. the upstream must have finished step t + offset (mirrors each node's own barrier).
-PROXY_NEEDS = {"cgm": (("plant", 0), ("controller", -1)), "controller": (("cgm", 0),),
-               "pump": (("controller", 0),)}
+PROXY_NEEDS = {"cgm": (("plant", 0), ("controller", -1)),
+               "controller": (("cgm", 0), ("pump", -1)), "pump": (("controller", 0),)}
 
 
 def ros_env(domain_id: int) -> dict[str, str]:

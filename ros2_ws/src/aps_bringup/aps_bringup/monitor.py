@@ -17,6 +17,7 @@ from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
     DATA_QOS,
+    ESTIMATE,
     LATCHED_QOS,
     NODES,
     PLANT_STATE,
@@ -34,6 +35,7 @@ from aps_msgs.msg import (
     PumpDelivery,
     RunInfo,
     SafetyEvent,
+    StateEstimate,
     StepSync,
     TransmissionRequest,
 )
@@ -49,9 +51,10 @@ GRAPH: dict[str, dict[str, list[str]]] = {
     "cgm": {"pub": [CGM_MEASUREMENT, SAFETY_EVENTS, sync_topic("cgm")],
             "sub": [PLANT_STATE, TRANSMISSION_REQUEST, sync_topic("plant"),
                     sync_topic("controller")]},
-    "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS,
+    "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS, ESTIMATE,
                            sync_topic("controller")],
-                   "sub": [CGM_MEASUREMENT, sync_topic("cgm")]},
+                   "sub": [CGM_MEASUREMENT, PUMP_DELIVERY, sync_topic("cgm"),
+                           sync_topic("pump")]},
     "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, sync_topic("pump")],
              "sub": [SCHEDULE, sync_topic("controller"), sync_topic("cgm")]},
 }
@@ -60,12 +63,14 @@ INJECTOR_ENTRY = {"pub": [CGM_MEASUREMENT, SCHEDULE], "sub": [PLANT_STATE, CGM_M
 SYNC_TOPICS = {sync_topic(n): StepSync for n in (*NODES, "injector", "rogue")}
 MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
-             PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, **SYNC_TOPICS}
+             PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, ESTIMATE: StateEstimate,
+             **SYNC_TOPICS}
 #: Rejection reasons (SafetyEvent texts of the nodes) by category, first match wins.
 REJECT_CATEGORIES = (
     ("authentication", "unauthenticated"), ("non-finite", "non_finite"),
-    ("sensor range", "glucose_out_of_range"), ("entries, expected", "wrong_state_length"),
-    ("does not match", "inconsistent_glucose"), ("stale or repeated", "stale_or_repeated"),
+    ("sensor range", "glucose_out_of_range"), ("no samples", "no_samples"),
+    ("out of order", "samples_out_of_order"), ("conflicts with", "conflicting_sample"),
+    ("last sample is of step", "wrong_last_sample"), ("stale or repeated", "stale_or_repeated"),
     ("already past", "past_start"), ("outside U", "outside_U"), ("input_dim", "wrong_input_dim"),
     ("arrived at step", "late"), ("acknowledges", "unexpected_ack"), ("malformed", "malformed"),
 )
@@ -150,6 +155,7 @@ class Monitor:
         self.schedules: list[InsulinSchedule] = []
         self.events: list[SafetyEvent] = []
         self.requests: list[TransmissionRequest] = []
+        self.estimates: dict[int, StateEstimate] = {}
         self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
@@ -193,6 +199,8 @@ class Monitor:
                 self.events.append(msg)
             elif topic == TRANSMISSION_REQUEST:
                 self.requests.append(msg)
+            elif topic == ESTIMATE:
+                self.estimates[msg.step] = msg
         return cb
 
     def spin_once(self, timeout_s: float) -> None:
@@ -287,17 +295,20 @@ class Monitor:
             "fallback": [bool(self.deliveries[t].source == PumpDelivery.SOURCE_FALLBACK)
                          if t in self.deliveries else None for t in steps],
             "transmissions": [m.step for m in self.cgm_measurements()],
+            "glucose": [self.states[t].glucose_mg_dl for t in steps],
+            "cgm": [self.states[t].cgm_mg_dl for t in steps],
+            "estimate": {str(t): list(e.state) for t, e in sorted(self.estimates.items())},
         }
 
     def cgm_measurements(self) -> list[CgmMeasurement]:
         """The CGM's own transmissions among what was seen on /cgm/measurement: well-formed,
-        consistent, with strictly increasing sequence numbers (injected ones are not)."""
-        from aps_controller.decision import check_measurement
+        with strictly increasing sequence numbers (injected ones are not)."""
+        from aps_controller.observer import check_samples
 
         out, last = [], -1
         for m in self.measurements:
-            if m.sequence > last and check_measurement(
-                    list(m.state), m.glucose_mg_dl, self.design.system) is None:
+            if m.sequence > last and check_samples(
+                    [(s.step, s.glucose_mg_dl) for s in m.samples], m.step) is None:
                 out.append(m)
                 last = m.sequence
         return out
@@ -334,7 +345,7 @@ class Monitor:
         delivered = [self.deliveries[t] for t in sorted(self.deliveries)]
         from_plan = [None if d.source == PumpDelivery.SOURCE_FALLBACK else d.schedule_sequence
                      for d in delivered]
-        inside = [C.contains_point(np.asarray(x), 1e-6) for x in states]
+        inside = [C.contains_point(np.asarray(x), 1e-6) if x else True for x in states]
         guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
         U = s.U
         rejected = Counter(reject_category(e.reason) for e in self.events
@@ -368,7 +379,13 @@ class Monitor:
         tx = (dict(zip(cgm_sync.topics, cgm_sync.published_counts)).get(CGM_MEASUREMENT, 0)
               if cgm_sync is not None else len(tx_steps))
         violations = [t for t, s in sorted(self.states.items())
-                      if not C.contains_point(np.asarray(s.state), 1e-6)]
+                      if len(s.state) and not C.contains_point(np.asarray(s.state), 1e-6)]
+        est_out = [t for t, e in sorted(self.estimates.items())
+                   if not C.contains_point(np.asarray(e.state), 1e-6)]
+        errors = [float(np.max(np.abs(np.asarray(e.state) - np.asarray(self.states[t].state))))
+                  for t, e in self.estimates.items()
+                  if t in self.states and len(self.states[t].state) == len(e.state)]
+        n_samples = [len(m.samples) for m in cgm_tx]
         fallback = sum(d.source == PumpDelivery.SOURCE_FALLBACK for d in self.deliveries.values())
         glucose = [s.glucose_mg_dl for _, s in sorted(self.states.items())]
         faults = self.fault_summary(cgm_tx, self.controller_schedules())
@@ -389,6 +406,19 @@ class Monitor:
             "transmission_steps": tx_steps,
             "state_violations_total": len(violations),
             "violation_steps": violations,
+            # judged on the true state (above: every step) and on the controller's estimate
+            # (at the transmissions, where it has one)
+            "state_violations_estimate": len(est_out),
+            "estimate_violation_steps": est_out,
+            "estimation_error_max": max(errors) if errors else None,
+            "estimates": len(self.estimates),
+            "assumed_inputs": (max(e.assumed_inputs for e in self.estimates.values())
+                               if self.estimates else 0),
+            "samples": sum(n_samples),
+            "samples_per_transmission": {
+                "mean": round(sum(n_samples) / len(n_samples), 4) if n_samples else None,
+                "max": max(n_samples) if n_samples else None,
+                "histogram": {str(k): v for k, v in sorted(Counter(n_samples).items())}},
             "fallback_steps": int(fallback),
             "safety_events": len(self.events),
             "safety_events_by_kind": dict(Counter(EVENT_KINDS.get(e.kind, str(e.kind))

@@ -1,23 +1,34 @@
-"""CGM node: transmits the measured state on ``/cgm/measurement`` only when due.
+"""CGM node: transmits glucose samples on ``/cgm/measurement`` only when due.
 
-Parameters: ``system_file`` (for the output matrix C: glucose = 110 + C x), ``steps``,
-``mode`` (``lockstep`` or ``realtime``).
+It reads the sensor (the plant's ``cgm_mg_dl``, noise included) every step and sends, at a
+transmission, every sample since the last acknowledged one (:mod:`aps_cgm.sensor`).
+
+Parameters: ``system_file`` (sample time), ``steps``, ``mode`` (``lockstep`` or
+``realtime``), ``max_backfill`` (samples kept for backfill, default 288).
 """
 
 from __future__ import annotations
 
-import numpy as np
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import ParamError, declare, require_choice, require_file, require_int
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, SAFETY_EVENTS, TRANSMISSION_REQUEST
-from aps_msgs.msg import CgmMeasurement, PlantState, SafetyEvent, TransmissionRequest
+from aps_msgs.msg import CgmMeasurement, CgmSample, PlantState, SafetyEvent, TransmissionRequest
 from aps_offline.system import ConfigError, load_system
 
-from .sensor import CgmLogic
+from .sensor import MAX_BACKFILL, CgmLogic, Transmission
 
-DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep"}
+DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "max_backfill": MAX_BACKFILL}
+
+
+def measurement_message(tx: Transmission, sample_time_min: float) -> CgmMeasurement:
+    """The message of one transmission."""
+    return CgmMeasurement(
+        stamp=step_time(tx.step, sample_time_min), step=tx.step,
+        samples=[CgmSample(step=s.step, glucose_mg_dl=s.glucose_mg_dl, quality=s.quality)
+                 for s in tx.samples],
+        transmission_index=tx.index, sequence=tx.sequence)
 
 
 class CgmNode(GraphNode):
@@ -33,9 +44,9 @@ class CgmNode(GraphNode):
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         self.sample_time_min = self.system.sample_time_min
-        self.logic = CgmLogic(self.system.n)
+        self.logic = CgmLogic(require_int(p, "max_backfill", 1))
         self.logic.restore(self.persisted.get("logic", {}))
-        self.samples: dict[int, np.ndarray] = {}
+        self.samples: dict[int, float] = {}
         self.t = self.resume_step or 0
         self.output(CGM_MEASUREMENT, CgmMeasurement)
         self.output(SAFETY_EVENTS, SafetyEvent)
@@ -46,7 +57,7 @@ class CgmNode(GraphNode):
         return {"logic": self.logic.snapshot()}
 
     def _on_state(self, msg: PlantState) -> None:
-        self.samples[msg.step] = np.asarray(msg.state, dtype=float)
+        self.samples[msg.step] = float(msg.cgm_mg_dl)
 
     def _on_request(self, msg: TransmissionRequest) -> None:
         reason = self.logic.on_request(msg.acknowledged_sequence, msg.next_transmission_step)
@@ -56,13 +67,9 @@ class CgmNode(GraphNode):
                 source_node="cgm", kind=SafetyEvent.REJECTED_MESSAGE, reason=reason))
 
     def _sample(self, t: int) -> None:
-        x = self.samples.pop(t)
-        tx = self.logic.on_sample(t, x)
+        tx = self.logic.on_sample(t, self.samples.pop(t))
         if tx is not None:
-            glucose = self.system.glucose(x)
-            self.publish(CGM_MEASUREMENT, CgmMeasurement(
-                stamp=step_time(t, self.sample_time_min), step=t, glucose_mg_dl=glucose,
-                state=x.tolist(), transmission_index=tx.index, sequence=tx.sequence))
+            self.publish(CGM_MEASUREMENT, measurement_message(tx, self.sample_time_min))
         self.publish_sync(t)
 
     def progress(self) -> None:

@@ -113,10 +113,13 @@ class GraphNode(Node):
 
     # ----- inputs -----------------------------------------------------------------------
     def input(self, topic: str, msg_type: type, callback: Callable[[Any], None],
-              qos: Any = DATA_QOS, counted: bool = True, raw: bool = False) -> None:
+              qos: Any = DATA_QOS, counted: bool = True, raw: bool = False,
+              keep_history: bool = False) -> None:
         """Subscribe; counted inputs feed the barrier, then ``callback`` and ``progress``.
 
         ``raw``: ``callback`` gets the serialized (CDR) bytes instead of a message.
+        ``keep_history``: after a restart, messages of steps before the resume step (the
+        publishers' history) still reach ``callback`` (they are not counted).
         """
         if counted:
             self.barrier.listening = self.barrier.listening | {topic}
@@ -128,6 +131,8 @@ class GraphNode(Node):
                 callback(msg)
                 return
             if self.resume_step is not None and msg.step < self.resume_step:
+                if keep_history:
+                    callback(msg)
                 return  # history from before this process was (re)started
             if link is not None:
                 action, delay = self.faults.action(link, msg.step, getattr(msg, "sequence", 0))

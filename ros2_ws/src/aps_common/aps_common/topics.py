@@ -4,8 +4,9 @@ Modeled network links (what a real AP would send over the air):
   CGM -> controller       ``/cgm/measurement``                 (CgmMeasurement)
   controller -> CGM       ``/controller/transmission_request`` (TransmissionRequest)
   controller -> pump      ``/controller/schedule``             (InsulinSchedule)
-Emulation-only topics: the plant's truth, deliveries, safety events, the lockstep barrier,
-``/clock`` and the latched run description.
+  pump -> controller       ``/pump/delivery``                   (PumpDelivery: delivery reports)
+Emulation-only topics: the plant's truth, the controller's state estimate, safety events, the
+lockstep barrier, ``/clock`` and the latched run description.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ CGM_MEASUREMENT = "/cgm/measurement"
 TRANSMISSION_REQUEST = "/controller/transmission_request"
 SCHEDULE = "/controller/schedule"
 PUMP_DELIVERY = "/pump/delivery"
+ESTIMATE = "/controller/estimate"
 SAFETY_EVENTS = "/safety/events"
 SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
 START = "/sim/start"
@@ -51,6 +53,7 @@ GRAPH_TOPICS: list[tuple[str, str, bool]] = [
     (TRANSMISSION_REQUEST, "aps_msgs/msg/TransmissionRequest", False),
     (SCHEDULE, "aps_msgs/msg/InsulinSchedule", False),
     (PUMP_DELIVERY, "aps_msgs/msg/PumpDelivery", False),
+    (ESTIMATE, "aps_msgs/msg/StateEstimate", False),
     (SAFETY_EVENTS, "aps_msgs/msg/SafetyEvent", False),
     *((sync_topic(n), "aps_msgs/msg/StepSync", False) for n in NODES),
     (RUN_INFO, "aps_msgs/msg/RunInfo", True),

@@ -1,9 +1,16 @@
 """Controller node: on each CGM transmission, an insulin schedule and the next transmission.
 
+The CGM sends glucose samples only; the state comes from the controller's estimator
+(:mod:`aps_controller.observer`, :mod:`aps_controller.estimator`), fed by those samples and the
+pump's delivery reports (``/pump/delivery``). Each estimate is published on
+``/controller/estimate`` (diagnostics: the monitor judges the run on it and on the truth).
+
 Parameters: ``system_file``; ``policy`` (periodic, self-triggered, schedule, adaptive,
 loss-tolerant); ``schedule`` (int list for ``policy: schedule``, validated against α at
-start-up); ``adaptive_max``; ``rho`` (input weight); ``steps``; ``mode``; ``auth_key_file``.
-The decision itself is :meth:`aps_controller.decision.Controller.decide`.
+start-up); ``adaptive_max``; ``rho`` (input weight); ``estimator`` (exact, kalman, deadbeat);
+``initial_state`` (the estimator's x̂(0): ``flat``, a flat glucose history from the first
+sample, or comma-separated numbers); ``steps``; ``mode``;
+``auth_key_file``. The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 """
 
 from __future__ import annotations
@@ -24,24 +31,56 @@ from aps_common.params import (
     require_key_file,
 )
 from aps_common.stamp import step_time
-from aps_common.topics import CGM_MEASUREMENT, SAFETY_EVENTS, SCHEDULE, TRANSMISSION_REQUEST
-from aps_msgs.msg import CgmMeasurement, InsulinSchedule, SafetyEvent, TransmissionRequest
+from aps_common.topics import (
+    CGM_MEASUREMENT,
+    ESTIMATE,
+    PUMP_DELIVERY,
+    SAFETY_EVENTS,
+    SCHEDULE,
+    TRANSMISSION_REQUEST,
+)
+from aps_msgs.msg import (
+    CgmMeasurement,
+    InsulinSchedule,
+    PumpDelivery,
+    SafetyEvent,
+    StateEstimate,
+    TransmissionRequest,
+)
 from aps_offline.design import load_design
 from aps_offline.schedule import ScheduleError
 from aps_offline.system import ConfigError
 
-from .decision import POLICIES, Controller, Decision, check_measurement
+from .decision import POLICIES, Controller, Decision
+from .estimator import KINDS as ESTIMATORS
+from .estimator import StateEstimator
+from .observer import Observer, check_samples
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "adaptive_max": 0, "rho": 1e-2, "steps": 288, "mode": "lockstep",
-            "auth_key_file": ""}
+            "auth_key_file": "", "estimator": "exact", "initial_state": "flat"}
+
+
+def parse_initial_state(value: object, n: int) -> list[float]:
+    """The ``initial_state`` parameter: ``flat`` (empty list) or n comma-separated numbers."""
+    if not isinstance(value, str):
+        raise ParamError("initial_state", "must be 'flat' or comma-separated numbers")
+    if value.strip() == "flat":
+        return []
+    try:
+        x0 = [float(v) for v in value.split(",")]
+    except ValueError:
+        raise ParamError("initial_state", f"{value!r} is not 'flat' or numbers") from None
+    if len(x0) != n or not all(math.isfinite(v) for v in x0):
+        raise ParamError("initial_state", f"needs {n} finite numbers, got {value!r}")
+    return x0
 
 
 class ControllerNode(GraphNode):
     """The controller of the artificial pancreas."""
 
     def __init__(self) -> None:
-        super().__init__("controller", upstream=("cgm",))
+        super().__init__("controller", upstream=("cgm", "pump"))
         p = declare(self, DEFAULTS)
         policy = require_choice(p, "policy", POLICIES)
         try:
@@ -60,6 +99,14 @@ class ControllerNode(GraphNode):
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None
         self.key = require_key_file(p, "auth_key_file")
+        kind = require_choice(p, "estimator", ESTIMATORS)
+        x0 = parse_initial_state(p["initial_state"], design.system.n)
+        try:
+            est = StateEstimator(design.system, kind, np.asarray(x0) if x0 else None)
+        except ValueError as exc:
+            raise ParamError("estimator", str(exc)) from None
+        self.observer = Observer(design.system, est)
+        self.observer.restore(self.persisted.get("observer", {}))
         self.sample_time_min = design.system.sample_time_min
         # Restored after a restart: schedules must keep increasing sequence numbers.
         self.sequence = int(self.persisted.get("sequence", 0))
@@ -75,7 +122,11 @@ class ControllerNode(GraphNode):
         self.output(SCHEDULE, InsulinSchedule)
         self.output(TRANSMISSION_REQUEST, TransmissionRequest)
         self.output(SAFETY_EVENTS, SafetyEvent)
+        self.output(ESTIMATE, StateEstimate)
         self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement)
+        # Reports from before a restart are still wanted: the estimate resumes where its
+        # saved state left off, which may be steps before this process started.
+        self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery, keep_history=True)
         self.get_logger().info(f"policy {policy}, alpha {design.alpha}, "
                                f"C∞ with {design.C.n_constraints} facets")
 
@@ -86,22 +137,30 @@ class ControllerNode(GraphNode):
 
     def persist_extra(self) -> dict:
         return {"sequence": self.sequence, "last_measurement_seq": self.last_measurement_seq,
-                "expected_step": self.expected_step}
+                "expected_step": self.expected_step, "observer": self.observer.snapshot()}
+
+    def _on_delivery(self, msg: PumpDelivery) -> None:
+        self.observer.add_delivery(msg.step, list(msg.input))
 
     def _on_measurement(self, msg: CgmMeasurement) -> bool:
         """Validate on arrival. Returns False (not the CGM's: it must not advance the
-        barrier) for unreadable or replayed messages: wrong length, non-finite values, a stale
-        or repeated sequence number. Readable ones with implausible content are rejected
-        too, but still count as the CGM's transmission."""
-        reason = check_measurement(list(msg.state), msg.glucose_mg_dl, self.ctrl.system)
-        readable = len(msg.state) == self.ctrl.system.n and all(
-            math.isfinite(v) for v in (*msg.state, msg.glucose_mg_dl))
+        barrier) for unreadable or replayed messages: no samples, non-finite values, steps
+        out of order, a stale or repeated sequence number. Readable ones with implausible
+        content (glucose outside the sensor range, a resent sample that changed) are
+        rejected too, but still count as the CGM's transmission."""
+        samples = [(int(s.step), float(s.glucose_mg_dl)) for s in msg.samples]
+        reason = check_samples(samples, msg.step)
+        steps = [k for k, _ in samples]
+        readable = bool(samples) and steps == sorted(set(steps)) and steps[-1] == msg.step \
+            and all(math.isfinite(g) for _, g in samples)
         fresh = msg.sequence > self.last_measurement_seq
         if readable and not fresh:
             reason = (f"stale or repeated sequence {msg.sequence} "
                       f"(last {self.last_measurement_seq})")
         if readable and fresh:
             self.last_measurement_seq = msg.sequence
+        if reason is None:
+            reason = self.observer.add_samples(samples)
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
@@ -113,12 +172,19 @@ class ControllerNode(GraphNode):
         return True
 
     def _handle(self, msg: CgmMeasurement) -> None:
-        d = self.ctrl.decide(msg.step, np.asarray(msg.state, dtype=float))
+        x = self.observer.estimate(msg.step)
+        d = self.ctrl.decide(msg.step, x)
+        self.observer.add_plan(msg.step, d.inputs)
         self.expected_step = d.next_transmission_step
         self.decisions.append(d)
+        est = self.observer.estimator
+        self.publish(ESTIMATE, StateEstimate(
+            stamp=step_time(msg.step, self.sample_time_min), step=msg.step, state=x.tolist(),
+            estimator=est.kind, assumed_inputs=est.assumed_inputs,
+            samples_used=est.samples_used, inside_invariant=d.inside_invariant))
         if not d.inside_invariant:
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
-                        "measured state outside C∞: transmitting every step until back inside")
+                        "estimated state outside C∞: transmitting every step until back inside")
         self.sequence += 1
         inputs = d.inputs.reshape(-1).tolist()
         policy = self.ctrl.policy
@@ -140,9 +206,13 @@ class ControllerNode(GraphNode):
     def progress(self) -> None:
         if self.mode != "lockstep":
             return
-        while self.t < self.steps and self.barrier.ready(self.t):
+        # Step t needs the CGM's step t and the pump's step t-1 (the input delivered then).
+        while self.t < self.steps and self.barrier.ready(self.t, ("cgm",)) and (
+                self.t == 0 or self.barrier.ready(self.t - 1, ("pump",))):
             t = self.t
-            self.barrier.forget_before(t)
+            if t > 0 and self._pump_silent(t - 1):
+                self.observer.mark_not_delivered(t - 1)
+            self.barrier.forget_before(t - 2)
             self.release_delayed(t)
             msg = self.pending.pop(t, None)
             for old in [k for k in self.pending if k < t]:
@@ -157,6 +227,22 @@ class ControllerNode(GraphNode):
                             f"expected a CGM transmission at step {t}; none arrived")
             self.publish_sync(t)
             self.t += 1
+
+
+    def _pump_silent(self, step: int) -> bool:
+        """The pump (or its stand-in while it was down) finished ``step`` without publishing
+        a delivery report: nothing was delivered but the basal infusion."""
+        now = self.barrier.announced.get(("pump", step), {}).get(PUMP_DELIVERY)
+        if now is None:
+            return False
+        if step == 0:
+            before = 0
+        else:
+            prev = self.barrier.announced.get(("pump", step - 1))
+            if prev is None:  # not known (restarted): only a report's absence tells
+                return step not in self.observer.delivered
+            before = prev.get(PUMP_DELIVERY, 0)
+        return now == before
 
 
 def main(args: list[str] | None = None) -> int:

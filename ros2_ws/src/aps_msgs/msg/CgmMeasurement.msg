@@ -1,9 +1,10 @@
-# One CGM sample sent by the sensor node (aps_cgm) to the controller at a transmission step.
+# One CGM transmission (aps_cgm -> controller) at a self-triggered instant: the glucose samples
+# the CGM took since the last transmission the controller acknowledged (real CGMs backfill
+# missed readings on reconnection). One message per transmission, however many samples.
 
-builtin_interfaces/Time stamp  # simulated time of the sample (not wall-clock time)
-int64 step                     # 5-min step index k of the sample (0 = start of the run)
+builtin_interfaces/Time stamp  # simulated time of the newest sample (not wall-clock time)
+int64 step                     # step of the newest sample = the transmission step
 
-float64 glucose_mg_dl          # absolute blood glucose [mg/dL] = 110 + deviation
-float64[] state                # measured state vector x_k, deviation from 110 mg/dL [mg/dL]
+CgmSample[] samples            # oldest first, steps strictly increasing, the last at `step`
 uint32 transmission_index      # count of transmissions so far; the first transmission carries 0
 uint64 sequence                # per-publisher message counter, monotonic

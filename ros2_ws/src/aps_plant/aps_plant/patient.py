@@ -8,11 +8,12 @@ sample time, seeded noise). Units (see :mod:`aps_plant.mapping`):
 
 * ``rate = clip(basal + scale * u, 0, max_basal_multiple * basal)`` U/min, ``scale`` from the
   patient's total daily insulin; the delivered rate in model units is ``last_u``.
-* ``glucose()`` is the CGM reading [mg/dL]; ``bg`` is simglucose's blood glucose (its
-  ``BG``, the subcutaneous glucose Gsub) used for the outcome metrics.
-* ``x`` is the estimated model state (:mod:`aps_plant.estimator`) from every CGM sample and
-  the delivered insulin (its glucose entry kept within the sensor's 39..600 mg/dL): what the
-  CGM transmits and what "outside C∞" is judged on.
+* ``cgm()`` is the CGM reading [mg/dL] (what the CGM node samples); ``glucose()`` and
+  ``bg`` are simglucose's blood glucose (its ``BG``, the subcutaneous glucose Gsub) used for
+  the outcome metrics.
+* ``x`` is empty: a patient has no state in the linear model's coordinates. The model state is
+  the controller's estimate (:mod:`aps_controller.estimator`), from the CGM samples and the
+  delivered insulin, as in a real CGM-controller-pump network.
 * ``disturbance(t)`` is the carbohydrate [g] the scenario announces in step t (the meal, not
   a model-unit w; meals are unannounced to the controller).
 
@@ -32,8 +33,6 @@ import numpy as np
 from aps_offline.system import ConfigError, System, read_yaml_mapping
 
 from . import mapping
-from .estimator import KINDS as ESTIMATORS
-from .estimator import StateEstimator
 
 #: OpenAPS's "current basal safety multiplier": the highest temporary basal rate is 4x basal.
 MAX_BASAL_MULTIPLE = 4.0
@@ -180,15 +179,13 @@ class PatientPlant:
     """One virtual patient stepped 5 min at a time; same interface as ``Plant``."""
 
     def __init__(self, system: System, patient: str, scenario: PatientScenario, steps: int,
-                 seed: int = -1, estimator: str = "kalman",
+                 seed: int = -1,
                  max_basal_multiple: float = MAX_BASAL_MULTIPLE,
                  safety_factor: float = 1.0) -> None:
         from simglucose.sensor.cgm import CGMSensor
 
         for name in ("simglucose.patient.t1dpatient", "simglucose.sensor.cgm"):
             logging.getLogger(name).setLevel(logging.WARNING)
-        if estimator not in ESTIMATORS:
-            raise ValueError(f"unknown estimator {estimator!r}")
         if not max_basal_multiple >= 1.0:
             raise ValueError("max_basal_multiple must be >= 1")
         self.system = system
@@ -210,13 +207,10 @@ class PatientPlant:
         self._meal_at: dict[int, float] = {}
         for minute, grams in self.meals:  # meals in the same minute add up
             self._meal_at[minute] = self._meal_at.get(minute, 0.0) + grams
-        self.estimator = StateEstimator(system.A, system.B, system.C, system.E, estimator)
         self.t = 0
-        self.cgm = float(self.sensor.measure(self.patient))
+        self.reading = float(self.sensor.measure(self.patient))
         self.bg = float(self.patient.observation.Gsub)
-        lo, hi = float(self.sensor._params["min"]), float(self.sensor._params["max"])
-        self._y_range = (mapping.deviation(lo), mapping.deviation(hi))
-        self.x = self._published(self.estimator.update(mapping.deviation(self.cgm)))
+        self.x = np.zeros(0)
         self.last_u = np.zeros(system.m)
         self.last_rate = self.basal
         self.saturated = False  # the last command was outside what the pump can deliver
@@ -228,11 +222,15 @@ class PatientPlant:
         return np.full(self.system.p, float(g))
 
     def glucose(self) -> float:
-        """The current CGM reading in mg/dL."""
-        return self.cgm
+        """The patient's (true) blood glucose in mg/dL."""
+        return self.bg
+
+    def cgm(self) -> float:
+        """The current CGM reading in mg/dL (simglucose's sensor model, seeded noise)."""
+        return self.reading
 
     def advance(self, u: np.ndarray) -> np.ndarray:
-        """Deliver u(t) (model units) for one step; returns the new state estimate."""
+        """Deliver u(t) (model units) for one step; returns ``x`` (empty)."""
         from simglucose.patient.t1dpatient import Action
 
         u = np.asarray(u, dtype=float).reshape(self.system.m)
@@ -243,19 +241,8 @@ class PatientPlant:
         for k in range(self.minutes):
             self.patient.step(Action(CHO=self._meal_at.get(start + k, 0.0), insulin=rate))
         self.t += 1
-        self.cgm = float(self.sensor.measure(self.patient))
+        self.reading = float(self.sensor.measure(self.patient))
         self.bg = float(self.patient.observation.Gsub)
         self.last_rate = rate
         self.last_u = np.array([mapping.to_model(rate, self.basal, self.scale)])
-        self.x = self._published(self.estimator.update(mapping.deviation(self.cgm),
-                                                       self.last_u))
         return self.x
-
-    def _published(self, x: np.ndarray) -> np.ndarray:
-        """The estimate with its glucose component inside the sensor's range (a CGM reports
-        39..600 mg/dL; the filter may overshoot a saturated reading), so the transmitted
-        glucose ``110 + C x`` is always one the CGM could send. The filter keeps its own
-        unclipped state."""
-        x = np.array(x, dtype=float)
-        x[2] = float(np.clip(x[2], *self._y_range))
-        return x

@@ -1,13 +1,18 @@
-"""Patient plant node: integrates the model, publishes the true state and owns ``/clock``.
+"""Patient plant node: integrates the model, publishes physical quantities, owns ``/clock``.
+
+It publishes, per step, the truth (model state where there is one, glucose, disturbance,
+input) for the monitor and the bag, and the CGM sensor's reading ``cgm_mg_dl``: the only
+thing that reaches the controller, through the CGM node.
 
 Parameters: ``system_file``, ``scenario_file``, ``seed`` (-1: the scenario's), ``steps``,
 ``mode`` (``lockstep``: advance when the pump has delivered u(t); ``realtime``: one step per
-``sample_time_min * 60 / rate`` wall seconds, with whatever the pump delivered), ``rate``.
+``sample_time_min * 60 / rate`` wall seconds, with whatever the pump delivered), ``rate``,
+``sensor_error_mg_dl`` (linear backend: the CGM reads glucose + v, |v| <= this bound, v
+uniform and seeded; 0 = noise-free).
 
 Virtual patients: ``backend`` (``linear``: the system file's model; ``simglucose``: a UVa/Padova
 patient, :mod:`aps_plant.patient`, with ``scenario_file`` a patient scenario), ``patient``
-(``adolescent#001`` .. ``child#010``), ``estimator`` (``kalman`` or ``deadbeat``: how the
-published state is built from the CGM samples), ``max_basal_multiple`` (pump limit, x basal),
+(``adolescent#001`` .. ``child#010``), ``max_basal_multiple`` (pump limit, x basal),
 ``gain_safety_factor`` (F of the van Heusden gain).
 """
 
@@ -35,11 +40,11 @@ from .plant import Plant
 from .scenario import disturbance_sequence, load_scenario
 
 BACKENDS = ("linear", "simglucose")
-PATIENT_DEFAULTS = {"backend": "linear", "patient": "adolescent#001", "estimator": "kalman",
+PATIENT_DEFAULTS = {"backend": "linear", "patient": "adolescent#001",
                     "max_basal_multiple": 4.0, "gain_safety_factor": 1.0}
 
 DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
-            "mode": "lockstep", "rate": 600.0}
+            "mode": "lockstep", "rate": 600.0, "sensor_error_mg_dl": 0.0}
 
 
 class PlantNode(GraphNode):
@@ -72,7 +77,8 @@ class PlantNode(GraphNode):
             for ev in self.faults.disturbance:  # fault injection: meals W does not allow
                 if 0 <= ev["step"] < self.steps:
                     w[ev["step"]] = np.asarray(ev["w"], dtype=float)
-            self.plant = Plant(system, w, x0)
+            v_max = require_float(p, "sensor_error_mg_dl", minimum=0.0)
+            self.plant = Plant(system, w, x0, v_max, seed)
         self.sample_time_min = system.sample_time_min
         self.delivered: dict[int, np.ndarray] = {}
         self.output(CLOCK, ClockMsg)
@@ -82,21 +88,18 @@ class PlantNode(GraphNode):
 
     def _patient_plant(self, system, p: dict, q: dict, seed: int):
         """The simglucose backend (imported only when selected)."""
-        from .estimator import KINDS
         from .patient import PatientPlant, load_patient_scenario, patient_names
 
         patient = q["patient"]
         if patient not in patient_names():
             raise ParamError("patient", f"unknown virtual patient {patient!r}")
-        estimator = require_choice(q, "estimator", KINDS)
         mult = require_float(q, "max_basal_multiple", minimum=1.0)
         factor = require_float(q, "gain_safety_factor", positive=True)
         if self.faults.disturbance:
             raise ParamError("faults_file", "disturbance faults need the linear backend")
         try:
             scenario = load_patient_scenario(require_file(p, "scenario_file"))
-            return PatientPlant(system, patient, scenario, self.steps, seed, estimator, mult,
-                                factor)
+            return PatientPlant(system, patient, scenario, self.steps, seed, mult, factor)
         except ConfigError as exc:
             raise ParamError("scenario_file", str(exc)) from None
         except ValueError as exc:
@@ -112,7 +115,8 @@ class PlantNode(GraphNode):
         w = self.plant.disturbance(t) if t < self.steps else np.zeros(self.plant.system.p)
         self.publish(PLANT_STATE, PlantState(
             stamp=stamp, step=t, state=self.plant.x.tolist(), disturbance=w.tolist(),
-            input=self.plant.last_u.tolist(), glucose_mg_dl=self.plant.glucose()))
+            input=self.plant.last_u.tolist(), glucose_mg_dl=self.plant.glucose(),
+            cgm_mg_dl=self.plant.cgm()))
         self.publish_sync(t)
 
     def on_start(self, info) -> None:
