@@ -28,7 +28,8 @@ import yaml
 from aps_cgm.sensor import CgmLogic
 from aps_common import auth
 from aps_common.lockstep import Barrier
-from aps_controller.decision import Controller, check_measurement
+from aps_controller.decision import Controller
+from aps_controller.observer import check_samples
 from aps_offline.design import load_design
 from aps_offline.polytope import Polytope
 from aps_offline.safe_time import tau
@@ -294,41 +295,31 @@ def test_loss_tolerant_survives_one_lost_transmission():
                 assert in_C(xt), f"x_{t} leaves C∞ by {c_violation(xt):.3g} from x0 = {x}"
 
 
-# ----- check_measurement -------------------------------------------------------------------
+# ----- check_samples (a transmission's glucose samples) --------------------------------------
 
-def glucose_of(x) -> float:
-    return 110.0 + float(CY[0] @ np.asarray(x, dtype=float))
-
-
-@pytest.mark.parametrize("state, glucose", [
-    ([0.0, 0.0], 110.0),
-    ([0.0, 0.0, 0.0, 0.0], 110.0),
-    ([], 110.0),
-    ([np.nan, 0.0, 0.0], 110.0),
-    ([0.0, 0.0, np.nan], 110.0),
-    ([np.inf, 0.0, 0.0], 110.0),
-    ([0.0, -np.inf, 0.0], 110.0),
-    ([0.0, 0.0, 0.0], np.nan),
-    ([0.0, 0.0, 0.0], np.inf),
-    ([0.0, 0.0, 0.0], -np.inf),
-    ([0.0, 0.0, -0.001 - 110.0], -0.001),   # consistent but below the plausible range
-    ([0.0, 0.0, 1000.001 - 110.0], 1000.001),  # consistent but above the plausible range
-    ([0.0, 0.0, -200.0], -90.0),
-    ([0.0, 0.0, 0.0], 111.0),              # inconsistent with the state
-    ([1.0, 2.0, 3.0], 110.0),
-    ([0.0, 0.0, 5.0], 115.01),
+@pytest.mark.parametrize("samples, step", [
+    ([], 0),
+    ([(0, np.nan)], 0),
+    ([(0, np.inf)], 0),
+    ([(0, -np.inf)], 0),
+    ([(0, -0.001)], 0),             # below the plausible range
+    ([(0, 1000.001)], 0),           # above it
+    ([(1, 110.0), (0, 110.0)], 1),  # out of order
+    ([(1, 110.0), (1, 110.0)], 1),  # repeated step
+    ([(0, 110.0)], 1),              # does not end at the transmission's step
+    ([(0, 110.0), (1, 110.0)], 0),
 ])
-def test_check_measurement_rejects(state, glucose):
-    reason = check_measurement(state, glucose, SYSTEM)
+def test_check_samples_rejects(samples, step):
+    reason = check_samples(samples, step)
     assert isinstance(reason, str) and reason
 
 
-@pytest.mark.parametrize("state", [[0.0, 0.0, 0.0], [12.5, -3.0, 7.25], [30.0, 30.0, -30.0],
-                                   [0.0, 0.0, 0.0 - 110.0], [0.0, 0.0, 1000.0 - 110.0],
-                                   [1e6, -1e6, 100.0]])
-def test_check_measurement_accepts_consistent(state):
-    assert check_measurement(state, glucose_of(state), SYSTEM) is None
-    assert check_measurement(np.array(state), glucose_of(state), SYSTEM) is None
+@pytest.mark.parametrize("samples, step", [
+    ([(0, 110.0)], 0), ([(3, 0.0)], 3), ([(5, 1000.0)], 5),
+    ([(1, 80.5), (2, 90.0), (3, 140.0)], 3), ([(0, 110.0), (7, 95.0)], 7),
+])
+def test_check_samples_accepts(samples, step):
+    assert check_samples(samples, step) is None
 
 
 # ----- PumpLogic ---------------------------------------------------------------------------
@@ -495,12 +486,13 @@ def test_pump_with_key_rejects_out_of_range_integers(field, value):
 
 # ----- CgmLogic ----------------------------------------------------------------------------
 
-def state_at(t: int) -> np.ndarray:
-    return np.array([t, -t, 0.5 * t], dtype=float)
+def state_at(t: int) -> float:
+    """The glucose sample of step t [mg/dL]."""
+    return 100.0 + 0.5 * t
 
 
 def test_cgm_transmits_at_zero_then_at_requested_steps():
-    cgm = CgmLogic(N)
+    cgm = CgmLogic()
     requested = {0: 3, 3: 4, 4: 6, 6: 9}  # transmission step -> next step asked for
     sent = []
     for t in range(12):
@@ -510,7 +502,7 @@ def test_cgm_transmits_at_zero_then_at_requested_steps():
         sent.append(t)
         assert tx.step == t and tx.retry == (t > 9)
         assert tx.index == len(sent) - 1 and tx.sequence == len(sent) - 1
-        np.testing.assert_array_equal(tx.state, state_at(t))
+        assert tx.samples[-1].step == t and tx.samples[-1].glucose_mg_dl == state_at(t)
         if t in requested:
             assert cgm.on_request(tx.sequence, requested[t]) is None
     assert sent == [0, 3, 4, 6, 9, 10, 11]  # after 9 nobody acknowledges: retries every step
@@ -519,7 +511,7 @@ def test_cgm_transmits_at_zero_then_at_requested_steps():
 
 
 def test_cgm_retries_when_ack_missing():
-    cgm = CgmLogic(N)
+    cgm = CgmLogic()
     tx0 = cgm.on_sample(0, state_at(0))
     assert tx0 is not None and not tx0.retry
     tx1 = cgm.on_sample(1, state_at(1))  # no acknowledgment of tx0
@@ -536,7 +528,7 @@ def test_cgm_retries_when_ack_missing():
 
 
 def test_cgm_rejects_wrong_sequence_and_past_next_step():
-    cgm = CgmLogic(N)
+    cgm = CgmLogic()
     assert cgm.on_request(0, 3) is not None  # nothing transmitted yet
     cgm.on_sample(0, state_at(0))
     cgm.on_sample(1, state_at(1))            # retry, sequence 1, last step 1

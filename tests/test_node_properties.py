@@ -5,11 +5,13 @@
   deliver() only ever returns finite inputs inside U. A reference model written from the
   documented rules (reject whole on any bad field; replace the buffer from start_step on;
   basal when empty) predicts every acceptance and every delivered input.
-* check_measurement never raises and returns None exactly for well-formed, consistent
-  measurements (length n, finite, glucose in [0, 1000], glucose = 110 + C x).
+* check_samples never raises and returns None exactly for well-formed transmissions
+  (samples non-empty, finite, glucose in [0, 1000], steps strictly increasing, the last at
+  the transmission's step).
 * CgmLogic never raises on random request sequences; transmission index and sequence count up
   by one, it transmits at 0, then exactly at the accepted next step, and retries every step
-  while unacknowledged.
+  while unacknowledged; every transmission carries exactly the samples since the last
+  acknowledged one (backfill), those already sent flagged as such.
 
 Integers are drawn from the ranges of the message fields (int64 steps, uint32 input_dim,
 uint64 sequence); out-of-range integers are a known issue, see test_node_logic.py.
@@ -26,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 from aps_cgm.sensor import CgmLogic
-from aps_controller.decision import check_measurement
+from aps_controller.observer import check_samples
 from aps_offline.design import load_design
 from aps_offline.polytope import Polytope
 from aps_pump.buffer import PumpLogic, ScheduleData
@@ -204,62 +206,40 @@ def test_rejected_schedules_leave_the_pump_unchanged(offers, key):
         np.testing.assert_array_equal(a.u, b.u)
 
 
-# ----- check_measurement -------------------------------------------------------------------
-
-def expected_ok(state: list[float], glucose: float) -> bool | None:
-    """Well-formed and consistent? None within 1e-3 relative of the consistency tolerance."""
-    if len(state) != N:
-        return False
-    x = np.array(state, dtype=float)
-    if not (np.all(np.isfinite(x)) and math.isfinite(glucose)):
-        return False
-    if not 0.0 <= glucose <= 1000.0:
-        return False
-    g = 110.0 + float(CY[0] @ x)
-    tol = 1e-6 * max(1.0, abs(g))
-    err = abs(g - glucose)
-    if abs(err - tol) <= 1e-3 * tol:
-        return None
-    return err <= tol
-
+# ----- check_samples ------------------------------------------------------------------------
 
 @st.composite
-def measurements(draw):
-    length = draw(st.one_of(st.just(N), st.integers(0, 7)))
-    kind = draw(st.sampled_from(["consistent", "perturbed", "wild"]))
-    if kind == "wild":
-        state = draw(st.lists(WILD_FLOATS, min_size=length, max_size=length))
-        glucose = draw(st.one_of(WILD_FLOATS, st.floats(0, 700)))
-        return state, glucose
-    state = draw(st.lists(st.floats(-1e6, 1e6), min_size=length, max_size=length))
-    glucose = draw(st.floats(0.0, 700.0))
-    if length == N:
-        # Make the output entry match the glucose (C = [0 0 1] reads the last state).
-        state[-1] = glucose - 110.0
-    if kind == "perturbed":
-        glucose = glucose + draw(st.one_of(st.floats(-1e-3, 1e-3), WILD_FLOATS))
-    return state, glucose
+def transmissions(draw):
+    """(samples, step): well-formed most of the time, then broken in one of several ways."""
+    n = draw(st.integers(0, 6))
+    first = draw(st.integers(0, 1000))
+    steps = [first + k for k in range(n)]
+    values = draw(st.lists(st.one_of(st.floats(0.0, 1000.0), WILD_FLOATS), min_size=n,
+                           max_size=n))
+    samples = list(zip(steps, values))
+    if samples and draw(st.booleans()):
+        i, j = draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
+        samples[i], samples[j] = samples[j], samples[i]
+    step = steps[-1] if steps and draw(st.booleans()) else draw(INT64)
+    return samples, step
+
+
+def expected_samples_ok(samples, step) -> bool:
+    if not samples or samples[-1][0] != step:
+        return False
+    ks = [k for k, _ in samples]
+    if any(b <= a for a, b in zip(ks, ks[1:])):
+        return False
+    return all(math.isfinite(g) and 0.0 <= g <= 1000.0 for _, g in samples)
 
 
 @SETTINGS
-@given(measurements())
-def test_check_measurement_never_raises_and_accepts_only_consistent(m):
-    state, glucose = m
-    reason = check_measurement(state, glucose, SYSTEM)
+@given(transmissions())
+def test_check_samples_never_raises_and_accepts_only_well_formed(m):
+    samples, step = m
+    reason = check_samples(samples, step)
     assert reason is None or (isinstance(reason, str) and reason)
-    ok = expected_ok(state, glucose)
-    if ok is not None:
-        assert (reason is None) == ok, (state, glucose, reason)
-
-
-@SETTINGS
-@given(st.lists(st.floats(-1e4, 1e4), min_size=N, max_size=N))
-def test_check_measurement_accepts_what_the_cgm_sends(state):
-    """The CGM node sends glucose = system.glucose(x); whenever that is in the sensor range
-    the controller must accept it."""
-    g = SYSTEM.glucose(np.array(state))
-    reason = check_measurement(state, g, SYSTEM)
-    assert (reason is None) == (0.0 <= g <= 1000.0), (state, g, reason)
+    assert (reason is None) == expected_samples_ok(samples, step), (samples, step, reason)
 
 
 # ----- CgmLogic ----------------------------------------------------------------------------
@@ -276,12 +256,13 @@ def request_plans(draw):
 @SETTINGS
 @given(request_plans())
 def test_cgm_random_requests(plan):
-    cgm = CgmLogic(N)
+    cgm = CgmLogic()
     sent = []                 # transmissions, in order
     awaiting: int | None = None
     next_step = 0
+    acked = -1                # step of the last acknowledged transmission
     for t, requests in enumerate(plan):
-        x = np.full(N, float(t))
+        x = 100.0 + t
         tx = cgm.on_sample(t, x)
         # When must it transmit? At a due step, or to retry an unacknowledged transmission.
         due = t >= next_step or awaiting is not None
@@ -290,7 +271,12 @@ def test_cgm_random_requests(plan):
             assert tx.step == t
             assert tx.index == len(sent) and tx.sequence == len(sent)
             assert tx.retry == (awaiting is not None)
-            np.testing.assert_array_equal(tx.state, x)
+            assert [q.step for q in tx.samples] == list(range(acked + 1, t + 1))
+            assert [q.glucose_mg_dl for q in tx.samples] == [100.0 + k for k in
+                                                             range(acked + 1, t + 1)]
+            sent_before = {q.step for s_ in sent for q in s_.samples}
+            assert [q.quality == 2 for q in tx.samples] == [
+                q.step in sent_before for q in tx.samples]
             if sent:
                 assert tx.step > sent[-1].step
             sent.append(tx)
@@ -308,7 +294,7 @@ def test_cgm_random_requests(plan):
             accept = awaiting is not None and ack == awaiting and nxt > last.step
             assert (reason is None) == accept, (ack, nxt, awaiting, reason)
             if accept:
-                awaiting, next_step = None, nxt
+                awaiting, next_step, acked = None, nxt, last.step
     assert cgm.transmissions == len(sent)
     assert cgm.retries == sum(tx.retry for tx in sent)
     assert sent and sent[0].step == 0 and not sent[0].retry

@@ -42,13 +42,26 @@ DEADLINE_S = 60.0  # generous: two cores, DDS discovery normally takes well unde
 
 # Field name -> rosidl type string, in declaration order, as declared in ros2_ws/src/aps_msgs/msg.
 EXPECTED_FIELDS: dict[str, dict[str, str]] = {
+    "CgmSample": {
+        "step": "int64",
+        "glucose_mg_dl": "double",
+        "quality": "uint8",
+    },
     "CgmMeasurement": {
         "stamp": "builtin_interfaces/Time",
         "step": "int64",
-        "glucose_mg_dl": "double",
-        "state": "sequence<double>",
+        "samples": "sequence<aps_msgs/CgmSample>",
         "transmission_index": "uint32",
         "sequence": "uint64",
+    },
+    "StateEstimate": {
+        "stamp": "builtin_interfaces/Time",
+        "step": "int64",
+        "state": "sequence<double>",
+        "estimator": "string",
+        "assumed_inputs": "uint32",
+        "samples_used": "uint32",
+        "inside_invariant": "boolean",
     },
     "InsulinSchedule": {
         "stamp": "builtin_interfaces/Time",
@@ -82,6 +95,7 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "disturbance": "sequence<double>",
         "input": "sequence<double>",
         "glucose_mg_dl": "double",
+        "cgm_mg_dl": "double",
     },
     "SafetyEvent": {
         "stamp": "builtin_interfaces/Time",
@@ -113,6 +127,7 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
 
 EXPECTED_CONSTANTS: dict[str, dict[str, int]] = {
     "PumpDelivery": {"SOURCE_SCHEDULE": 0, "SOURCE_FALLBACK": 1},
+    "CgmSample": {"QUALITY_OK": 0, "QUALITY_CLIPPED": 1, "QUALITY_BACKFILL": 2},
     "SafetyEvent": {
         "FALLBACK_BASAL": 0,
         "STATE_OUTSIDE_INVARIANT": 1,
@@ -154,6 +169,11 @@ def sample(name, i=0):
             val = [2**40 + v, v, 0]
         elif typ == "sequence<string>":
             val = [f"/{field}/{j}" for j in range(v % 3 + 1)]
+        elif typ == "boolean":
+            val = bool(v % 2)
+        elif typ.startswith("sequence<aps_msgs/"):
+            inner = typ[len("sequence<aps_msgs/"):-1]
+            val = [sample(inner, i + j) for j in range(2)]
         else:
             raise AssertionError(f"no sample for {name}.{field}: {typ}")
         setattr(msg, field, val)
@@ -339,7 +359,7 @@ result = {
     "origin": M.__file__,
     "received": sorted(got),
     "equal": {n: got[n] == sample(n, 7) for n in got},
-    "glucose": got["CgmMeasurement"].glucose_mg_dl if "CgmMeasurement" in got else None,
+    "glucose": got["CgmSample"].glucose_mg_dl if "CgmSample" in got else None,
 }
 print(json.dumps(result), flush=True)
 node.destroy_node()
@@ -377,8 +397,8 @@ def _pub_sub_exchange(pub: subprocess.Popen, prelude: str, env: dict[str, str], 
     result = json.loads(sub.stdout.strip().splitlines()[-1])
     assert result["received"] == sorted(EXPECTED_FIELDS), (result, sub.stderr)
     assert all(result["equal"].values()), result
-    # sample(): third field (k=2) of instance i=7 is 110 + (7 + 2 + 1) + 0.25
-    assert result["glucose"] == 120.25
+    # sample(): second field (k=1) of instance i=7 is 110 + (7 + 1 + 1) + 0.25
+    assert result["glucose"] == 119.25
     assert Path(result["origin"]).is_relative_to(_expected_origin(mode))
     return sub
 

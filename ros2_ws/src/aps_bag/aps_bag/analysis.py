@@ -2,6 +2,11 @@
 
 Everything here is read from the bag alone (decoded with the schemas stored in it), so it
 works on any machine with the bag, without the run's other outputs.
+
+Two formats of ``/cgm/measurement`` exist: today's (``samples``: the glucose samples of a
+transmission, with backfill) and the one recorded before output feedback (one glucose
+``glucose_mg_dl`` and the model ``state`` per transmission). Both decode with their own
+schema; :func:`samples_of` reads either (an old message is one sample).
 """
 
 from __future__ import annotations
@@ -62,6 +67,18 @@ def load_run(bag: str | Path, topics: tuple[str, ...] | None = None) -> RunData:
     return data
 
 
+def measurement_format(msg: Any) -> str:
+    """``samples`` (glucose samples with backfill) or ``state`` (older bags)."""
+    return "samples" if hasattr(msg, "samples") else "state"
+
+
+def samples_of(msg: Any) -> list[tuple[int, float]]:
+    """(step, glucose mg/dL) of a transmission's samples, whichever format it has."""
+    if hasattr(msg, "samples"):
+        return [(int(s.step), float(s.glucose_mg_dl)) for s in msg.samples]
+    return [(int(msg.step), float(msg.glucose_mg_dl))]
+
+
 def count(bag: str | Path, data: RunData | None = None) -> dict[str, Any]:
     """CGM transmissions in the bag against a periodic scheme over the same steps.
 
@@ -80,6 +97,7 @@ def count(bag: str | Path, data: RunData | None = None) -> dict[str, Any]:
         alpha = None
     g = schedule_gaps(tx)
     max_gap = max(g) if g else None
+    n_samples = [len(samples_of(m)) for m in data.measurements]
     return {
         "bag": str(bag),
         "system": getattr(info, "system_name", None),
@@ -97,6 +115,12 @@ def count(bag: str | Path, data: RunData | None = None) -> dict[str, Any]:
         "all_gaps_within_alpha": (None if alpha is None else
                                   bool(max_gap is None or max_gap <= alpha)),
         "transmission_steps": tx,
+        "measurement_format": (measurement_format(data.measurements[0])
+                               if data.measurements else None),
+        "samples": sum(n_samples),
+        "samples_per_transmission": (round(sum(n_samples) / len(n_samples), 4)
+                                     if n_samples else None),
+        "max_samples_per_transmission": max(n_samples) if n_samples else None,
     }
 
 
@@ -112,6 +136,9 @@ def format_count(c: dict[str, Any]) -> str:
         f"CGM transmissions:       {c['transmissions']}  (topic {CGM_MEASUREMENT})",
         f"periodic transmissions:  {c['periodic_transmissions']}",
         f"reduction:               {red}",
+        (f"samples:                 {c['samples']} ({c['samples_per_transmission']} per "
+        f"transmission, at most {c['max_samples_per_transmission']}; format "
+        f"{c['measurement_format']})"),
         "gaps between transmissions (steps: count):",
     ]
     hist = c["gap_histogram"]

@@ -456,6 +456,18 @@ class BagReader:
                 decoders[m.type] = dec
             yield m, dec(m.data)
 
+    def schema_is_installed(self, msgtype: str) -> bool:
+        """True if the bag's schema of ``msgtype`` is the installed definition (messages of
+        an older format decode with the bag's own schema, but cannot be replayed raw)."""
+        def fields(text: str) -> list[str]:
+            return [ln.split("#")[0].strip() for ln in text.splitlines()
+                    if ln.split("#")[0].strip()]
+        try:
+            installed = msgdefs.message_definition(msgtype)
+        except (ValueError, OSError):
+            return False
+        return fields(self._definition(msgtype)) == fields(installed)
+
     def _definition(self, msgtype: str) -> str:
         for f in self.files:
             if f in self.truncated:

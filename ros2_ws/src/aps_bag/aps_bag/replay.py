@@ -72,6 +72,13 @@ class Player:
                 self.skipped[name] = f"type {rec.type} not installed ({exc})"
                 self.log(f"skipping {name}: {self.skipped[name]}")
                 continue
+            if not self.reader.schema_is_installed(rec.type):
+                # Raw bytes of another definition would be read as garbage by subscribers
+                # (e.g. a CgmMeasurement recorded before it carried glucose samples).
+                self.skipped[name] = (f"recorded {rec.type} differs from the installed "
+                                      "definition (an older format): not replayed")
+                self.log(f"skipping {name}: {self.skipped[name]}")
+                continue
             self.pubs[name] = self.node.create_publisher(cls, name,
                                                          replay_qos(rec.qos, rec.count))
         self._clock_pub = None

@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import yaml
 
-from .analysis import SOURCE_FALLBACK, RunData, count, load_run
+from .analysis import SOURCE_FALLBACK, RunData, count, load_run, samples_of
 from .bagfile import BagError, BagReader
 
 FIGURES = ("glucose", "insulin", "invariant_3d", "invariant_2d", "gaps")
@@ -55,7 +55,7 @@ def fig_glucose(data: RunData, ts: float, out: Path, band: tuple[float, float] |
         ax.axhspan(*band, color="tab:blue", alpha=0.08, label="glucose range of C∞")
     ax.plot(_hours(steps, ts), g, color="tab:blue", lw=1.3, label="glucose (plant)")
     tx = [m.step for m in data.measurements]
-    ax.plot(_hours(tx, ts), [m.glucose_mg_dl for m in data.measurements], "o", ms=3.2,
+    ax.plot(_hours(tx, ts), [samples_of(m)[-1][1] for m in data.measurements], "o", ms=3.2,
             color="tab:red", label=f"CGM transmission ({len(tx)})")
     ax.plot(_hours(tx, ts), np.full(len(tx), ax.get_ylim()[0]), "|", color="tab:red", ms=8)
     ax.axhline(110, color="0.5", lw=0.8, ls="--")
@@ -96,7 +96,9 @@ def _polygon(P: Any) -> np.ndarray:
 def fig_invariant(data: RunData, design: Any, out: Path) -> list[Path]:
     from aps_offline.figures import draw_polytope
 
-    steps = sorted(data.states)
+    steps = [t for t in sorted(data.states) if len(data.states[t].state)]
+    if not steps:  # patients: no state in model coordinates
+        return []
     X = np.array([list(data.states[t].state) for t in steps], dtype=float)
     tx = {m.step for m in data.measurements}
     Xt = np.array([list(data.states[t].state) for t in steps if t in tx], dtype=float)
@@ -187,7 +189,7 @@ def summary_table(bag: Path, data: RunData, c: dict[str, Any], design: Any) -> d
     if design is not None:
         rows["state_violations"] = sum(
             not design.C.contains_point(np.asarray(s.state, dtype=float), 1e-6)
-            for s in data.states.values())
+            for s in data.states.values() if len(s.state))
         rows["C_inf_facets"] = design.C.n_constraints
     rows.update({"bag_messages": reader.message_count,
                  "bag_duration_s": round((t1 - t0) / 1e9, 3),

@@ -249,21 +249,3 @@ class Controller:
             j = min(j, max(jt, 1))
             u, status = (useq if jt else np.zeros((1, self.system.m))), "fallback-lp"
         return Decision(step, u, j, step + j, True, status, time.perf_counter() - t0)
-
-
-def check_measurement(state: Sequence[float], glucose_mg_dl: float, system: System,
-                      glucose_range: tuple[float, float] = (0.0, 1000.0)) -> str | None:
-    """Why a CGM measurement must be rejected (wrong length, non-finite, glucose outside
-    the range a CGM can report, glucose inconsistent with the state), or None."""
-    if len(state) != system.n:
-        return f"state has {len(state)} entries, expected {system.n}"
-    x = np.asarray(state, dtype=float)
-    if not np.all(np.isfinite(x)) or not np.isfinite(glucose_mg_dl):
-        return "non-finite value"
-    lo, hi = glucose_range
-    if not lo <= glucose_mg_dl <= hi:
-        return f"glucose {glucose_mg_dl:g} mg/dL outside the sensor range [{lo:g}, {hi:g}]"
-    expected = system.glucose(x)
-    if abs(expected - glucose_mg_dl) > 1e-6 * max(1.0, abs(expected)):
-        return f"glucose {glucose_mg_dl:g} mg/dL does not match the state ({expected:g})"
-    return None
