@@ -68,12 +68,23 @@ def test_self_triggered_day(tmp_path, design):
         x1 = sysm.step(np.asarray(trace["state"][t]), np.asarray(trace["input"][t]),
                        np.asarray(trace["disturbance"][t]))
         assert np.allclose(x1, trace["state"][t + 1], atol=1e-9)
-    # The graph reproduces the same loop run in one process without ROS. Tolerance 1e-6
-    # mg/dL: the QPs are re-solved by Clarabel (relative accuracy ~1e-8) in both.
-    ref = simulate(design, load_scenario(DAY), "self-triggered", STEPS)
+    # The graph (a CGM sending glucose only, the controller estimating the state) reproduces
+    # the paper's full-state loop run in one process without ROS: the controller given the
+    # true x(t). Tolerance 1e-6 mg/dL: the QPs are re-solved by Clarabel (relative accuracy
+    # ~1e-8) in both.
+    ref = simulate(design, load_scenario(DAY), "self-triggered", STEPS, feedback="state")
     assert ref["transmissions"] == tx
     assert np.allclose(ref["state"], trace["state"], rtol=0, atol=1e-6)
     assert np.allclose(ref["input"][:STEPS], trace["input"][:STEPS], rtol=0, atol=1e-6)
+    # Output feedback: every estimate is the true state (noise-free sensor, exact estimator),
+    # judged on both the same way, and each transmission carried the samples since the last.
+    est = {int(k): np.asarray(v) for k, v in trace["estimate"].items()}
+    assert sorted(est) == tx
+    err = max(float(np.max(np.abs(est[t] - np.asarray(trace["state"][t])))) for t in tx)
+    assert err <= 1e-9 and s["estimation_error_max"] == pytest.approx(err, abs=1e-12)
+    assert s["state_violations_estimate"] == 0
+    assert s["samples"] == STEPS - (STEPS - 1 - tx[-1])  # every sample up to the last tx
+    assert s["samples_per_transmission"]["max"] == alpha
     for f in ("summary.json", "trace.json", "params.yaml"):
         assert (Path(s["out_dir"]) / f).is_file()
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import hmac
+import itertools
 import math
 from pathlib import Path
 
@@ -228,7 +229,7 @@ def expected_samples_ok(samples, step) -> bool:
     if not samples or samples[-1][0] != step:
         return False
     ks = [k for k, _ in samples]
-    if any(b <= a for a, b in zip(ks, ks[1:])):
+    if any(b <= a for a, b in itertools.pairwise(ks)):
         return False
     return all(math.isfinite(g) and 0.0 <= g <= 1000.0 for _, g in samples)
 

@@ -1,10 +1,10 @@
-"""Virtual patients (simglucose) as the plant: unit mapping, estimator, patient backend, one
-patient through the ROS graph, and the cohort command on 2 patients x 2 hours.
+"""Virtual patients (simglucose) as the plant: unit mapping, patient backend, one patient
+through the ROS graph (controller-side Kalman filter), and the cohort command on 2 patients x
+2 hours. (The estimators are tested in test_output_feedback.py.)
 
 Expected values are computed here independently: the gain and unit formulas by hand from the
-numbers in simglucose's parameter CSVs, the estimator against trajectories of the linear model
-simulated here with numpy, the patient backend against a simglucose patient driven directly
-with the same insulin, and the cohort's metrics recomputed from its trace files.
+numbers in simglucose's parameter CSVs, the patient backend against a simglucose patient driven
+directly with the same insulin, and the cohort's metrics recomputed from its trace files.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from aps_bringup.cohort import run_one
 from aps_bringup.harness import RunConfig, ros_env, run
 from aps_offline.design import load_design
 from aps_plant import mapping
-from aps_plant.estimator import StateEstimator
 from aps_plant.patient import PatientPlant, load_patient_scenario, patient_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,51 +129,6 @@ def test_fast_patient_is_simglucose_patient():
     assert a.observation.Gsub == b.observation.Gsub and a.name == b.name == "child#004"
 
 
-# ----- estimator ------------------------------------------------------------------------------
-
-def _linear_run(steps: int, seed: int, w_max: float = 0.0):
-    rng = np.random.default_rng(seed)
-    x = rng.uniform(-20, 20, 3)
-    xs, ys, us = [x.copy()], [float(x[2])], []
-    for _ in range(steps):
-        u = rng.uniform(-1, 1)
-        w = rng.uniform(0, w_max)
-        x = A @ x + B[:, 0] * u + E[:, 0] * w
-        xs.append(x.copy())
-        ys.append(float(x[2]))
-        us.append(np.array([u]))
-    return np.array(xs), ys, us
-
-
-def test_deadbeat_is_exact_without_disturbance():
-    xs, ys, us = _linear_run(20, seed=1)
-    est = StateEstimator(A, B, C, E, "deadbeat")
-    est.update(ys[0])
-    for t in range(1, 21):
-        xh = est.update(ys[t], us[t - 1])
-        if t >= 2:  # three samples determine the state
-            np.testing.assert_allclose(xh, xs[t], atol=1e-7)
-    # The canonical state's meaning: x2 = y one step ahead, x1 = y two steps ahead (w = 0,
-    # the inputs already delivered).
-    for t in range(2, 18):
-        assert xs[t][1] == pytest.approx(ys[t + 1], abs=1e-9)
-        assert xs[t][0] == pytest.approx(ys[t + 2], abs=1e-9)
-
-
-def test_kalman_converges_and_tracks():
-    xs, ys, us = _linear_run(150, seed=2)
-    est = StateEstimator(A, B, C, E, "kalman")
-    est.update(ys[0])
-    err = []
-    for t in range(1, 151):
-        err.append(np.max(np.abs(est.update(ys[t], us[t - 1]) - xs[t])))
-    assert err[-1] < 1e-3 * max(1.0, err[0])
-    # Starts from a flat history.
-    assert np.allclose(StateEstimator(A, B, C, E).update(42.0), [42.0, 42.0, 42.0])
-    with pytest.raises(ValueError):
-        StateEstimator(A, B, C, E, "magic")
-
-
 # ----- the patient backend --------------------------------------------------------------------
 
 def test_patient_delivers_what_the_mapping_says(tmp_path, design):
@@ -223,7 +177,7 @@ def test_patient_meals_and_seeds(tmp_path, design):
     a = PatientPlant(design.system, "child#002", sc, steps=4, seed=9)
     b = PatientPlant(design.system, "child#002", sc, steps=4, seed=9)
     c = PatientPlant(design.system, "child#002", sc, steps=4, seed=10)
-    assert a.cgm == b.cgm != c.cgm
+    assert a.cgm() == b.cgm() != c.cgm()
 
 
 # ----- one patient through the ROS graph ------------------------------------------------------
@@ -236,17 +190,24 @@ def test_one_patient_through_the_graph(tmp_path, design):
                                               "patient": "adolescent#001"}}))
     trace = json.loads((Path(s["out_dir"]) / "trace.json").read_text())
     ref = run_one(PAPER, PATIENT_DAY, "adolescent#001", "self-triggered", steps)["trace"]
-    # The graph (separate processes) reproduces the in-process loop exactly.
+    # The graph (separate processes) reproduces the in-process loop exactly; the patient
+    # has no model state, the controller's Kalman filter (its side, from the CGM samples and
+    # the pump's reports) estimates it.
     assert trace["transmissions"] == ref["transmissions"] == s["transmission_steps"]
-    np.testing.assert_allclose(trace["state"], ref["state"], rtol=0, atol=1e-9)
+    assert all(x == [] for x in trace["state"])
+    est = {int(k): v for k, v in trace["estimate"].items()}
+    assert sorted(est) == trace["transmissions"]
+    np.testing.assert_allclose([est[t] for t in sorted(est)],
+                               [ref["state"][t] for t in sorted(est)], rtol=0, atol=1e-9)
     np.testing.assert_allclose(trace["input"][:steps], ref["input"][:steps], rtol=0, atol=1e-9)
-    assert s["glucose_min_mg_dl"] == pytest.approx(min(ref["cgm"]))
-    assert s["glucose_max_mg_dl"] == pytest.approx(max(ref["cgm"]))
-    # Steps outside C∞, recomputed from the published state estimates with C∞'s H, h.
+    np.testing.assert_allclose(trace["cgm"], ref["cgm"], rtol=0, atol=1e-12)
+    assert s["glucose_min_mg_dl"] == pytest.approx(min(ref["bg"]))
+    assert s["glucose_max_mg_dl"] == pytest.approx(max(ref["bg"]))
+    # Steps outside C∞ judged on the estimates, recomputed with C∞'s H, h.
     P = design.C.normalized()
-    outside = [t for t, x in enumerate(trace["state"])
-               if np.any(P.H @ np.asarray(x) > P.h + 1e-6 * np.max(np.abs(P.h)))]
-    assert s["violation_steps"] == outside
+    outside = [t for t in sorted(est)
+               if np.any(P.H @ np.asarray(est[t]) > P.h + 1e-6 * np.max(np.abs(P.h)))]
+    assert s["estimate_violation_steps"] == outside and s["state_violations_total"] == 0
     # Adolescent#001 starts at 149 mg/dL (its basal steady state), 39 above the band: the
     # first transmissions find the state outside C∞ and are answered every step.
     assert 0 in outside and trace["transmissions"][:3] == [0, 1, 2]

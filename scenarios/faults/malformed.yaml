@@ -6,7 +6,8 @@ malformed:
   - {step: 25, kind: inf_measurement}
   - {step: 30, kind: neg_inf_measurement}
   - {step: 35, kind: glucose_out_of_range}
-  - {step: 40, kind: wrong_state_length}
+  - {step: 40, kind: unordered_samples}
+  - {step: 42, kind: empty_samples}
   - {step: 45, kind: stale_sequence}
   - {step: 50, kind: repeated_sequence}
   - {step: 55, kind: schedule_outside_U}

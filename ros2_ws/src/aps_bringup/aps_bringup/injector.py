@@ -14,32 +14,35 @@ from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, SCHEDULE
-from aps_msgs.msg import CgmMeasurement, InsulinSchedule, PlantState, StepSync
+from aps_msgs.msg import CgmMeasurement, CgmSample, InsulinSchedule, PlantState, StepSync
 
 ROGUE_SEQUENCE_BASE = 10**12  # far above the controller's: freshness alone would not stop it
 
 
-def malformed_message(kind: str, step: int, state: list[float], last: CgmMeasurement | None
+def malformed_message(kind: str, step: int, glucose: float, last: CgmMeasurement | None
                       ) -> CgmMeasurement | InsulinSchedule:
-    """The malformed message of ``kind`` for ``step`` (``state``: the plant's true state)."""
+    """The malformed message of ``kind`` for ``step`` (``glucose``: the sensor's reading)."""
     stamp = step_time(step)
-    x = list(state) or [0.0, 0.0, 0.0]
-    g = 110.0 + x[-1]
-    if kind.endswith("_measurement") or kind in ("glucose_out_of_range", "wrong_state_length",
-                                                 "stale_sequence", "repeated_sequence"):
-        m = CgmMeasurement(stamp=stamp, step=step, state=x, glucose_mg_dl=g, sequence=0)
+    g = glucose if math.isfinite(glucose) else 110.0
+    if kind.endswith(("_measurement", "_samples")) or kind in (
+            "glucose_out_of_range", "stale_sequence", "repeated_sequence"):
+        samples = [CgmSample(step=step, glucose_mg_dl=g)]
+        m = CgmMeasurement(stamp=stamp, step=step, samples=samples, sequence=0)
         if kind == "nan_measurement":
-            m.state, m.glucose_mg_dl = [math.nan] + x[1:], math.nan
+            samples[0].glucose_mg_dl = math.nan
         elif kind == "inf_measurement":
-            m.state = [math.inf] + x[1:]
+            samples[0].glucose_mg_dl = math.inf
         elif kind == "neg_inf_measurement":
-            m.state = [-math.inf] + x[1:]
+            samples[0].glucose_mg_dl = -math.inf
         elif kind == "glucose_out_of_range":
-            m.state, m.glucose_mg_dl = x[:-1] + [900.0], 1010.0
-        elif kind == "wrong_state_length":
-            m.state = x[:-1]
+            samples[0].glucose_mg_dl = 1010.0
+        elif kind == "unordered_samples":
+            m.samples = [CgmSample(step=step, glucose_mg_dl=g),
+                         CgmSample(step=max(step - 1, 0), glucose_mg_dl=g)]
+        elif kind == "empty_samples":
+            m.samples = []
         elif kind == "repeated_sequence" and last is not None:
-            m.state, m.glucose_mg_dl, m.sequence = list(last.state), last.glucose_mg_dl, last.sequence
+            m.samples, m.sequence = list(last.samples), last.sequence
         return m
     s = InsulinSchedule(stamp=stamp, step=step, start_step=step + 1, input_dim=1,
                         inputs=[0.0, 0.0, 0.0], next_transmission_step=step + 3,
@@ -63,7 +66,7 @@ class InjectorNode(GraphNode):
         self.declare_parameter("steps", 288)
         self.steps = int(self.get_parameter("steps").value)
         self.role = name
-        self.state: list[float] = []
+        self.glucose = 110.0
         self.last: CgmMeasurement | None = None
         self.injected = 0
         self.output(CGM_MEASUREMENT, CgmMeasurement)
@@ -73,10 +76,11 @@ class InjectorNode(GraphNode):
         self.done: set[int] = set()
 
     def _on_state(self, msg: PlantState) -> None:
-        self.state = list(msg.state)
+        self.glucose = float(msg.cgm_mg_dl)
 
     def _on_measurement(self, msg: CgmMeasurement) -> None:
-        if msg.sequence < ROGUE_SEQUENCE_BASE and math.isfinite(msg.glucose_mg_dl):
+        if msg.sequence < ROGUE_SEQUENCE_BASE and msg.samples and all(
+                math.isfinite(q.glucose_mg_dl) for q in msg.samples):
             self.last = msg
 
     def _on_sync(self, msg: StepSync) -> None:
@@ -88,7 +92,7 @@ class InjectorNode(GraphNode):
         if self.role == "injector":
             for m in self.faults.malformed:
                 if m["step"] == step:
-                    out = malformed_message(m["kind"], step, self.state, self.last)
+                    out = malformed_message(m["kind"], step, self.glucose, self.last)
                     topic = SCHEDULE if isinstance(out, InsulinSchedule) else CGM_MEASUREMENT
                     self.publish(topic, out)
                     self.injected += 1

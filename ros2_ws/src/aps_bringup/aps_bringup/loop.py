@@ -79,8 +79,9 @@ def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
         trace["input"].append(dl.u.tolist())
         trace["fallback"].append(dl.fallback)
         plant.advance(dl.u)
-        # The delivery report: what was infused (a patient's pump may deliver less).
-        observer.add_delivery(t, plant.last_u)
+        # The pump's delivery report, as the pump node publishes it (the input it delivered
+        # within U; a patient plant may clip it further to what its pump can infuse).
+        observer.add_delivery(t, dl.u)
         if on_step is not None:
             on_step(t, plant, d, dl)
     trace["input"].append(None)

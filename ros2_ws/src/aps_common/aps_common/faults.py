@@ -30,17 +30,18 @@ from pathlib import Path
 
 import yaml
 
-from .topics import CGM_MEASUREMENT, SCHEDULE, TRANSMISSION_REQUEST
+from .topics import CGM_MEASUREMENT, PUMP_DELIVERY, SCHEDULE, TRANSMISSION_REQUEST
 
 #: The modeled links, by name, and the topic and receiving node of each.
 LINKS = {
     "cgm_to_controller": (CGM_MEASUREMENT, "controller"),
     "controller_to_pump": (SCHEDULE, "pump"),
     "controller_to_cgm": (TRANSMISSION_REQUEST, "cgm"),
+    "pump_to_controller": (PUMP_DELIVERY, "controller"),
 }
 NODES_KILLABLE = ("controller", "cgm", "pump", "recorder")
 MALFORMED_KINDS = ("nan_measurement", "inf_measurement", "neg_inf_measurement",
-                   "glucose_out_of_range", "wrong_state_length", "stale_sequence",
+                   "glucose_out_of_range", "unordered_samples", "empty_samples", "stale_sequence",
                    "repeated_sequence", "schedule_outside_U", "schedule_past",
                    "schedule_nan", "schedule_wrong_dim")
 

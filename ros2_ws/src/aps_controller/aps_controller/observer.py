@@ -23,6 +23,8 @@ from aps_offline.system import System
 
 from .estimator import StateEstimator, deviation
 
+#: How many consumed samples are kept to check resent ones against (the CGM's backfill bound).
+CONSUMED_KEPT = 288
 #: Glucose a CGM can report at all [mg/dL]; anything outside is not a reading.
 PLAUSIBLE_MG_DL = (0.0, 1000.0)
 
@@ -57,6 +59,7 @@ class Observer:
         #: with ``record``: the estimate of every step it passed through (studies, tests)
         self.history: dict[int, np.ndarray] | None = {} if record else None
         self.samples: dict[int, float] = {}
+        self.consumed: dict[int, float] = {}  # samples already in the estimate (bounded)
         self.delivered: dict[int, np.ndarray] = {}
         self.not_delivered: set[int] = set()
         self.planned: dict[int, np.ndarray] = {}
@@ -68,7 +71,7 @@ class Observer:
         fresh = []
         for k, g in samples:
             if k <= self.estimator.step or k in self.samples:
-                known = self.samples.get(k)
+                known = self.samples.get(k, self.consumed.get(k))
                 if known is not None and known != g:
                     return (f"sample of step {k} ({g:g} mg/dL) conflicts with the one "
                             f"received before ({known:g})")
@@ -109,6 +112,9 @@ class Observer:
             k = est.step + 1
             g = self.samples.pop(k, None)
             y = None if g is None else deviation(g)
+            if g is not None:
+                self.consumed[k] = g
+                self.consumed.pop(k - CONSUMED_KEPT, None)
             if est.x is None:
                 x = est.update(y)
                 if self.history is not None:
@@ -128,6 +134,7 @@ class Observer:
         """What to keep across a controller restart."""
         return {"estimator": self.estimator.snapshot(),
                 "samples": {str(k): g for k, g in self.samples.items()},
+                "consumed": {str(k): g for k, g in self.consumed.items()},
                 "delivered": {str(k): u.tolist() for k, u in self.delivered.items()},
                 "planned": {str(k): u.tolist() for k, u in self.planned.items()},
                 "not_delivered": sorted(self.not_delivered)}
@@ -138,6 +145,7 @@ class Observer:
             return
         self.estimator.restore(s.get("estimator", {}))
         self.samples = {int(k): float(g) for k, g in s.get("samples", {}).items()}
+        self.consumed = {int(k): float(g) for k, g in s.get("consumed", {}).items()}
         self.delivered = {int(k): np.asarray(u, dtype=float)
                           for k, u in s.get("delivered", {}).items()}
         self.planned = {int(k): np.asarray(u, dtype=float)

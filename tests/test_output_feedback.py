@@ -1,0 +1,188 @@
+"""Output feedback without ROS: the controller-side estimators and the observer that feeds
+them glucose samples and delivered inputs.
+
+Reference trajectories come from :class:`aps_plant.plant.Plant` (the plant's own arithmetic)
+or from numpy written here; nothing is compared with values produced by the code under test.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from aps_controller.estimator import StateEstimator, deviation
+from aps_controller.observer import Observer
+from aps_offline.design import load_design
+from aps_plant.plant import Plant
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN = load_design(ROOT / "offline/configs/paper.yaml")
+SYSTEM = DESIGN.system
+A, B, C, E = SYSTEM.A, SYSTEM.B, SYSTEM.C, SYSTEM.E
+
+
+def plant_run(steps: int, seed: int, x0=None, v_max: float = 0.0):
+    """A linear plant driven by random inputs in U and meals in W."""
+    rng = np.random.default_rng(seed)
+    w = rng.uniform(0.0, 10.0, (steps, 1))
+    plant = Plant(SYSTEM, w, x0, v_max, seed)
+    xs, gs, us = [plant.x.copy()], [plant.cgm()], []
+    for _ in range(steps):
+        u = np.array([rng.uniform(-1.0, 3.0)])
+        plant.advance(u)
+        xs.append(plant.x.copy())
+        gs.append(plant.cgm())
+        us.append(u)
+    return np.array(xs), gs, us
+
+
+# ----- exact estimator (noise-free CGM, the paper's model) -----------------------------------
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(st.integers(0, 2**31 - 1))
+def test_exact_estimator_is_the_plant_bit_for_bit(seed):
+    xs, gs, us = plant_run(288, seed)
+    est = StateEstimator(SYSTEM, "exact")
+    assert np.array_equal(est.update(deviation(gs[0])), xs[0])  # at rest: x0 = 0
+    for t in range(1, 289):
+        assert np.array_equal(est.update(deviation(gs[t]), us[t - 1]), xs[t]), t
+
+
+def test_exact_estimator_needs_the_exact_data():
+    """Why the estimator must see exactly what the plant computed: the error dynamics on
+    (x1, x2) have |λ| = 1.68, so one ulp on one sample grows by orders of magnitude."""
+    lam = np.abs(np.linalg.eigvals(np.array([[2.91, -2.822625], [1.0, 0.0]])))
+    assert lam == pytest.approx([np.sqrt(2.822625)] * 2, rel=1e-12)  # 1.68
+    xs, gs, us = plant_run(80, 5)
+    est = StateEstimator(SYSTEM, "exact")
+    est.update(deviation(gs[0]))
+    for t in range(1, 81):
+        y = deviation(gs[t]) + (np.spacing(110.0) if t == 10 else 0.0)
+        err = np.max(np.abs(est.update(y, us[t - 1]) - xs[t]))
+    assert err > 1e6 * np.spacing(110.0)
+
+
+def test_exact_estimator_initial_condition():
+    x0 = np.array([5.0, 3.0, 1.0])  # not at rest
+    xs, gs, us = plant_run(30, 7, x0=x0)
+    flat = StateEstimator(SYSTEM, "exact")
+    given_x0 = StateEstimator(SYSTEM, "exact", x0=x0)
+    assert np.array_equal(flat.update(deviation(gs[0])), [1.0, 1.0, 1.0])  # flat history
+    assert np.array_equal(given_x0.update(deviation(gs[0])), x0)
+    for t in range(1, 31):
+        flat.update(deviation(gs[t]), us[t - 1])
+        assert np.array_equal(given_x0.update(deviation(gs[t]), us[t - 1]), xs[t])
+    assert np.max(np.abs(flat.x - xs[30])) > 1.0  # a wrong x0 is never forgotten
+
+
+def test_exact_estimator_refuses_other_output_maps():
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="C = e_i"):
+        StateEstimator(replace(SYSTEM, C=np.array([[0.0, 1.0, 1.0]])), "exact")
+    with pytest.raises(ValueError, match="unknown estimator"):
+        StateEstimator(SYSTEM, "magic")
+
+
+# ----- Kalman and deadbeat ---------------------------------------------------------------------
+
+def _free_run(steps: int, seed: int):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-20, 20, 3)
+    xs, ys, us = [x.copy()], [float(x[2])], []
+    for _ in range(steps):
+        u = rng.uniform(-1, 1)
+        x = A @ x + B[:, 0] * u
+        xs.append(x.copy())
+        ys.append(float(x[2]))
+        us.append(np.array([u]))
+    return np.array(xs), ys, us
+
+
+def test_deadbeat_is_exact_without_disturbance():
+    xs, ys, us = _free_run(20, seed=1)
+    est = StateEstimator(SYSTEM, "deadbeat")
+    est.update(ys[0])
+    for t in range(1, 21):
+        xh = est.update(ys[t], us[t - 1])
+        if t >= 2:  # three samples determine the state
+            np.testing.assert_allclose(xh, xs[t], atol=1e-7)
+
+
+def test_kalman_converges_and_tracks():
+    xs, ys, us = _free_run(150, seed=2)
+    est = StateEstimator(SYSTEM, "kalman")
+    est.update(ys[0])
+    err = [np.max(np.abs(est.update(ys[t], us[t - 1]) - xs[t])) for t in range(1, 151)]
+    assert err[-1] < 1e-3 * max(1.0, err[0])
+    assert np.allclose(StateEstimator(SYSTEM, "kalman").update(42.0), [42.0, 42.0, 42.0])
+
+
+# ----- the observer: backfill, lost reports, gaps ---------------------------------------------
+
+def test_observer_backfill_duplicates_and_conflicts():
+    xs, gs, us = plant_run(12, 3)
+    obs = Observer(SYSTEM, StateEstimator(SYSTEM, "exact"))
+    for t in range(12):
+        obs.add_delivery(t, us[t])
+    assert obs.add_samples([(0, gs[0])]) is None
+    assert np.array_equal(obs.estimate(0), xs[0])
+    # A retry repeats samples already received (backfill): ignored, not refused.
+    assert obs.add_samples([(0, gs[0]), (1, gs[1]), (2, gs[2])]) is None
+    assert obs.add_samples([(1, gs[1]), (2, gs[2]), (3, gs[3])]) is None
+    assert obs.duplicates == 3
+    assert np.array_equal(obs.estimate(3), xs[3])
+    # A resent sample whose value changed is refused, and nothing of it is merged.
+    assert "conflicts" in obs.add_samples([(3, gs[3] + 1.0), (4, gs[4])])
+    assert 4 not in obs.samples
+    with pytest.raises(ValueError):
+        obs.estimate(2)  # the estimate never goes back
+
+
+def test_observer_lost_reports_use_the_plan_and_a_dead_pump_basal():
+    xs, gs, us = plant_run(10, 4)
+    obs = Observer(SYSTEM, StateEstimator(SYSTEM, "exact"))
+    obs.add_samples([(k, gs[k]) for k in range(10)])
+    obs.add_plan(0, np.array(us[:6]))       # the plan the pump was given
+    for t in (0, 2, 3):
+        obs.add_delivery(t, us[t])
+    # Steps 1, 4, 5: reports lost, the pump followed the plan: still exact, but counted.
+    assert np.array_equal(obs.estimate(7 - 1), xs[6])
+    assert obs.estimator.assumed_inputs == 3
+    # Step 6: the pump was down (published nothing); the plant got basal, u = 0.
+    obs.mark_not_delivered(6)
+    obs.add_plan(6, np.array([[50.0]]))      # a plan that never reached a running pump
+    u, assumed = obs.input_at(6)
+    assert assumed and u[0] == 0.0
+
+
+def test_observer_gap_predicts_and_counts():
+    xs, gs, us = plant_run(6, 8)
+    obs = Observer(SYSTEM, StateEstimator(SYSTEM, "exact"), record=True)
+    for t in range(6):
+        obs.add_delivery(t, us[t])
+    obs.add_samples([(0, gs[0]), (1, gs[1]), (3, gs[3])])  # step 2 never arrived
+    obs.estimate(3)
+    assert obs.estimator.missing_samples == 1 and sorted(obs.history) == [0, 1, 2, 3]
+    # x3 is measured again at step 3; x1, x2 carry the error of the unmeasured meal.
+    assert obs.history[3][2] == xs[3][2]
+
+
+def test_observer_snapshot_restores_exactly():
+    xs, gs, us = plant_run(20, 9)
+    a = Observer(SYSTEM, StateEstimator(SYSTEM, "exact"))
+    for t in range(20):
+        a.add_delivery(t, us[t])
+    a.add_samples([(k, gs[k]) for k in range(8)])
+    a.estimate(7)
+    b = Observer(SYSTEM, StateEstimator(SYSTEM, "exact"))
+    import json
+
+    b.restore(json.loads(json.dumps(a.snapshot())))  # through JSON, as the state file
+    for obs in (a, b):
+        obs.add_samples([(k, gs[k]) for k in range(8, 20)])
+    assert np.array_equal(a.estimate(19), b.estimate(19))
+    assert np.array_equal(b.estimate(19), xs[19])
