@@ -29,7 +29,7 @@ from aps_cgm.sensor import CgmLogic
 from aps_common import auth
 from aps_common.lockstep import Barrier
 from aps_controller.decision import Controller
-from aps_controller.observer import check_samples
+from aps_controller.observer import check_samples, implausible
 from aps_offline.design import load_design
 from aps_offline.polytope import Polytope
 from aps_offline.safe_time import tau
@@ -302,8 +302,6 @@ def test_loss_tolerant_survives_one_lost_transmission():
     ([(0, np.nan)], 0),
     ([(0, np.inf)], 0),
     ([(0, -np.inf)], 0),
-    ([(0, -0.001)], 0),             # below the plausible range
-    ([(0, 1000.001)], 0),           # above it
     ([(1, 110.0), (0, 110.0)], 1),  # out of order
     ([(1, 110.0), (1, 110.0)], 1),  # repeated step
     ([(0, 110.0)], 1),              # does not end at the transmission's step
@@ -320,6 +318,10 @@ def test_check_samples_rejects(samples, step):
 ])
 def test_check_samples_accepts(samples, step):
     assert check_samples(samples, step) is None
+
+
+def test_implausible_samples_are_named_by_step():
+    assert implausible([(0, -0.001), (1, 0.0), (2, 1000.0), (3, 1000.001), (4, 110.0)]) == [0, 3]
 
 
 # ----- PumpLogic ---------------------------------------------------------------------------

@@ -6,8 +6,7 @@
   documented rules (reject whole on any bad field; replace the buffer from start_step on;
   basal when empty) predicts every acceptance and every delivered input.
 * check_samples never raises and returns None exactly for well-formed transmissions
-  (samples non-empty, finite, glucose in [0, 1000], steps strictly increasing, the last at
-  the transmission's step).
+  (samples non-empty, finite, steps strictly increasing, the last at the transmission's step).
 * CgmLogic never raises on random request sequences; transmission index and sequence count up
   by one, it transmits at 0, then exactly at the accepted next step, and retries every step
   while unacknowledged; every transmission carries exactly the samples since the last
@@ -231,7 +230,7 @@ def expected_samples_ok(samples, step) -> bool:
     ks = [k for k, _ in samples]
     if any(b <= a for a, b in itertools.pairwise(ks)):
         return False
-    return all(math.isfinite(g) and 0.0 <= g <= 1000.0 for _, g in samples)
+    return all(math.isfinite(g) for _, g in samples)
 
 
 @SETTINGS

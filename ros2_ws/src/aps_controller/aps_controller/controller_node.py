@@ -54,7 +54,7 @@ from aps_offline.system import ConfigError
 from .decision import POLICIES, Controller, Decision
 from .estimator import KINDS as ESTIMATORS
 from .estimator import StateEstimator
-from .observer import Observer, check_samples
+from .observer import Observer, check_samples, implausible, range_reason
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "adaptive_max": 0, "rho": 1e-2, "steps": 288, "mode": "lockstep",
@@ -150,17 +150,22 @@ class ControllerNode(GraphNode):
         rejected too, but still count as the CGM's transmission."""
         samples = [(int(s.step), float(s.glucose_mg_dl)) for s in msg.samples]
         reason = check_samples(samples, msg.step)
-        steps = [k for k, _ in samples]
-        readable = bool(samples) and steps == sorted(set(steps)) and steps[-1] == msg.step \
-            and all(math.isfinite(g) for _, g in samples)
+        readable = reason is None
+        # The newest reading outside what a CGM reports: no decision on it (as for a spoofed
+        # one). Readings of a fresh transmission still feed the estimate: it is what the
+        # sensor read, and one missing sample would be an error the exact estimator never
+        # forgets (its error dynamics are unstable).
+        if readable and msg.step in set(implausible(samples)):
+            reason = range_reason(samples[-1][1])
         fresh = msg.sequence > self.last_measurement_seq
         if readable and not fresh:
             reason = (f"stale or repeated sequence {msg.sequence} "
                       f"(last {self.last_measurement_seq})")
         if readable and fresh:
             self.last_measurement_seq = msg.sequence
-        if reason is None:
-            reason = self.observer.add_samples(samples)
+        if readable and fresh:
+            merge = self.observer.add_samples(samples)
+            reason = reason or merge
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")

@@ -3,8 +3,10 @@ checked, feeding the state estimator (plain Python, no ROS).
 
 1. **Samples** arrive in transmissions (backfill: a transmission repeats every sample since
    the last acknowledged one). :func:`check_samples` refuses a transmission that is empty,
-   non-finite, outside the sensor range, not strictly increasing in step, or not ending at
-   its own step; a resent sample must carry the value received before (else: refused).
+   non-finite, not strictly increasing in step, or not ending at its own step; a resent
+   sample must carry the value received before (else: refused). If the newest sample is
+   outside what a CGM can report (:func:`implausible`) no decision is taken on it; an older
+   one must not poison every later retry that backfills it.
 2. **Inputs** come from the pump's delivery reports. When the report of a step is missing
    the input is assumed: the pump published nothing (it was down; the infusion then is
    basal, u = 0) or the report was lost on the link (the scheduled input, from the last
@@ -29,19 +31,28 @@ CONSUMED_KEPT = 288
 PLAUSIBLE_MG_DL = (0.0, 1000.0)
 
 
-def check_samples(samples: Sequence[tuple[int, float]], step: int,
-                  glucose_range: tuple[float, float] = PLAUSIBLE_MG_DL) -> str | None:
-    """Why a transmission's samples ((step, glucose mg/dL), oldest first) must be refused,
-    or None."""
+def implausible(samples: Sequence[tuple[int, float]],
+                glucose_range: tuple[float, float] = PLAUSIBLE_MG_DL) -> list[int]:
+    """Steps of the (finite) samples outside what a CGM can report."""
+    lo, hi = glucose_range
+    return [k for k, g in samples if not lo <= g <= hi]
+
+
+def range_reason(g: float, glucose_range: tuple[float, float] = PLAUSIBLE_MG_DL) -> str:
+    """The refusal text of an implausible sample."""
+    return f"glucose {g:g} mg/dL outside the sensor range [{glucose_range[0]:g}, " \
+           f"{glucose_range[1]:g}]"
+
+
+def check_samples(samples: Sequence[tuple[int, float]], step: int) -> str | None:
+    """Why a transmission's samples ((step, glucose mg/dL), oldest first) are unreadable —
+    empty, non-finite, out of order, not ending at its step — or None."""
     if not samples:
         return "no samples"
-    lo, hi = glucose_range
     prev = None
     for k, g in samples:
         if not math.isfinite(g):
             return f"non-finite value in the sample of step {k}"
-        if not lo <= g <= hi:
-            return f"glucose {g:g} mg/dL outside the sensor range [{lo:g}, {hi:g}]"
         if prev is not None and k <= prev:
             return f"sample steps out of order ({k} after {prev})"
         prev = k
