@@ -21,7 +21,7 @@ import numpy as np
 from scipy import sparse
 
 from .lp import solve_lp
-from .polytope import DEFAULT_RTOL, Polytope
+from .polytope import DEFAULT_RTOL, Polytope, SupportBound
 from .system import System
 
 
@@ -38,6 +38,14 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
     m = 2), the general projection for m > 2. With
     ``within``, returns ``Pre(S) ∩ within``; bounding x in the lifted polytope keeps it at
     the scale of ``within`` (without it, x is bounded only through A and can be huge).
+
+    With ``within`` bounded and full-dimensional, Fourier-Motzkin drops every combined row
+    that ``within × U`` already implies (its support over the vertices of ``within`` and
+    of U, below the offset by more than ``rtol * s``) as soon as it is built, before any
+    redundancy removal: the rows of ``within`` are in the lifted polytope, and so are U's
+    rows (for a box U; with another U only the last elimination, onto x alone, is
+    filtered), so a dropped row is implied by rows that stay and the result is the same
+    set. In a Pre-set iteration most combined rows do not cut ``within``.
     """
     S = S.minimal()
     h_tight = S.h - robust_tightening(S, system.E, system.W)
@@ -50,7 +58,20 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
         Wn = within.normalized()
         H = np.vstack([H, np.hstack([Wn.H, np.zeros((Wn.n_constraints, m))])])
         h = np.concatenate([h, Wn.h])
-    return Polytope(H, h).project(list(range(n)), method="fm" if m <= 2 else "auto")
+    bounds = None
+    if within is not None and m <= 2 and within.is_bounded() and within.is_full_dim():
+        Vx = within.minimal().vertices()
+        Vu = system.U.vertices() if m > 1 else np.zeros((0, m))
+        box_u = system.U.box() is not None
+
+        def bounds(r: int) -> SupportBound | None:
+            # r inputs remain after this elimination: T ⊆ within × proj_{u_1..u_r} U.
+            if r == 0:
+                return SupportBound(Vx)
+            return SupportBound(Vx, Vu[:, :r]) if box_u else None
+
+    return Polytope(H, h).project(list(range(n)), method="fm" if m <= 2 else "auto",
+                                  bounds=bounds)
 
 
 @dataclass

@@ -15,12 +15,14 @@ coordinates at which round-off happens, and a tolerance is ``rtol * s`` with
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
+from . import budget
 from .lp import solve_lp
 
 #: Relative tolerance used by containment, equality, emptiness and redundancy tests.
@@ -127,15 +129,47 @@ class Polytope:
     def support_rows(self, D: np.ndarray) -> np.ndarray:
         """Support function for every row of ``D``: ``max {D_i @ x : x in P}``.
 
-        Bounded polytopes of dimension <= 3 (disturbance sets, typically) use their vertices,
-        which is exact; others solve one LP per row.
+        A box ``{c - r <= x <= c + r}`` uses the closed form ``D_i @ c + |D_i| @ r`` (no LP,
+        any dimension); other bounded polytopes of dimension <= 3 (disturbance sets,
+        typically) use their vertices, which is exact; others solve one LP per row.
         """
         D = np.atleast_2d(np.asarray(D, dtype=float))
+        box = self.box()
+        if box is not None:
+            lo, up = box
+            return D @ ((lo + up) / 2) + np.abs(D) @ ((up - lo) / 2)
         if self.dim <= 3 and self.is_bounded() and (self.dim == 1 or self.is_full_dim()):
             V = self.vertices()
             if V.shape[0]:
                 return np.max(D @ V.T, axis=1)
         return np.array([self.support(d) for d in D])
+
+    def box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(lower, upper)`` if the set is an axis-aligned box given by rows ``±e_i`` (each
+        coordinate bounded above and below, no other rows, ``lower <= upper``), else None.
+
+        Exact test on the normalized rows: every row must have one non-zero entry, +1 or -1
+        (after normalization a multiple of ``e_i`` is exactly ``±e_i``).
+        """
+        if "box" in self._cache:
+            return self._cache["box"]
+        P = self.normalized()
+        out = None
+        nz = P.H != 0
+        if P.n_constraints and np.all(nz.sum(axis=1) == 1):
+            col = np.argmax(nz, axis=1)
+            sign = P.H[np.arange(P.n_constraints), col]
+            up = np.full(self.dim, np.inf)
+            lo = np.full(self.dim, -np.inf)
+            for c, sg, hv in zip(col, sign, P.h):
+                if sg > 0:
+                    up[c] = min(up[c], hv)
+                else:
+                    lo[c] = max(lo[c], -hv)
+            if np.all(np.isfinite(lo)) and np.all(np.isfinite(up)) and np.all(lo <= up):
+                out = (lo, up)
+        self._cache["box"] = out
+        return out
 
     def chebyshev(self) -> tuple[np.ndarray | None, float]:
         """Chebyshev center and radius: the largest ball inside ``P``.
@@ -298,9 +332,23 @@ class Polytope:
     def minimal(self, rtol: float = DEFAULT_RTOL) -> Polytope:
         """Irredundant H-representation: normalized, duplicates and redundant rows removed.
 
-        Bounded full-dimensional polytopes use Qhull's dual hull (the halfspaces that touch
-        a vertex); other cases fall back to one LP per row.
+        Bounded full-dimensional polytopes use Qhull's halfspace intersection: a row is a
+        facet when the vertices tight on it (within ``10 * rtol * s``) span a hyperplane;
+        the rows that are not are confirmed redundant against the vertices of the polytope of
+        the kept rows (max over them ``<= h_i + rtol * s``; a violated row is kept, the
+        worst first, and the kept polytope recomputed). Other cases, or a kept polytope that
+        Qhull cannot enumerate, fall back to one LP per row. Dense temporaries are built in
+        chunks of :data:`aps_offline.budget.CHUNK_BYTES`; the budget of
+        :func:`aps_offline.budget.limits` is checked between chunks. The result is cached.
         """
+        key = ("minimal", rtol)
+        if key not in self._cache:
+            out = self._minimal(rtol)
+            out._cache[key] = out
+            self._cache[key] = out
+        return self._cache[key]
+
+    def _minimal(self, rtol: float) -> Polytope:
         P = self.normalized()
         if P.n_constraints == 0:
             return P
@@ -311,19 +359,15 @@ class Polytope:
         order = np.argsort(P.h, kind="stable")
         Hh = _unique_rows(np.hstack([P.H[order] * s, P.h[order, None]]), P.tol(rtol))
         P = Polytope(Hh[:, :-1] / s, Hh[:, -1])
+        budget.check("redundancy removal")
         hs = P._qhull()
         if hs is not None and np.all(np.isfinite(hs.intersections)):
             V = _unique_rows(hs.intersections, P.tol(rtol))
-            # A row is a facet when at least n affinely spanning vertices lie on it; count
-            # tight vertices per row (Qhull's dual_vertices can keep near-degenerate rows).
-            tight = np.abs(P.H @ V.T - P.h[:, None]) <= P.tol(rtol) * 10
-            keep = np.array([_spans_facet(V[t], P.dim, P.tol(rtol)) for t in tight], bool)
-            # The vertex test has an absolute tolerance: drop a row only if an LP confirms
-            # that the kept rows imply it (never enlarge the set by more than the tolerance).
-            for i in np.flatnonzero(~keep):
-                rest = Polytope(P.H[keep], P.h[keep])
-                if rest.n_constraints == 0 or rest.support(P.H[i]) > P.h[i] + P.tol(rtol):
-                    keep[i] = True
+            tol = P.tol(rtol)
+            keep = _facet_rows(P.H, P.h, V, tol)
+            # The vertex test has an absolute tolerance: drop a row only if the kept rows
+            # imply it (never enlarge the set by more than the tolerance).
+            keep = _confirm_redundant(P, keep, tol)
             out = Polytope(P.H[keep], P.h[keep])
             out._cache["vertices"] = V
             return out
@@ -332,6 +376,7 @@ class Polytope:
         keep = np.ones(P.n_constraints, dtype=bool)
         tol = P.tol(rtol)
         for i in range(P.n_constraints):
+            budget.check("redundancy removal (LP per row)")
             keep[i] = False
             others = Polytope(P.H[keep], P.h[keep])
             if others.n_constraints == 0 or others.support(P.H[i]) > P.h[i] + tol:
@@ -339,33 +384,62 @@ class Polytope:
         return Polytope(P.H[keep], P.h[keep])
 
     # ----- projection -------------------------------------------------------------------
-    def eliminate(self, k: int) -> Polytope:
-        """Fourier-Motzkin elimination of variable ``k`` (exact; not reduced)."""
+    def eliminate(self, k: int, bound: SupportBound | None = None) -> Polytope:
+        """Fourier-Motzkin elimination of variable ``k`` (exact; not reduced).
+
+        Rows combine pairwise (one with a positive, one with a negative coefficient of
+        ``x_k``), built in chunks (:data:`aps_offline.budget.CHUNK_BYTES`) with the time
+        budget checked between chunks and the memory budget before the result grows.
+        ``bound``, if given, over-estimates the support of the projection (see
+        :class:`SupportBound`): a combined row whose bound is below its offset by more than
+        ``rtol * s`` is implied by rows that stay, and is dropped as soon as it is built.
+        """
         P = self.normalized()
+        d = self.dim - 1
         a = P.H[:, k]
         pos, neg = a > ZERO_COEF, a < -ZERO_COEF
         zer = ~(pos | neg)
-        rows, rhs = [P.H[zer]], [P.h[zer]]
+        rows, rhs = [np.delete(P.H[zer], k, axis=1)], [P.h[zer]]
+        tol = P.tol()
+        n_rows = int(zer.sum())
         if pos.any() and neg.any():
-            Hp, hp = P.H[pos] / a[pos, None], P.h[pos] / a[pos]
-            Hn, hn = P.H[neg] / -a[neg, None], P.h[neg] / -a[neg]
-            rows.append((Hp[:, None, :] + Hn[None, :, :]).reshape(-1, self.dim))
-            rhs.append((hp[:, None] + hn[None, :]).reshape(-1))
-        H = np.delete(np.vstack(rows), k, axis=1)
-        h = np.concatenate(rhs)
-        # Combinations of unit rows whose normals cancel are 0 @ x <= h up to round-off:
-        # dropped when h >= 0, kept as an explicit contradiction otherwise.
-        flat = np.linalg.norm(H, axis=1) <= CANCEL_TOL
-        if np.any(flat & (h < -P.tol())):
-            return Polytope(np.zeros((1, self.dim - 1)), np.array([-1.0]))
-        return Polytope(H[~flat], h[~flat])
+            # Column k is +1 and -1 exactly after the division, so it cancels: drop it first.
+            Hp = np.delete(P.H[pos] / a[pos, None], k, axis=1)
+            hp = P.h[pos] / a[pos]
+            Hn = np.delete(P.H[neg] / -a[neg, None], k, axis=1)
+            hn = P.h[neg] / -a[neg]
+            per_pos = Hn.shape[0] * (d + 1) * 8 * 3  # combined rows + norms + bound
+            if bound is not None:
+                per_pos += Hn.shape[0] * 8 * bound.n_points
+            step = budget.chunk_rows(Hp.shape[0], per_pos)
+            for c0 in range(0, Hp.shape[0], step):
+                budget.check("Fourier-Motzkin elimination")
+                Hc = (Hp[c0:c0 + step, None, :] + Hn[None, :, :]).reshape(-1, d)
+                hc = (hp[c0:c0 + step, None] + hn[None, :]).reshape(-1)
+                # Combinations of unit rows whose normals cancel are 0 @ x <= h up to
+                # round-off: dropped when h >= 0, an explicit contradiction otherwise.
+                flat = np.linalg.norm(Hc, axis=1) <= CANCEL_TOL
+                if np.any(flat & (hc < -tol)):
+                    return Polytope(np.zeros((1, d)), np.array([-1.0]))
+                keep = ~flat
+                if bound is not None:
+                    keep &= ~bound.implied(Hc, hc, tol)
+                rows.append(Hc[keep])
+                rhs.append(hc[keep])
+                n_rows += int(keep.sum())
+                budget.reserve(n_rows * (d + 1) * 8, "Fourier-Motzkin rows")
+        return Polytope(np.vstack(rows), np.concatenate(rhs))
 
     def project(
-        self, keep: list[int], method: Literal["auto", "fm", "vertex"] = "auto"
+        self, keep: list[int], method: Literal["auto", "fm", "vertex"] = "auto",
+        bounds: Callable[[int], SupportBound | None] | None = None,
     ) -> Polytope:
         """Projection onto the coordinates ``keep`` (in that order), irredundant.
 
-        ``fm``: Fourier-Motzkin, one variable at a time with redundancy removal in between.
+        ``fm``: Fourier-Motzkin, one variable at a time (the last of the dropped coordinates
+        first) with redundancy removal in between; ``bounds(r)`` gives the
+        :class:`SupportBound` to use when ``r`` dropped coordinates remain after the current
+        elimination (or None).
         ``vertex``: convex hull of the projected vertices (bounded, full-dimensional P).
         ``auto``: ``fm`` when one variable is eliminated, ``vertex`` otherwise when possible.
         """
@@ -384,8 +458,108 @@ class Polytope:
                 method = "fm"  # flat or unbounded: FM handles it
         P = Polytope(self.H[:, keep + drop], self.h)
         for _ in drop:
-            P = P.eliminate(P.dim - 1).minimal()
+            b = None if bounds is None else bounds(P.dim - 1 - len(keep))
+            P = P.eliminate(P.dim - 1, b).minimal()
         return P
+
+
+class SupportBound:
+    """An upper bound on the support function of a set ``T``, for dropping implied rows.
+
+    ``T ⊆ conv(points) x conv(extra)``, with ``points`` in the first ``d`` coordinates and
+    ``extra`` in the others (None: no others). The bound of a row ``(a, b)`` is
+    ``max_v a @ v + max_u b @ u`` over the rows v of ``points`` and u of ``extra``, exact for
+    the product set. A row with bound ``< offset - tol`` is implied by that product set.
+
+    **Contract** (who builds one): the inequalities of ``conv(points) x conv(extra)`` must
+    be among the rows that are kept (e.g. the rows of the set ``within`` whose vertices are
+    ``points``, and the box rows of the remaining inputs). Then a dropped row is implied by
+    rows that stay, and the projection is unchanged.
+    """
+
+    def __init__(self, points: np.ndarray, extra: np.ndarray | None = None) -> None:
+        self.points = np.asarray(points, dtype=float)
+        self.extra = None if extra is None or extra.shape[1] == 0 else np.asarray(extra, float)
+        d = self.points.shape[1]
+        self.n_points = self.points.shape[0]
+        # The bounding box of the points: a cheap first test, O(d) per row.
+        self._lo, self._up = self.points.min(axis=0), self.points.max(axis=0)
+        self._d = d
+
+    def _extra_support(self, B: np.ndarray) -> np.ndarray:
+        if self.extra is None:
+            return np.zeros(B.shape[0])
+        return np.max(B @ self.extra.T, axis=1)
+
+    def implied(self, H: np.ndarray, h: np.ndarray, tol: float) -> np.ndarray:
+        """Boolean mask of the rows ``H_i x <= h_i`` with bound ``< h_i - tol``."""
+        d = self._d
+        A, B = H[:, :d], H[:, d:]
+        ext = self._extra_support(B)
+        c, r = (self._lo + self._up) / 2, (self._up - self._lo) / 2
+        out = A @ c + np.abs(A) @ r + ext < h - tol
+        rest = np.flatnonzero(~out)
+        step = budget.chunk_rows(rest.size, 8 * (self.n_points + d))
+        for c0 in range(0, rest.size, step):
+            idx = rest[c0:c0 + step]
+            sup = np.max(A[idx] @ self.points.T, axis=1) + ext[idx]
+            out[idx] = sup < h[idx] - tol
+        return out
+
+
+def _facet_rows(H: np.ndarray, h: np.ndarray, V: np.ndarray, tol: float) -> np.ndarray:
+    """Rows of ``H x <= h`` that are facets of ``conv(V)``: at least n vertices tight within
+    ``10 * tol`` spanning an (n-1)-dimensional affine set. Chunked over rows (memory)."""
+    k, n = H.shape
+    keep = np.zeros(k, dtype=bool)
+    step = budget.chunk_rows(k, V.shape[0] * 9)  # float64 product + bool mask per entry
+    for c0 in range(0, k, step):
+        budget.check("facet test")
+        tight = np.abs(H[c0:c0 + step] @ V.T - h[c0:c0 + step, None]) <= tol * 10
+        counts = tight.sum(axis=1)
+        for i in np.flatnonzero(counts >= n):
+            keep[c0 + i] = _spans_facet(V[tight[i]], n, tol)
+    return keep
+
+
+def _confirm_redundant(P: Polytope, keep: np.ndarray, tol: float) -> np.ndarray:
+    """Make sure the rows not in ``keep`` are implied by the kept ones (within ``tol``).
+
+    The support of each dropped row over ``R = {x : H_keep x <= h_keep}`` is the max over
+    R's vertices (Qhull, from P's Chebyshev centre: P ⊆ R). A row exceeding ``h_i + tol``
+    is added to ``keep`` (the worst one, then R is recomputed), as one LP per row would do.
+    Falls back to that LP per row when R is unbounded or Qhull fails on it.
+    """
+    keep = keep.copy()
+    cand = np.flatnonzero(~keep)
+    c, _ = P.chebyshev()
+    while cand.size:
+        budget.check("redundancy confirmation")
+        R = Polytope(P.H[keep], P.h[keep])
+        VR = None
+        if R.n_constraints > P.dim and R.is_bounded():
+            try:
+                VR = HalfspaceIntersection(np.hstack([R.H, -R.h[:, None]]), c).intersections
+            except QhullError:
+                VR = None
+        if VR is None or not np.all(np.isfinite(VR)):
+            for i in cand:
+                budget.check("redundancy confirmation (LP per row)")
+                rest = Polytope(P.H[keep], P.h[keep])
+                if rest.n_constraints == 0 or rest.support(P.H[i]) > P.h[i] + tol:
+                    keep[i] = True
+            return keep
+        excess = np.empty(cand.size)
+        step = budget.chunk_rows(cand.size, 8 * VR.shape[0])
+        for c0 in range(0, cand.size, step):
+            idx = cand[c0:c0 + step]
+            excess[c0:c0 + step] = np.max(P.H[idx] @ VR.T, axis=1) - P.h[idx]
+        worst = int(np.argmax(excess))
+        if excess[worst] <= tol:
+            return keep
+        keep[cand[worst]] = True
+        cand = np.delete(cand, worst)
+    return keep
 
 
 def _unique_rows(X: np.ndarray, tol: float) -> np.ndarray:
