@@ -13,11 +13,16 @@ from .system import ConfigError, System, load_system
 
 @dataclass(frozen=True)
 class Design:
-    """System, maximal RCI set ``C`` and safe time ``alpha``."""
+    """System, maximal RCI set ``C`` and safe time ``alpha``.
+
+    ``alpha_capped``: X_j = C still held at the largest horizon examined, so the true safe
+    time is at least ``alpha`` (a lower bound, not exact).
+    """
 
     system: System
     C: Polytope
     alpha: int
+    alpha_capped: bool = False
 
 
 def compute_design(system: System, time_budget_s: float = 60.0) -> Design:
@@ -25,10 +30,10 @@ def compute_design(system: System, time_budget_s: float = 60.0) -> Design:
     res = max_rci(system, time_budget_s=time_budget_s)
     if not res.converged:
         raise ConfigError("<system>", f"no invariant set: {res.status} ({res.reason})")
-    alpha = safe_time(system, res.set).alpha
-    if alpha < 1:
+    st = safe_time(system, res.set)
+    if st.alpha < 1:
         raise ConfigError("<system>", "safe time alpha is 0: the set is not invariant")
-    return Design(system, res.set, alpha)
+    return Design(system, res.set, st.alpha, st.capped)
 
 
 def load_design(path: str | Path) -> Design:

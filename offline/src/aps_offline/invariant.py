@@ -20,6 +20,7 @@ from typing import Literal
 import numpy as np
 from scipy import sparse
 
+from . import budget
 from .lp import solve_lp
 from .polytope import DEFAULT_RTOL, Polytope, SupportBound
 from .system import System
@@ -103,20 +104,54 @@ def max_rci(
     max_facets: int = 2000,
     rtol: float = DEFAULT_RTOL,
     on_iteration: Callable[[int, int, float], None] | None = None,
+    memory_budget_bytes: float = budget.DEFAULT_MEMORY_BYTES,
+    isolate: bool = False,
 ) -> InvariantResult:
     """Maximal robust control invariant set C∞ ⊆ X by the Pre-set iteration.
 
     Convergence test ``Omega_k ⊆ Omega_{k+1}`` with tolerance ``rtol * scale`` (vertices of
     Omega_k checked against the facets of Omega_{k+1}). The iteration stops with
-    ``not_converged`` after ``max_iter`` iterations, ``time_budget_s`` seconds, or when an
-    iterate has more than ``max_facets`` facets, so it never hangs. ``on_iteration(k,
-    facets, elapsed_s)`` is called after each iteration (progress display).
+    ``not_converged`` after ``max_iter`` iterations, when an iterate has more than
+    ``max_facets`` facets, or when ``time_budget_s`` seconds or ``memory_budget_bytes``
+    (largest dense array) run out: both budgets are checked inside the expensive steps
+    (:mod:`aps_offline.budget`), so it never hangs. ``isolate=True`` runs the iteration in
+    a forked worker killed at the deadline (:func:`aps_offline.budget.run_bounded`), which
+    also stops a single long Qhull call: the answer then comes within ``time_budget_s +
+    0.5`` s, with the last finished iterate. ``on_iteration(k, facets, elapsed_s)`` is
+    called after each iteration (progress display).
     """
+    time_budget_s = budget.validate_budget(time_budget_s, "time budget")
+    memory_budget_bytes = budget.validate_budget(memory_budget_bytes, "memory budget")
+    if max_facets < 1 or max_iter < 1:
+        raise ValueError("max_facets and max_iter must be >= 1")
+    if isolate:
+        return _max_rci_isolated(system, max_iter, time_budget_s, max_facets, rtol,
+                                 on_iteration, memory_budget_bytes)
+    last: dict = {}
     t0 = time.perf_counter()
+
+    def keep(omega: Polytope, k: int, facets: list[int]) -> None:
+        last.update(omega=omega, k=k, facets=list(facets))
+
+    try:
+        with budget.limits(time_budget_s, memory_budget_bytes):
+            return _iterate(system, max_iter, max_facets, rtol, on_iteration, keep, t0)
+    except budget.BudgetExceeded as exc:
+        return InvariantResult("not_converged", last.get("omega"), last.get("k", 0),
+                               last.get("facets", []), time.perf_counter() - t0, str(exc))
+
+
+def _iterate(system: System, max_iter: int, max_facets: int, rtol: float,
+             on_iteration: Callable[[int, int, float], None] | None,
+             keep: Callable[[Polytope, int, list[int]], None], t0: float) -> InvariantResult:
+    """The Pre-set iteration; ``keep(omega, k, facets)`` sees every finished iterate (what
+    a budget that stops the iteration returns)."""
     omega = system.X.minimal()
     facets = [omega.n_constraints]
+    keep(omega, 0, facets)
     for k in range(1, max_iter + 1):
-        nxt = omega.intersect(pre_set(system, omega, within=omega)).minimal()
+        # Pre(Ω) is computed within Ω, so it already is Ω ∩ Pre(Ω), irredundant.
+        nxt = pre_set(system, omega, within=omega)
         if nxt.is_empty(rtol) or not nxt.is_full_dim(rtol):
             return InvariantResult("empty", None, k, facets, time.perf_counter() - t0,
                                    "an iterate became empty: no robust control invariant set")
@@ -126,16 +161,49 @@ def max_rci(
         if nxt.contains(omega, rtol):
             return InvariantResult("converged", omega, k, facets, time.perf_counter() - t0)
         omega = nxt
-        elapsed = time.perf_counter() - t0
-        reason = ""
-        if elapsed > time_budget_s:
-            reason = f"time budget of {time_budget_s:g} s exhausted"
-        elif omega.n_constraints > max_facets:
-            reason = f"facet count {omega.n_constraints} exceeds {max_facets}"
-        if reason:
-            return InvariantResult("not_converged", omega, k, facets, elapsed, reason)
+        keep(omega, k, facets)
+        if omega.n_constraints > max_facets:
+            return InvariantResult("not_converged", omega, k, facets, time.perf_counter() - t0,
+                                   f"facet count {omega.n_constraints} exceeds {max_facets}")
+        budget.check(f"after iteration {k}")
     return InvariantResult("not_converged", omega, max_iter, facets, time.perf_counter() - t0,
                            f"no convergence within {max_iter} iterations")
+
+
+def _iterate_in_worker(system: System, max_iter: int, max_facets: int, rtol: float,
+                       progress: Callable[[object], None]) -> dict:
+    """Worker side of :func:`_max_rci_isolated`: every iterate is sent as it is found."""
+    t0 = time.perf_counter()
+
+    def keep(omega: Polytope, k: int, facets: list[int]) -> None:
+        progress({"k": k, "H": omega.H, "h": omega.h, "facets": list(facets),
+                  "elapsed_s": time.perf_counter() - t0})
+
+    res = _iterate(system, max_iter, max_facets, rtol, None, keep, t0)
+    return {"status": res.status, "H": None if res.set is None else res.set.H,
+            "h": None if res.set is None else res.set.h, "iterations": res.iterations,
+            "facets": res.facets, "reason": res.reason}
+
+
+def _max_rci_isolated(system: System, max_iter: int, time_budget_s: float, max_facets: int,
+                      rtol: float, on_iteration: Callable[[int, int, float], None] | None,
+                      memory_budget_bytes: float) -> InvariantResult:
+    """:func:`max_rci` in a forked worker with a hard deadline (see ``isolate``)."""
+    def shown(msg: dict) -> None:
+        if on_iteration is not None and msg["k"] > 0:
+            on_iteration(msg["k"], msg["facets"][-1], msg["elapsed_s"])
+
+    run = budget.run_bounded(_iterate_in_worker, (system, max_iter, max_facets, rtol),
+                             time_budget_s, memory_budget_bytes, on_progress=shown)
+    if run.status == "done":
+        r = run.result
+        S = None if r["H"] is None else Polytope(r["H"], r["h"]).minimal(rtol)
+        return InvariantResult(r["status"], S, r["iterations"], r["facets"], run.elapsed_s,
+                               r["reason"])
+    last = run.progress[-1] if run.progress else None
+    S = None if last is None else Polytope(last["H"], last["h"]).minimal(rtol)
+    return InvariantResult("not_converged", S, 0 if last is None else last["k"],
+                           [] if last is None else last["facets"], run.elapsed_s, run.reason)
 
 
 @dataclass

@@ -334,10 +334,9 @@ class Polytope:
 
         Bounded full-dimensional polytopes use Qhull's halfspace intersection: a row is a
         facet when the vertices tight on it (within ``10 * rtol * s``) span a hyperplane;
-        the rows that are not are confirmed redundant against the vertices of the polytope of
-        the kept rows (max over them ``<= h_i + rtol * s``; a violated row is kept, the
-        worst first, and the kept polytope recomputed). Other cases, or a kept polytope that
-        Qhull cannot enumerate, fall back to one LP per row. Dense temporaries are built in
+        a row that touches a vertex without spanning a facet is dropped only once the kept
+        rows are confirmed to imply it (support ``<= h_i + rtol * s``, see
+        :func:`_confirm_redundant`). Other cases fall back to one LP per row. Dense temporaries are built in
         chunks of :data:`aps_offline.budget.CHUNK_BYTES`; the budget of
         :func:`aps_offline.budget.limits` is checked between chunks. The result is cached.
         """
@@ -364,10 +363,10 @@ class Polytope:
         if hs is not None and np.all(np.isfinite(hs.intersections)):
             V = _unique_rows(hs.intersections, P.tol(rtol))
             tol = P.tol(rtol)
-            keep = _facet_rows(P.H, P.h, V, tol)
+            keep, touching = _facet_rows(P.H, P.h, V, tol)
             # The vertex test has an absolute tolerance: drop a row only if the kept rows
             # imply it (never enlarge the set by more than the tolerance).
-            keep = _confirm_redundant(P, keep, tol)
+            keep = _confirm_redundant(P, keep, touching, tol)
             out = Polytope(P.H[keep], P.h[keep])
             out._cache["vertices"] = V
             return out
@@ -507,37 +506,49 @@ class SupportBound:
         return out
 
 
-def _facet_rows(H: np.ndarray, h: np.ndarray, V: np.ndarray, tol: float) -> np.ndarray:
+def _facet_rows(H: np.ndarray, h: np.ndarray, V: np.ndarray,
+                tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Rows of ``H x <= h`` that are facets of ``conv(V)``: at least n vertices tight within
-    ``10 * tol`` spanning an (n-1)-dimensional affine set. Chunked over rows (memory)."""
+    ``10 * tol`` spanning an (n-1)-dimensional affine set. Also returns which rows have any
+    tight vertex. Chunked over rows (memory)."""
     k, n = H.shape
     keep = np.zeros(k, dtype=bool)
+    touching = np.zeros(k, dtype=bool)
     step = budget.chunk_rows(k, V.shape[0] * 9)  # float64 product + bool mask per entry
     for c0 in range(0, k, step):
         budget.check("facet test")
         tight = np.abs(H[c0:c0 + step] @ V.T - h[c0:c0 + step, None]) <= tol * 10
         counts = tight.sum(axis=1)
+        touching[c0:c0 + step] = counts > 0
         for i in np.flatnonzero(counts >= n):
             keep[c0 + i] = _spans_facet(V[tight[i]], n, tol)
-    return keep
+    return keep, touching
 
 
-def _confirm_redundant(P: Polytope, keep: np.ndarray, tol: float) -> np.ndarray:
+#: Up to this many rows to confirm, one LP each; more: one Qhull call on the kept rows.
+_CONFIRM_BY_LP = 40
+
+
+def _confirm_redundant(P: Polytope, keep: np.ndarray, touching: np.ndarray,
+                       tol: float) -> np.ndarray:
     """Make sure the rows not in ``keep`` are implied by the kept ones (within ``tol``).
 
-    The support of each dropped row over ``R = {x : H_keep x <= h_keep}`` is the max over
-    R's vertices (Qhull, from P's Chebyshev centre: P ⊆ R). A row exceeding ``h_i + tol``
-    is added to ``keep`` (the worst one, then R is recomputed), as one LP per row would do.
-    Falls back to that LP per row when R is unbounded or Qhull fails on it.
+    Rows that touch no vertex of P (all vertices ``> 10 * tol`` inside) need no check: if
+    the kept rows ``R`` were a strictly larger set than P, some dropped row would be
+    irredundant, hence define a facet of P, hence be tight at n of P's vertices. The rows
+    that touch a vertex without spanning a facet are checked: the support of each over R
+    (one LP each when there are at most ``_CONFIRM_BY_LP``, else the max over R's vertices
+    from one Qhull call, from P's Chebyshev centre as P ⊆ R). A row exceeding ``h_i + tol``
+    is added to ``keep`` (the worst one first, then R is recomputed).
     """
     keep = keep.copy()
-    cand = np.flatnonzero(~keep)
+    cand = np.flatnonzero(~keep & touching)
     c, _ = P.chebyshev()
     while cand.size:
         budget.check("redundancy confirmation")
         R = Polytope(P.H[keep], P.h[keep])
         VR = None
-        if R.n_constraints > P.dim and R.is_bounded():
+        if cand.size > _CONFIRM_BY_LP and R.n_constraints > P.dim and R.is_bounded():
             try:
                 VR = HalfspaceIntersection(np.hstack([R.H, -R.h[:, None]]), c).intersections
             except QhullError:

@@ -16,12 +16,14 @@ The stacked robust constraints are ``F x0 + G û <= g`` (:func:`open_loop_constr
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from scipy import sparse
 
+from . import budget
 from .lp import solve_lp
 from .polytope import DEFAULT_RTOL, Polytope
 from .prediction import prediction_matrices
@@ -135,27 +137,48 @@ class SafeTimeRow:
 
 @dataclass
 class SafeTimeResult:
-    """α and the per-j table (rows up to the first empty X_j, or ``j_max``)."""
+    """α and the per-j table (rows up to the first empty X_j, or ``j_max``).
+
+    ``capped``: X_j = C still held at the last horizon examined, ``j_max``, so α is only
+    known to be ``>= alpha`` (``alpha == j_max``). ``complete`` is False when a budget
+    stopped the computation (then ``reason`` says which, and ``table`` ends at the last
+    horizon finished).
+    """
 
     alpha: int
     table: list[SafeTimeRow]
     method: str
+    capped: bool = False
+    complete: bool = True
+    reason: str = ""
+
+    @property
+    def last_j(self) -> int:
+        """The largest horizon in the table (0 if none)."""
+        return self.table[-1].j if self.table else 0
 
 
 def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection"] = "vertex",
-              j_max: int = 20, rtol: float = DEFAULT_RTOL) -> SafeTimeResult:
+              j_max: int = 20, rtol: float = DEFAULT_RTOL,
+              on_row: Callable[[SafeTimeRow], None] | None = None) -> SafeTimeResult:
     """α = max{j : X_j = C}, with the table of X_j for j = 1, 2, ... until X_j is empty.
 
     ``vertex``: a vertex v passes when its least slack is ``<= 10 * rtol * scale(C)``.
     ``projection``: X_j computed by projection and compared with C by vertex containment.
     A vertex count for the projection method is the number of C's vertices inside X_j.
+    Stops at ``j_max >= 1``; when X_j = C still holds there, the result is ``capped`` (α is
+    a lower bound). The budget of :func:`aps_offline.budget.limits` is checked before each
+    horizon (and inside the projection); ``on_row`` sees each row as it is finished.
     """
+    if isinstance(j_max, bool) or not isinstance(j_max, (int, np.integer)) or j_max < 1:
+        raise ValueError(f"j_max must be an integer >= 1, got {j_max!r}")
     C = C.minimal()
     V = C.vertices()
     tol = C.tol(rtol) * 10
     rows: list[SafeTimeRow] = []
     alpha = 0
     for j in range(1, j_max + 1):
+        budget.check(f"safe time, horizon j = {j}")
         empty, _ = feasible_set_empty(system, C, j, rtol)
         if empty:
             passed = 0
@@ -169,11 +192,41 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
             raise ValueError(f"unknown method {method!r}")
         eq = passed == len(V)
         rows.append(SafeTimeRow(j, passed, len(V), empty, eq))
+        if on_row is not None:
+            on_row(rows[-1])
         if eq and alpha == j - 1:
             alpha = j
         if empty:
             break
-    return SafeTimeResult(alpha, rows, method)
+    return SafeTimeResult(alpha, rows, method, capped=alpha == j_max)
+
+
+def _safe_time_in_worker(system: System, C: Polytope, method: str, j_max: int, rtol: float,
+                         progress: Callable[[object], None]) -> SafeTimeResult:
+    return safe_time(system, C, method, j_max, rtol, on_row=progress)  # type: ignore[arg-type]
+
+
+def safe_time_bounded(system: System, C: Polytope,
+                      method: Literal["vertex", "projection"], j_max: int, time_budget_s: float,
+                      memory_budget_bytes: float = budget.DEFAULT_MEMORY_BYTES,
+                      rtol: float = DEFAULT_RTOL) -> SafeTimeResult:
+    """:func:`safe_time` in a forked worker killed after ``time_budget_s`` seconds.
+
+    The projection method's Qhull calls cannot be interrupted in-process; here the answer
+    comes within ``time_budget_s + 0.5`` s. If the budget runs out the result has
+    ``complete=False``, the rows finished so far, and α computed from them (a lower bound
+    unless a row already failed).
+    """
+    run = budget.run_bounded(_safe_time_in_worker, (system, C, method, j_max, rtol),
+                             time_budget_s, memory_budget_bytes)
+    if run.status == "done":
+        return run.result
+    rows: list[SafeTimeRow] = list(run.progress)
+    alpha = 0
+    for r in rows:
+        if r.equals_C and alpha == r.j - 1:
+            alpha = r.j
+    return SafeTimeResult(alpha, rows, method, capped=False, complete=False, reason=run.reason)
 
 
 def tau(system: System, C: Polytope, x: np.ndarray, j_max: int = 20,

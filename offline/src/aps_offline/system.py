@@ -17,6 +17,14 @@ import yaml
 
 from .polytope import Polytope
 
+#: Largest YAML file any reader accepts (bytes): system files are ~1 KB, a 30-day scenario
+#: well under 1 MB; a bigger file is refused before it is parsed.
+MAX_YAML_BYTES = 4 * 1024**2
+#: Largest YAML document in nodes with every alias counted as a full copy of its anchor
+#: (what a consumer that walks the document visits): stops "billion laughs" alias bombs,
+#: whose parsed form is small but expands exponentially.
+MAX_YAML_NODES = 1_000_000
+
 #: The model's glucose set point: states are deviations from 110 mg/dL (van Heusden et al.).
 GLUCOSE_SETPOINT_MG_DL = 110.0
 
@@ -183,22 +191,68 @@ def system_from_dict(doc: object, src: str | None = None) -> System:
 
 
 def read_yaml(path: str | Path) -> tuple[object, str, str]:
-    """Read a YAML file: ``(document, text, source name)``; problems are ConfigErrors."""
+    """Read a YAML file: ``(document, text, source name)``; problems are ConfigErrors.
+
+    The one YAML reader of the project. Refused with a ConfigError: files larger than
+    :data:`MAX_YAML_BYTES` (only that much is read), invalid UTF-8, invalid YAML, and
+    documents that expand to more than :data:`MAX_YAML_NODES` nodes through aliases or are
+    nested too deeply. Only YAML's safe types are constructed.
+    """
     path = Path(path)
     src = str(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as f:
+            raw = f.read(MAX_YAML_BYTES + 1)
     except OSError as exc:
         raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
+    if len(raw) > MAX_YAML_BYTES:
+        raise ConfigError("<file>", f"larger than the limit of {MAX_YAML_BYTES} bytes", src)
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError("<file>", "not a text file (invalid UTF-8)", src) from None
+    loader = yaml.SafeLoader(text)
     try:
-        doc = yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is not None:
+            size = _expanded_size(node, {}, MAX_YAML_NODES)
+            if size > MAX_YAML_NODES:
+                raise ConfigError("<yaml>", f"expands to more than {MAX_YAML_NODES} nodes "
+                                  "(aliases count as copies)", src)
+        doc = None if node is None else loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError("<yaml>", f"not valid YAML{line}", src) from None
+    except RecursionError:
+        raise ConfigError("<yaml>", "nested too deeply", src) from None
+    finally:
+        loader.dispose()
     return doc, text, src
+
+
+def _expanded_size(node: yaml.Node, memo: dict[int, int], limit: int) -> int:
+    """Nodes of ``node`` with aliases expanded (shared nodes counted at every use).
+
+    Memoized per node, so the cost is linear in the parsed (unexpanded) document; sums
+    stop growing once past ``limit``.
+    """
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    total = 1
+    if isinstance(node, yaml.SequenceNode):
+        children = node.value
+    elif isinstance(node, yaml.MappingNode):
+        children = [c for pair in node.value for c in pair]
+    else:
+        children = []
+    for c in children:
+        total += _expanded_size(c, memo, limit)
+        if total > limit:
+            break
+    memo[key] = total
+    return total
 
 
 def read_yaml_mapping(path: str | Path) -> tuple[dict, str, str]:
