@@ -6,6 +6,7 @@ works on any machine with the bag, without the run's other outputs.
 
 from __future__ import annotations
 
+import bisect
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +24,7 @@ SCHEDULE = "/controller/schedule"
 PUMP_DELIVERY = "/pump/delivery"
 SAFETY_EVENTS = "/safety/events"
 RUN_INFO = "/run/info"
+CGM_SYNC = "/sim/sync/cgm"
 SOURCE_FALLBACK = 1
 
 
@@ -37,6 +39,9 @@ class RunData:
     deliveries: dict[int, Any] = field(default_factory=dict)  # step -> PumpDelivery
     events: list[Any] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
+    # step -> measurements the CGM had published by the end of it (its StepSync counts)
+    cgm_published: dict[int, int] = field(default_factory=dict)
+    damaged_files: list[str] = field(default_factory=list)  # truncated or repaired storage
 
 
 def load_run(bag: str | Path, topics: tuple[str, ...] | None = None) -> RunData:
@@ -46,6 +51,9 @@ def load_run(bag: str | Path, topics: tuple[str, ...] | None = None) -> RunData:
                         SAFETY_EVENTS)
     present = [t for t in wanted if t in reader.topics]
     data = RunData(counts={t: r.count for t, r in reader.topics.items()})
+    data.damaged_files = damaged_files(reader)
+    if CGM_SYNC in reader.topics and CGM_MEASUREMENT in present and CGM_SYNC not in present:
+        present.append(CGM_SYNC)
     for m, msg in reader.decoded(present):
         if m.topic == RUN_INFO:
             data.info = msg
@@ -59,7 +67,36 @@ def load_run(bag: str | Path, topics: tuple[str, ...] | None = None) -> RunData:
             data.deliveries[int(msg.step)] = msg
         elif m.topic == SAFETY_EVENTS:
             data.events.append(msg)
+        elif m.topic == CGM_SYNC and int(msg.step) >= 0:  # negative: heartbeats
+            counts = dict(zip(msg.topics, msg.published_counts))
+            data.cgm_published[int(msg.step)] = int(counts.get(CGM_MEASUREMENT, 0))
     return data
+
+
+def damaged_files(reader: BagReader) -> list[str]:
+    """Storage files of the bag that were cut short: truncated now, or repaired by
+    ``aps-bag reindex`` (which keeps the original as ``<file>.truncated``)."""
+    out = [f.name for f in reader.truncated]
+    out += [f.name for f in reader.files
+            if f.with_suffix(".mcap.truncated").exists() and f.name not in out]
+    return out
+
+
+def covered_steps(data: RunData, steps: int) -> int:
+    """How many of the run's ``steps`` steps (0..steps-1) the bag covers completely.
+
+    The CGM announces each finished step t on its StepSync topic with the number of
+    measurements it had published by then; steps 0..t are complete when the bag holds at least
+    that many measurements of steps <= t (the last announced step for which it does). Bags
+    without that topic fall back to the plant's states (x_k recorded: steps 0..k-1 done).
+    """
+    if data.cgm_published:
+        tx = sorted(int(m.step) for m in data.measurements)
+        for t in sorted(data.cgm_published, reverse=True):
+            if bisect.bisect_right(tx, t) >= data.cgm_published[t]:
+                return min(steps, t + 1)
+        return 0
+    return min(steps, max(data.states)) if data.states else 0
 
 
 def count(bag: str | Path, data: RunData | None = None) -> dict[str, Any]:
@@ -78,6 +115,14 @@ def count(bag: str | Path, data: RunData | None = None) -> dict[str, Any]:
     else:
         steps = max(data.states) if data.states else (tx[-1] + 1 if tx else 0)
         alpha = None
+    steps_expected, recovered = steps, sum(data.counts.values())
+    incomplete = bool(data.damaged_files)
+    if info is not None:
+        covered = covered_steps(data, steps)
+        incomplete = incomplete or covered < steps
+        if incomplete:  # count only over the steps the bag holds completely
+            steps = covered
+            tx = [t for t in tx if t < covered]
     g = schedule_gaps(tx)
     max_gap = max(g) if g else None
     return {
@@ -97,12 +142,31 @@ def count(bag: str | Path, data: RunData | None = None) -> dict[str, Any]:
         "all_gaps_within_alpha": (None if alpha is None else
                                   bool(max_gap is None or max_gap <= alpha)),
         "transmission_steps": tx,
+        "incomplete": incomplete,
+        "damaged_files": list(data.damaged_files),
+        "recovered_messages": recovered,
+        "steps_expected": steps_expected,
+        "last_step_covered": steps - 1 if steps else None,
     }
+
+
+def incomplete_warning(c: dict[str, Any]) -> str | None:
+    """The one-line warning for a count over an incomplete bag (None when complete)."""
+    if not c.get("incomplete"):
+        return None
+    files = ", ".join(c["damaged_files"]) or "no damaged file"
+    last = "none" if c["last_step_covered"] is None else f"0..{c['last_step_covered']}"
+    return (f"bag incomplete (truncated: {files}): recovered {c['recovered_messages']} "
+            f"messages covering steps {last} of {c['steps_expected']}; the counts cover "
+            "those steps only")
 
 
 def format_count(c: dict[str, Any]) -> str:
     """Human-readable ``aps-bag count`` output."""
     lines = [f"bag:                     {c['bag']}"]
+    warning = incomplete_warning(c)
+    if warning is not None:
+        lines.append(f"WARNING: {warning}")
     if c["policy"] is not None:
         lines.append(f"run:                     policy {c['policy']}, system {c['system']}, "
                      f"alpha {c['alpha']}")

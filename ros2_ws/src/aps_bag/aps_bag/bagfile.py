@@ -38,6 +38,8 @@ SERIALIZATION = "cdr"
 ROS_DISTRO = os.environ.get("ROS_DISTRO", "jazzy")
 LIBRARY = "aps_bag 0.1.0"
 DEFAULT_CHUNK_BYTES = 64 * 1024
+#: The first bytes of every MCAP file (spec: magic).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: DDS's "infinite" duration as rmw reports it (what rosbag2 records for unset durations).
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
@@ -83,7 +85,12 @@ def parse_qos(value: Any) -> list[dict[str, Any]]:
     numbers) as a list of dicts with lower-case names."""
     if not value:
         return []
-    items = yaml.safe_load(value) if isinstance(value, str) else value
+    try:
+        items = yaml.safe_load(value) if isinstance(value, str) else value
+    except yaml.YAMLError:
+        raise BagError("offered_qos_profiles: not valid YAML") from None
+    if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+        raise BagError("offered_qos_profiles: must be a list of QoS mappings")
     numbers = {
         "history": ["system_default", "keep_last", "keep_all", "unknown"],
         "reliability": ["system_default", "reliable", "best_effort", "unknown",
@@ -328,15 +335,79 @@ def scan_mcap(path: str | Path) -> Scan:
 
 def load_metadata(bag: str | Path) -> dict[str, Any] | None:
     """The ``rosbag2_bagfile_information`` of a bag directory (None if it has no
-    ``metadata.yaml``)."""
+    ``metadata.yaml``); a file that is not valid metadata is a one-line :class:`BagError`."""
     f = Path(bag) / METADATA_FILE
     if not f.is_file():
         return None
-    doc = yaml.safe_load(f.read_text()) or {}
-    info = doc.get("rosbag2_bagfile_information")
+    try:
+        doc = yaml.safe_load(f.read_text())
+    except UnicodeDecodeError:
+        raise BagError(f"{f}: not a text file (invalid UTF-8)") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark is not None else ""
+        raise BagError(f"{f}: not valid YAML{line}") from None
+    except OSError as exc:
+        raise BagError(f"{f}: cannot read ({exc.strerror})") from None
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
-        raise BagError(f"{f}: no rosbag2_bagfile_information")
+        raise BagError(f"{f}: no rosbag2_bagfile_information mapping")
+    check_metadata(info, str(f))
     return info
+
+
+def check_metadata(info: dict[str, Any], where: str) -> None:
+    """Refuse metadata whose fields the readers use have the wrong shape (one line naming the
+    field), so that a damaged ``metadata.yaml`` never ends in a traceback."""
+    def bad(field_name: str, problem: str) -> BagError:
+        return BagError(f"{where}: {field_name}: {problem}")
+
+    def is_int(v: object) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    sid = info.get("storage_identifier", STORAGE_ID)
+    if not isinstance(sid, str):
+        raise bad("storage_identifier", "must be a string")
+    for key, sub in (("starting_time", "nanoseconds_since_epoch"), ("duration", "nanoseconds")):
+        v = info.get(key)
+        if v is not None and not (isinstance(v, dict) and is_int(v.get(sub))):
+            raise bad(f"{key}.{sub}", "must be an integer")
+    paths = info.get("relative_file_paths", [])
+    if not isinstance(paths, list) or not all(
+            isinstance(x, str) and x and "/" not in x and x not in (".", "..") for x in paths):
+        raise bad("relative_file_paths", "must be a list of file names in the bag directory")
+    topics = info.get("topics_with_message_count", [])
+    if not isinstance(topics, list):
+        raise bad("topics_with_message_count", "must be a list")
+    for i, t in enumerate(topics):
+        tm = t.get("topic_metadata") if isinstance(t, dict) else None
+        if not isinstance(tm, dict) or not all(isinstance(tm.get(k), str)
+                                               for k in ("name", "type")):
+            raise bad(f"topics_with_message_count[{i}].topic_metadata",
+                      "must be a mapping with string name and type")
+        if not is_int(t.get("message_count", 0)) or t.get("message_count", 0) < 0:
+            raise bad(f"topics_with_message_count[{i}].message_count",
+                      "must be an integer >= 0")
+        qos = tm.get("offered_qos_profiles")
+        if qos is not None and not isinstance(qos, (str, list)):
+            raise bad(f"topics_with_message_count[{i}].offered_qos_profiles",
+                      "must be a string or a list")
+        for k in ("type_description_hash", "serialization_format"):
+            if tm.get(k) is not None and not isinstance(tm.get(k), str):
+                raise bad(f"topics_with_message_count[{i}].topic_metadata.{k}",
+                          "must be a string")
+
+
+def check_mcap_magic(f: Path) -> None:
+    """Refuse a file that does not start like an MCAP file (random bytes, a text file): it
+    would otherwise read as an empty, "truncated" bag."""
+    try:
+        with open(f, "rb") as s:
+            head = s.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise BagError(f"{f}: cannot read ({exc.strerror})") from None
+    if head != MCAP_MAGIC:
+        raise BagError(f"{f}: not an MCAP file (no MCAP magic at its start)")
 
 
 class BagReader:
@@ -353,6 +424,8 @@ class BagReader:
         self.files = self._files()
         if not self.files:
             raise BagError(f"{self.path}: no .mcap file")
+        for f in self.files:
+            check_mcap_magic(f)
         self.truncated: list[Path] = []
         self._scans: dict[Path, Scan] = {}
         self.topics: dict[str, TopicRecord] = self._topics()
@@ -490,6 +563,8 @@ def reindex(bag: str | Path, repair: bool = True) -> dict[str, Any]:
     files = sorted(bag.glob("*.mcap"))
     if not files:
         raise BagError(f"{bag}: no .mcap file to reindex")
+    for f in files:
+        check_mcap_magic(f)
     old = None
     try:
         old = load_metadata(bag)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import time
@@ -130,11 +131,8 @@ def _replay(args: argparse.Namespace) -> int:
 
     from .replay import Player
 
-    if args.rate < 0:
-        raise BagError("--rate must be >= 0")
+    check_replay_args(args)
     loops = 0 if args.loop else (args.loops if args.loops is not None else 1)
-    if loops < 0:
-        raise BagError("--loops must be >= 1")
     stop: list[int] = []
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, lambda s, _f: stop.append(s))
@@ -159,6 +157,18 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_replay_args(args: argparse.Namespace) -> None:
+    """Refuse replay options that are not finite and in range (NaN compares false with every
+    bound, so each is checked explicitly)."""
+    for opt, v in (("--rate", args.rate), ("--start-offset", args.start_offset),
+                   ("--wait-for-subscribers", args.wait_for_subscribers),
+                   ("--ack-timeout", args.ack_timeout)):
+        if not math.isfinite(v) or v < 0:
+            raise BagError(f"{opt} must be a finite number >= 0, got {v}")
+    if args.loops is not None and args.loops < 1:  # 0 would mean "forever" (that is --loop)
+        raise BagError(f"--loops must be >= 1, got {args.loops}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-bag``."""
     args = build_parser().parse_args(argv)
@@ -169,15 +179,20 @@ def main(argv: list[str] | None = None) -> int:
             d = info(args.bag)
             print(json.dumps(d, indent=2) if args.json else format_info(d))
         elif args.command == "count":
-            from .analysis import count, format_count
+            from .analysis import count, format_count, incomplete_warning
 
             c = count(args.bag)
             print(json.dumps(c) if args.json else format_count(c))
+            warning = incomplete_warning(c)
+            if warning is not None and args.json:
+                print(f"aps-bag count: warning: {warning}", file=sys.stderr)
         elif args.command == "replay":
             return _replay(args)
         elif args.command == "report":
             from .report import report
 
+            if Path(args.out).exists() and not Path(args.out).is_dir():
+                raise BagError(f"--out: {args.out} exists and is not a directory")
             r = report(args.bag, args.out)
             print(f"report: {r['html']}")
             for f in r["figures"]:

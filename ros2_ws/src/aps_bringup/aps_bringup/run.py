@@ -10,11 +10,13 @@ Exit codes: 0 ok, 2 bad input, 1 the run failed.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from pathlib import Path
 
-from aps_common.faults import FaultError
-from aps_offline.schedule import ScheduleError, validate_schedule
+from aps_common.params import MAX_STEPS
+from aps_offline.schedule import validate_schedule
 from aps_offline.system import ConfigError, load_system
 
 from .harness import HarnessError, RunConfig, run
@@ -87,37 +89,69 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def validate_args(args: argparse.Namespace) -> list[int]:
+    """Check every input of a run before any node starts (one-line errors: ConfigError,
+    ScheduleError, FaultError); sets ``args.policy`` and returns the schedule."""
+    if not 1 <= args.steps <= MAX_STEPS:
+        # A cap, not lazy allocation: the plant draws the whole disturbance sequence up front
+        # (seeded, one array) and the monitor keeps one trace row per step.
+        raise ConfigError("--steps", f"must be in 1..{MAX_STEPS} (10 years of 5-min steps), "
+                          f"got {args.steps}")
+    if not math.isfinite(args.rate) or args.rate <= 0:
+        raise ConfigError("--rate", f"must be a finite number > 0, got {args.rate}")
+    if not -1 <= args.seed < 2**63:
+        raise ConfigError("--seed", f"must be -1 (the scenario's) or in 0..2**63-1, got "
+                          f"{args.seed}")
+    system = load_system(args.config)
+    from aps_plant.scenario import check_scenario_for_system, load_scenario
+
+    check_scenario_for_system(load_scenario(args.scenario), system)
+    from aps_common.faults import check_plan_for_run, load_fault_plan
+
+    plan = load_fault_plan(args.faults)
+    check_plan_for_run(plan, args.steps, system.p)
+    args.policy = args.policy or plan.policy or "self-triggered"
+    if args.policy not in POLICIES:
+        raise ConfigError("policy", f"unknown policy {args.policy!r} (must be one of "
+                          f"{', '.join(POLICIES)})", args.faults)
+    try:
+        schedule = [int(s) for s in args.schedule.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError("--schedule", f"must be comma-separated integers, got "
+                          f"{args.schedule!r}") from None
+    if args.policy == "schedule":
+        from aps_offline.design import load_design
+
+        validate_schedule(schedule, load_design(args.config).alpha)
+    return schedule
+
+
+def check_out_dir(out: Path) -> None:
+    """``out`` must be a directory this user can create or write to (not an existing file)."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("--out", f"cannot create {out} ({exc.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ConfigError("--out", f"{out} is not writable")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-run``."""
     args = build_parser().parse_args(argv)
-    try:
-        if args.steps < 1:
-            raise ConfigError("--steps", "must be >= 1")
-        if args.rate <= 0:
-            raise ConfigError("--rate", "must be > 0")
-        load_system(args.config)  # validate early: one line, exit 2
-        from aps_plant.scenario import load_scenario
-
-        load_scenario(args.scenario)
-        from aps_common.faults import load_fault_plan
-
-        plan = load_fault_plan(args.faults)
-        args.policy = args.policy or plan.policy or "self-triggered"
-        if args.policy not in POLICIES:
-            raise ConfigError("policy", f"unknown policy {args.policy!r} in {args.faults}")
-        schedule = [int(s) for s in args.schedule.split(",") if s.strip()]
-        if args.policy == "schedule":
-            from aps_offline.design import load_design
-
-            validate_schedule(schedule, load_design(args.config).alpha)
-    except ValueError as exc:
-        msg = str(exc) if isinstance(exc, (ConfigError, ScheduleError, FaultError)) else (
-            f"--schedule: {exc}")
-        print(f"aps-run: error: {msg}", file=sys.stderr)
-        return 2
     out = Path(args.out)
-    policies = ["periodic", args.policy] if args.compare and args.policy != "periodic" else [
-        args.policy]
+    policies: list[str] = []
+    try:
+        schedule = validate_args(args)
+        policies = ["periodic", args.policy] if args.compare and args.policy != "periodic" \
+            else [args.policy]
+        for pol in policies:
+            check_out_dir(out if pol == args.policy else out.parent / f"{out.name}_{pol}")
+    except ValueError as exc:  # ConfigError, ScheduleError, FaultError: one line each
+        print(f"aps-run: error: {exc}", file=sys.stderr)
+        return 2
     results: dict[str, dict] = {}
     for pol in policies:
         run_out = out if pol == args.policy else out.parent / f"{out.name}_{pol}"

@@ -25,10 +25,9 @@ only ``by`` whole steps later. Dropped or delayed messages are faults the summar
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import yaml
 
 from .topics import CGM_MEASUREMENT, SCHEDULE, TRANSMISSION_REQUEST
 
@@ -100,12 +99,49 @@ def _uniform(seed: int, link: str, step: int, sequence: int) -> float:
     return int.from_bytes(h[:8], "little") / 2**64
 
 
+#: The keys each part of a fault file may have: anything else is a typo that would silently
+#: inject nothing (``link:`` for ``links:``), so it is refused.
+TOP_KEYS = ("name", "seed", "policy", "links", "kill", "disturbance", "malformed", "rogue")
+LINK_KEYS = ("loss", "drop_steps", "delay")
+DELAY_KEYS = ("steps", "by")
+KILL_KEYS = ("node", "at_step", "restart_after")
+DISTURBANCE_KEYS = ("step", "w")
+MALFORMED_KEYS = ("step", "kind")
+ROGUE_KEYS = ("from_step", "every")
+
+
+def _is_int(v: object) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _mapping(v: object, where: str, keys: tuple[str, ...]) -> dict:
+    """``v`` as a mapping with only ``keys`` (one-line FaultError otherwise)."""
+    if not isinstance(v, dict):
+        raise FaultError(f"{where}: must be a mapping")
+    unknown = [str(k) for k in v if k not in keys]
+    if unknown:
+        raise FaultError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
+    return v
+
+
+def _list(v: object, where: str) -> list:
+    """``v`` as a list (None: empty)."""
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise FaultError(f"{where}: must be a list")
+    return v
+
+
 def _int_list(v: object, where: str) -> frozenset[int]:
     if v is None:
         return frozenset()
-    if not isinstance(v, list) or not all(isinstance(x, int) and not isinstance(x, bool)
-                                          for x in v):
-        raise FaultError(f"{where}: must be a list of integer steps")
+    if not isinstance(v, list) or not all(_is_int(x) and x >= 0 for x in v):
+        raise FaultError(f"{where}: must be a list of integer steps >= 0")
     return frozenset(v)
 
 
@@ -115,53 +151,58 @@ def parse_fault_plan(doc: object) -> FaultPlan:
         return FaultPlan()
     if not isinstance(doc, dict):
         raise FaultError("<top>: the fault file must be a mapping")
+    _mapping(doc, "<top>", TOP_KEYS)
     seed = doc.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool):
+    if not _is_int(seed):
         raise FaultError("seed: must be an integer")
+    if not isinstance(doc.get("name", "faults"), str):
+        raise FaultError("name: must be a string")
     links = {}
-    for name, spec in (doc.get("links") or {}).items():
-        if name not in LINKS:
-            raise FaultError(f"links.{name}: unknown link (known: {', '.join(LINKS)})")
-        if not isinstance(spec, dict):
-            raise FaultError(f"links.{name}: must be a mapping")
+    for name, spec in _mapping(doc.get("links") or {}, "links", tuple(LINKS)).items():
+        spec = _mapping(spec, f"links.{name}", LINK_KEYS)
         loss = spec.get("loss", 0.0)
-        if isinstance(loss, bool) or not isinstance(loss, (int, float)) or not 0 <= loss <= 1:
+        if not _is_number(loss) or not 0 <= loss <= 1:
             raise FaultError(f"links.{name}.loss: must be a probability in [0, 1]")
-        delay = spec.get("delay") or {}
+        delay = _mapping(spec.get("delay") or {}, f"links.{name}.delay", DELAY_KEYS)
         by = delay.get("by", 1)
-        if not isinstance(by, int) or by < 1:
+        if not _is_int(by) or by < 1:
             raise FaultError(f"links.{name}.delay.by: must be an integer >= 1")
         links[name] = LinkFaults(float(loss), _int_list(spec.get("drop_steps"),
                                                          f"links.{name}.drop_steps"),
                                  _int_list(delay.get("steps"), f"links.{name}.delay.steps"), by)
     kills = []
-    for i, k in enumerate(doc.get("kill") or []):
-        if not isinstance(k, dict) or k.get("node") not in NODES_KILLABLE:
+    for i, k in enumerate(_list(doc.get("kill"), "kill")):
+        k = _mapping(k, f"kill[{i}]", KILL_KEYS)
+        if k.get("node") not in NODES_KILLABLE:
             raise FaultError(f"kill[{i}].node: must be one of {', '.join(NODES_KILLABLE)}")
-        if not isinstance(k.get("at_step"), int) or k["at_step"] < 1:
+        if not _is_int(k.get("at_step")) or k["at_step"] < 1:
             raise FaultError(f"kill[{i}].at_step: must be an integer >= 1")
-        if not isinstance(k.get("restart_after", 0), int) or k.get("restart_after", 0) < 0:
+        if not _is_int(k.get("restart_after", 0)) or k.get("restart_after", 0) < 0:
             raise FaultError(f"kill[{i}].restart_after: must be an integer >= 0")
         kills.append(dict(k))
     dist = []
-    for i, d in enumerate(doc.get("disturbance") or []):
-        if not isinstance(d, dict) or not isinstance(d.get("step"), int) or not isinstance(
-                d.get("w"), list):
-            raise FaultError(f"disturbance[{i}]: needs an integer step and a list w")
+    for i, d in enumerate(_list(doc.get("disturbance"), "disturbance")):
+        d = _mapping(d, f"disturbance[{i}]", DISTURBANCE_KEYS)
+        if not _is_int(d.get("step")) or d["step"] < 0:
+            raise FaultError(f"disturbance[{i}].step: must be an integer >= 0")
+        w = d.get("w")
+        if not isinstance(w, list) or not w or not all(_is_number(v) for v in w):
+            raise FaultError(f"disturbance[{i}].w: must be a non-empty list of finite numbers")
         dist.append(dict(d))
     mal = []
-    for i, m in enumerate(doc.get("malformed") or []):
-        if not isinstance(m, dict) or m.get("kind") not in MALFORMED_KINDS:
+    for i, m in enumerate(_list(doc.get("malformed"), "malformed")):
+        m = _mapping(m, f"malformed[{i}]", MALFORMED_KEYS)
+        if m.get("kind") not in MALFORMED_KINDS:
             raise FaultError(f"malformed[{i}].kind: must be one of {', '.join(MALFORMED_KINDS)}")
-        if not isinstance(m.get("step"), int) or m["step"] < 1:
+        if not _is_int(m.get("step")) or m["step"] < 1:
             raise FaultError(f"malformed[{i}].step: must be an integer >= 1")
         mal.append(dict(m))
     rogue = doc.get("rogue")
-    if rogue is not None and (not isinstance(rogue, dict)
-                              or not isinstance(rogue.get("from_step", 0), int)
-                              or not isinstance(rogue.get("every", 1), int)
-                              or rogue.get("every", 1) < 1):
-        raise FaultError("rogue: must be {from_step: int, every: int >= 1}")
+    if rogue is not None:
+        _mapping(rogue, "rogue", ROGUE_KEYS)
+        if (not _is_int(rogue.get("from_step", 0)) or rogue.get("from_step", 0) < 0
+                or not _is_int(rogue.get("every", 1)) or rogue.get("every", 1) < 1):
+            raise FaultError("rogue: must be {from_step: int >= 0, every: int >= 1}")
     policy = doc.get("policy")
     if policy is not None and not isinstance(policy, str):
         raise FaultError("policy: must be a string")
@@ -169,17 +210,38 @@ def parse_fault_plan(doc: object) -> FaultPlan:
                      tuple(dist), tuple(mal), rogue)
 
 
+def check_plan_for_run(plan: FaultPlan, steps: int, disturbance_dim: int) -> None:
+    """Refuse a plan that cannot act on a run of ``steps`` steps of a system with
+    ``disturbance_dim`` disturbances: a kill, meal or malformed message after the run's last
+    step would silently inject nothing, and a meal of the wrong length crashes the plant."""
+    for i, k in enumerate(plan.kills):
+        if k["at_step"] >= steps:
+            raise FaultError(f"kill[{i}].at_step: {k['at_step']} is not before the run's last "
+                             f"step ({steps})")
+    for i, d in enumerate(plan.disturbance):
+        if d["step"] >= steps:
+            raise FaultError(f"disturbance[{i}].step: {d['step']} is not before the run's "
+                             f"last step ({steps})")
+        if len(d["w"]) != disturbance_dim:
+            raise FaultError(f"disturbance[{i}].w: has {len(d['w'])} entries, the system has "
+                             f"{disturbance_dim} disturbances")
+    for i, m in enumerate(plan.malformed):
+        if m["step"] > steps:
+            raise FaultError(f"malformed[{i}].step: {m['step']} is after the run's last step "
+                             f"({steps})")
+
+
 def load_fault_plan(path: str | Path | None) -> FaultPlan:
     """Read a fault file; an empty path gives the empty plan."""
     if not path:
         return FaultPlan()
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        raise FaultError(f"{path}: cannot read ({exc.strerror})") from None
-    except yaml.YAMLError:
-        raise FaultError(f"{path}: not valid YAML") from None
+    from aps_offline.system import ConfigError, read_yaml
+
+    try:  # the one YAML reader: size and alias limits, non-UTF-8 files named as such
+        doc, _, _ = read_yaml(path)
+    except ConfigError as exc:
+        raise FaultError(f"fault file {exc}") from None
     try:
         return parse_fault_plan(doc)
     except FaultError as exc:
-        raise FaultError(f"{path}: {exc}") from None
+        raise FaultError(f"fault file {path}: {exc}") from None

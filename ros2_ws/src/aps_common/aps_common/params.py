@@ -11,6 +11,10 @@ import math
 from pathlib import Path
 from typing import Any
 
+#: The longest run the harness accepts: 10 years of 5-minute steps (the plant draws its whole
+#: disturbance sequence up front, 8 bytes per step and disturbance).
+MAX_STEPS = 10 * 365 * 288
+
 
 class ParamError(ValueError):
     """A bad parameter value; ``str()`` names the parameter and the problem."""

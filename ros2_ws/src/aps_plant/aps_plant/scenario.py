@@ -28,9 +28,11 @@ from pathlib import Path
 
 import numpy as np
 from aps_offline.polytope import Polytope
-from aps_offline.system import ConfigError, read_yaml_mapping
+from aps_offline.system import ConfigError, System, read_yaml_mapping
 
 KINDS = ("random", "meals", "worst_case")
+TOP_KEYS = ("name", "seed", "initial_state", "disturbance")
+DISTURBANCE_KEYS = ("type", "meals", "period", "noise", "value", "allow_outside_W")
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,9 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (errors are one-line :class:`ConfigError`)."""
     doc, text, src = read_yaml_mapping(path)
+    unknown = [str(k) for k in doc if k not in TOP_KEYS]
+    if unknown:  # a typo ("seeds:") must not silently run the default
+        raise ConfigError(unknown[0], f"unknown key (known: {', '.join(TOP_KEYS)})", src)
     seed = doc.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ConfigError("seed", "must be an integer", src)
@@ -62,6 +67,10 @@ def load_scenario(path: str | Path) -> Scenario:
     dist = doc.get("disturbance")
     if not isinstance(dist, dict):
         raise ConfigError("disturbance", "missing or not a mapping", src)
+    unknown = [str(k) for k in dist if k not in DISTURBANCE_KEYS]
+    if unknown:
+        raise ConfigError(f"disturbance.{unknown[0]}",
+                          f"unknown key (known: {', '.join(DISTURBANCE_KEYS)})", src)
     if dist.get("type") not in KINDS:
         raise ConfigError("disturbance.type", f"must be one of {', '.join(KINDS)}", src)
     if dist["type"] == "meals":
@@ -90,6 +99,29 @@ def load_scenario(path: str | Path) -> Scenario:
             raise ConfigError("disturbance.value", "must be upper, lower or a list of numbers",
                               src)
     return Scenario(str(doc.get("name", Path(path).stem)), seed, x0, dist, text)
+
+
+def check_scenario_for_system(scenario: Scenario, system: System) -> None:
+    """Refuse a scenario whose vectors do not fit ``system`` (before any node starts): an
+    initial state of the wrong length, meal values or noise bounds neither scalar nor of the
+    disturbance's length."""
+    src = scenario.name
+    if scenario.initial_state is not None and scenario.initial_state.size != system.n:
+        raise ConfigError("initial_state", f"has {scenario.initial_state.size} entries, the "
+                          f"system has {system.n} states", src)
+    dist = scenario.disturbance
+    vectors = [(f"disturbance.meals[{i}].value", m["value"])
+               for i, m in enumerate(dist.get("meals") or [])]
+    vectors += [(f"disturbance.noise.{k}", (dist.get("noise") or {}).get(k, 0.0))
+                for k in ("low", "high")]
+    for where, v in vectors:
+        if isinstance(v, list) and len(v) not in (1, system.p):
+            raise ConfigError(where, f"has {len(v)} entries, the system has {system.p} "
+                              "disturbances", src)
+    v = dist.get("value")
+    if dist["type"] == "worst_case" and isinstance(v, list) and len(v) != system.p:
+        raise ConfigError("disturbance.value", f"has {len(v)} entries, the system has "
+                          f"{system.p} disturbances", src)
 
 
 def _is_int(v: object) -> bool:
