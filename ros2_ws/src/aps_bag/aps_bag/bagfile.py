@@ -374,8 +374,9 @@ def check_metadata(info: dict[str, Any], where: str) -> None:
             raise bad(f"{key}.{sub}", "must be an integer")
     paths = info.get("relative_file_paths", [])
     if not isinstance(paths, list) or not all(
-            isinstance(x, str) and x and "/" not in x and x not in (".", "..") for x in paths):
-        raise bad("relative_file_paths", "must be a list of file names in the bag directory")
+            isinstance(x, str) and x and not Path(x).is_absolute() and ".." not in Path(x).parts
+            for x in paths):
+        raise bad("relative_file_paths", "must be a list of paths inside the bag directory")
     topics = info.get("topics_with_message_count", [])
     if not isinstance(topics, list):
         raise bad("topics_with_message_count", "must be a list")
