@@ -58,9 +58,32 @@ class RunConfig:
     authenticate: bool = True
     record: bool = False
     connect_timeout_s: float = 60.0
-    run_timeout_s: float = 600.0
+    run_timeout_s: float | None = None  # None: derived from steps, mode and rate (run_budget)
     extra_params: dict[str, dict] = field(default_factory=dict)
     faults_file: str | None = None
+
+
+#: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
+#: about 10x for a loaded machine; a stalled run is caught sooner by the stall timeout.
+LOCKSTEP_STEP_BUDGET_S = 0.5
+#: Slack on top of the derived budgets (start-up of the first step, final drain).
+BUDGET_SLACK_S = 120.0
+#: A run whose plant has not advanced for this long (plus 3 realtime steps) has stalled.
+STALL_TIMEOUT_S = 120.0
+
+
+def run_budget(steps: int, mode: str, rate: float, sample_time_min: float) -> tuple[float, float]:
+    """(run timeout, stall timeout) in wall seconds for a run of ``steps`` steps.
+
+    Realtime: each step takes ``sample_time_min * 60 / rate`` s, so the run takes that times
+    ``steps`` by construction; the budget allows 25 % more plus slack. Lockstep: steps are as
+    fast as messages flow, budgeted at :data:`LOCKSTEP_STEP_BUDGET_S` each. The stall timeout
+    bounds the wait for any single step.
+    """
+    if mode == "realtime":
+        step_s = sample_time_min * 60.0 / rate
+        return 1.25 * steps * step_s + BUDGET_SLACK_S, STALL_TIMEOUT_S + 3 * step_s
+    return steps * LOCKSTEP_STEP_BUDGET_S + BUDGET_SLACK_S, STALL_TIMEOUT_S
 
 
 class DomainLease:
@@ -235,6 +258,57 @@ class Graph:
                     pass
 
 
+def proc_memory_mb(pid: int | str = "self") -> dict[str, float] | None:
+    """Resident set size of one process now and its peak (``VmRSS``, ``VmHWM`` from /proc,
+    in MiB); None where /proc is missing."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    vals = {}
+    for line in text.splitlines():
+        key, _, rest = line.partition(":")
+        if key in ("VmRSS", "VmHWM"):
+            vals[key] = int(rest.split()[0]) / 1024.0  # kB -> MiB
+    if len(vals) < 2:
+        return None
+    return {"rss_mb": round(vals["VmRSS"], 1), "peak_mb": round(vals["VmHWM"], 1)}
+
+
+class MemoryProbe:
+    """RSS of every node process and of the harness, sampled at ten points of the run and
+    once before the nodes stop (``memory`` in the summary)."""
+
+    def __init__(self, steps: int) -> None:
+        self.marks = sorted({max(1, round(steps * k / 10)) for k in range(1, 11)})
+        self.samples: dict[str, list[tuple[int, float]]] = {}
+        self.peak: dict[str, float] = {}
+
+    def sample(self, graph: Graph, step: int) -> None:
+        """Record every process's RSS at ``step`` (call as the plant advances)."""
+        if not self.marks or step < self.marks[0]:
+            return
+        while self.marks and step >= self.marks[0]:
+            self.marks.pop(0)
+        self._record(graph, step)
+
+    def _record(self, graph: Graph, step: int) -> None:
+        pids: dict[str, int | str] = {"harness": "self"}
+        pids.update({n: p.pid for n, p in graph.procs.items() if p.poll() is None})
+        for name, pid in pids.items():
+            m = proc_memory_mb(pid)
+            if m is None:
+                continue
+            self.samples.setdefault(name, []).append((step, m["rss_mb"]))
+            self.peak[name] = max(self.peak.get(name, 0.0), m["peak_mb"])
+
+    def final(self, graph: Graph, step: int) -> dict:
+        """The last sample and the summary entry: per process its peak RSS and the samples."""
+        self._record(graph, step)
+        return {n: {"peak_rss_mb": self.peak[n], "rss_mb_by_step": self.samples[n]}
+                for n in self.samples}
+
+
 def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> dict:
     """Run the graph for ``cfg.steps`` steps and return the summary (see :class:`Monitor`).
 
@@ -243,6 +317,10 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
     (a temporary directory if None).
     """
     wall0 = time.monotonic()
+    from aps_common.params import MAX_STEPS
+
+    if not 1 <= cfg.steps <= MAX_STEPS:
+        raise HarnessError(f"steps must be in 1..{MAX_STEPS}, got {cfg.steps}")
     out = Path(cfg.out_dir) if cfg.out_dir else Path(tempfile.mkdtemp(prefix="aps_run_"))
     out.mkdir(parents=True, exist_ok=True)
     from aps_common import auth
@@ -273,22 +351,34 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             monitor.spin_once(0.05)
         t_start = time.monotonic()
         monitor.start_run()
-        deadline = t_start + cfg.run_timeout_s
-        last = -1
+        budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,
+                                     monitor.design.system.sample_time_min)
+        if cfg.run_timeout_s is not None:
+            budget = cfg.run_timeout_s
+        deadline = t_start + budget
+        last, last_progress = -1, t_start
         killer = Killer(plan, graph, monitor, out)
+        probe = MemoryProbe(cfg.steps)
         while not monitor.finished():
             killer.step()
             _check(graph, {k["node"] for k in killer.pending})
-            if time.monotonic() > deadline:
-                raise HarnessError(f"run did not finish in {cfg.run_timeout_s:g} s "
+            now = time.monotonic()
+            if now > deadline:
+                raise HarnessError(f"run did not finish in {budget:g} s "
                                    f"(plant at step {monitor.plant_step})")
+            if now - last_progress > stall_s:
+                raise HarnessError(f"run stalled: no step for {stall_s:g} s "
+                                   f"(plant at step {monitor.plant_step} of {cfg.steps})")
             monitor.spin_once(0.05)
-            if on_step is not None and monitor.plant_step != last:
-                last = monitor.plant_step
-                on_step(last, cfg.steps)
+            if monitor.plant_step != last:
+                last, last_progress = monitor.plant_step, time.monotonic()
+                probe.sample(graph, last)
+                if on_step is not None:
+                    on_step(last, cfg.steps)
         run_s = time.monotonic() - t_start
         if cfg.record:  # stop the publishers only once the recorder has it all
             _wait_for_recorder(monitor, graph)
+        memory = probe.final(graph, monitor.plant_step)
         codes = graph.stop()
         graph = None
         if cfg.record:
@@ -298,7 +388,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
                        node_restarts=sum(killer.restarts.values()),
                        node_restarts_by_node=dict(killer.restarts),
-                       recorder_down_steps=killer.recorder_down_steps)
+                       recorder_down_steps=killer.recorder_down_steps, memory=memory)
         kills = len(plan.kills) - len(killer.pending)
         if kills:
             summary["faults_injected_by_kind"]["node_kill"] = kills
