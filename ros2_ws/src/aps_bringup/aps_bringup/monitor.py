@@ -6,7 +6,9 @@ published (the nodes' StepSync counts) and received here.
 
 from __future__ import annotations
 
+import struct
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +93,39 @@ def recorder_entry() -> dict[str, list[str]]:
     return {"pub": [sync_topic(RECORDER)], "sub": [t for t, _, _ in GRAPH_TOPICS]}
 
 
+class StepTable:
+    """Float rows indexed by step, grown by doubling as steps arrive: what the monitor keeps
+    per step (8 bytes per value, not a ROS message object per step). A later row for the
+    same step replaces the earlier one, as a dict would."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.rows = np.zeros((0, width))
+        self.have = np.zeros(0, dtype=bool)
+
+    def set(self, step: int, values: Sequence[float]) -> None:
+        """Store the row of ``step`` (a step < 0 is ignored)."""
+        if step < 0:
+            return
+        if step >= len(self.have):
+            size = max(64, 2 * len(self.have), step + 1)
+            rows, have = np.zeros((size, self.width)), np.zeros(size, dtype=bool)
+            rows[:len(self.have)], have[:len(self.have)] = self.rows, self.have
+            self.rows, self.have = rows, have
+        self.rows[step] = values
+        self.have[step] = True
+
+    def steps(self) -> list[int]:
+        """The steps with a row, in order."""
+        return np.flatnonzero(self.have).tolist()
+
+    def __contains__(self, step: int) -> bool:
+        return 0 <= step < len(self.have) and bool(self.have[step])
+
+    def __len__(self) -> int:
+        return int(self.have.sum())
+
+
 def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str, int]]:
     """For every node, the matched-endpoint count each of its endpoints must reach.
 
@@ -144,12 +179,23 @@ class Monitor:
         self.heartbeats: dict[str, dict[str, int]] = {}
         self.received: Counter = Counter()
         self.syncs: dict[str, StepSync] = {}
-        self.states: dict[int, PlantState] = {}
-        self.deliveries: dict[int, PumpDelivery] = {}
-        self.measurements: list[CgmMeasurement] = []
-        self.schedules: list[InsulinSchedule] = []
-        self.events: list[SafetyEvent] = []
-        self.requests: list[TransmissionRequest] = []
+        # What the summary and the trace need, reduced on arrival (not the messages: the
+        # harness must not grow by a message object per step). Per step: the true state, the
+        # disturbance and the glucose; the delivered input, whether it was a fallback and the
+        # schedule it came from.
+        n, m, p = self.design.system.n, self.design.system.m, self.design.system.p
+        self._n, self._m, self._p = n, m, p
+        self.states = StepTable(n + p + 1)
+        self.deliveries = StepTable(m + 2)
+        self._tx: list[tuple[int, int]] = []  # (step, sequence) of the CGM's transmissions
+        self._last_tx_sequence = -1
+        self._schedules: list[tuple[int, int, bool]] = []  # (sequence, step, controller's)
+        self.rogue_schedules = 0
+        self.n_schedules = 0
+        self._requests: list[tuple[int, int]] = []  # (step, sequence)
+        self.n_events = 0
+        self.event_kinds: Counter = Counter()
+        self.rejected: Counter = Counter()
         self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
@@ -182,18 +228,59 @@ class Monitor:
                 self.syncs[msg.node] = msg
             self.received[topic] += 1
             if topic == PLANT_STATE:
-                self.states[msg.step] = msg
+                self._on_state(msg)
             elif topic == PUMP_DELIVERY:
-                self.deliveries[msg.step] = msg
+                self._on_delivery(msg)
             elif topic == CGM_MEASUREMENT:
-                self.measurements.append(msg)
+                self._on_measurement(msg)
             elif topic == SCHEDULE:
-                self.schedules.append(msg)
+                self._on_schedule(msg)
             elif topic == SAFETY_EVENTS:
-                self.events.append(msg)
+                self.n_events += 1
+                self.event_kinds[EVENT_KINDS.get(msg.kind, str(msg.kind))] += 1
+                if msg.kind == SafetyEvent.REJECTED_MESSAGE:
+                    self.rejected[reject_category(msg.reason)] += 1
             elif topic == TRANSMISSION_REQUEST:
-                self.requests.append(msg)
+                self._requests.append((int(msg.step), int(msg.sequence)))
         return cb
+
+    def _on_state(self, msg: PlantState) -> None:
+        if len(msg.state) == self._n and len(msg.disturbance) == self._p:
+            self.states.set(msg.step, [*msg.state, *msg.disturbance, msg.glucose_mg_dl])
+
+    def _on_delivery(self, msg: PumpDelivery) -> None:
+        if len(msg.input) == self._m:
+            self.deliveries.set(msg.step, [*msg.input,
+                                           float(msg.source == PumpDelivery.SOURCE_FALLBACK),
+                                           float(msg.schedule_sequence)])
+
+    def _on_measurement(self, msg: CgmMeasurement) -> None:
+        """Keep the CGM's own transmissions among what is seen on /cgm/measurement:
+        well-formed, consistent, with strictly increasing sequence numbers (injected ones
+        are not), in arrival order."""
+        from aps_controller.decision import check_measurement
+
+        if msg.sequence > self._last_tx_sequence and check_measurement(
+                list(msg.state), msg.glucose_mg_dl, self.design.system) is None:
+            self._tx.append((int(msg.step), int(msg.sequence)))
+            self._last_tx_sequence = msg.sequence
+
+    def _on_schedule(self, msg: InsulinSchedule) -> None:
+        """Keep (sequence, step, sent by the controller) of every schedule seen: authentic
+        when the run authenticates, else any not from the fault injectors."""
+        self.n_schedules += 1
+        self.rogue_schedules += msg.policy == "rogue"
+        if self.key is None:
+            ours = msg.policy not in ("rogue", "injected")
+        else:
+            from aps_common.auth import verify
+            from aps_pump.pump_node import schedule_data
+
+            try:
+                ours = verify(self.key, schedule_data(msg).content(), bytes(msg.auth_tag))
+            except (struct.error, ValueError, TypeError, OverflowError):  # malformed
+                ours = False
+        self._schedules.append((int(msg.sequence), int(msg.step), bool(ours)))
 
     def spin_once(self, timeout_s: float) -> None:
         """Process pending callbacks (waits at most ``timeout_s`` for one)."""
@@ -277,80 +364,63 @@ class Monitor:
 
     def trace(self) -> dict:
         """Per-step true state, disturbance, delivered input and transmissions."""
-        steps = sorted(self.states)
+        n, m = self._n, self._m
+        steps = self.states.steps()
+        rows, dl = self.states.rows, self.deliveries.rows
         return {
             "step": steps,
-            "state": [list(self.states[t].state) for t in steps],
-            "disturbance": [list(self.states[t].disturbance) for t in steps],
-            "input": [list(self.deliveries[t].input) if t in self.deliveries else None
-                      for t in steps],
-            "fallback": [bool(self.deliveries[t].source == PumpDelivery.SOURCE_FALLBACK)
-                         if t in self.deliveries else None for t in steps],
-            "transmissions": [m.step for m in self.cgm_measurements()],
+            "state": [rows[t, :n].tolist() for t in steps],
+            "disturbance": [rows[t, n:n + self._p].tolist() for t in steps],
+            "input": [dl[t, :m].tolist() if t in self.deliveries else None for t in steps],
+            "fallback": [bool(dl[t, m]) if t in self.deliveries else None for t in steps],
+            "transmissions": [t for t, _ in self._tx],
         }
 
-    def cgm_measurements(self) -> list[CgmMeasurement]:
-        """The CGM's own transmissions among what was seen on /cgm/measurement: well-formed,
-        consistent, with strictly increasing sequence numbers (injected ones are not)."""
-        from aps_controller.decision import check_measurement
+    def cgm_measurements(self) -> list[tuple[int, int]]:
+        """(step, sequence) of the CGM's own transmissions (see :meth:`_on_measurement`)."""
+        return list(self._tx)
 
-        out, last = [], -1
-        for m in self.measurements:
-            if m.sequence > last and check_measurement(
-                    list(m.state), m.glucose_mg_dl, self.design.system) is None:
-                out.append(m)
-                last = m.sequence
-        return out
+    def controller_schedules(self) -> list[tuple[int, int]]:
+        """(sequence, step) of the schedules the controller sent (see :meth:`_on_schedule`)."""
+        return [(q, t) for q, t, ours in self._schedules if ours]
 
-    def controller_schedules(self) -> list[InsulinSchedule]:
-        """Schedules the controller sent (authentic when the run authenticates)."""
-        from aps_common.auth import verify
-        from aps_pump.pump_node import schedule_data
-
-        if self.key is None:
-            return [s for s in self.schedules if s.policy not in ("rogue", "injected")]
-        return [s for s in self.schedules
-                if verify(self.key, schedule_data(s).content(), bytes(s.auth_tag))]
-
-    def fault_summary(self, tx: list[CgmMeasurement], sched: list[InsulinSchedule]) -> dict:
+    def fault_summary(self, tx: list[tuple[int, int]], sched: list[tuple[int, int]]) -> dict:
         """The fault-related summary fields (issue 5)."""
         from .guarantee import beyond_alpha_since_received, classify_violations, guaranteed_steps
 
         steps, C, s = self.cfg.steps, self.design.C, self.design.system
+        n, m = self._n, self._m
         by_kind: Counter = Counter()
-        for link, msgs in (("cgm_to_controller", tx), ("controller_to_pump", sched),
-                           ("controller_to_cgm", self.requests)):
-            for m in msgs:
-                act, _ = self.plan.action(link, m.step, getattr(m, "sequence", 0))
+        for link, msgs in (("cgm_to_controller", tx), ("controller_to_pump",
+                                                       [(t, q) for q, t in sched]),
+                           ("controller_to_cgm", self._requests)):
+            for step, seq in msgs:
+                act, _ = self.plan.action(link, step, seq)
                 if act != "deliver":
                     by_kind[f"{link}_{act}"] += 1
         by_kind["disturbance_outside_W"] = sum(1 for d in self.plan.disturbance
                                                if 0 <= d["step"] < steps)
-        by_kind["malformed"] = sum(1 for m in self.plan.malformed if m["step"] <= steps)
-        by_kind["rogue_schedules"] = len([x for x in self.schedules if x.policy == "rogue"])
-        authentic = {x.sequence: x.step for x in sched}
-        states = [list(self.states[t].state) for t in sorted(self.states)]
-        dist = [list(self.states[t].disturbance) for t in sorted(self.states)]
-        delivered = [self.deliveries[t] for t in sorted(self.deliveries)]
-        from_plan = [None if d.source == PumpDelivery.SOURCE_FALLBACK else d.schedule_sequence
-                     for d in delivered]
-        inside = [C.contains_point(np.asarray(x), 1e-6) for x in states]
+        by_kind["malformed"] = sum(1 for m_ in self.plan.malformed if m_["step"] <= steps)
+        by_kind["rogue_schedules"] = self.rogue_schedules
+        authentic = dict(sched)
+        rows = self.states.rows[self.states.steps()]
+        states, dist = rows[:, :n], rows[:, n:n + self._p]
+        dl = self.deliveries.rows[self.deliveries.steps()]
+        from_plan = [None if f else int(q) for f, q in zip(dl[:, m], dl[:, m + 1])]
+        inside = [C.contains_point(x, 1e-6) for x in states]
         guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
         U = s.U
-        rejected = Counter(reject_category(e.reason) for e in self.events
-                           if e.kind == SafetyEvent.REJECTED_MESSAGE)
         return {
             "faults": self.plan.name,
             "faults_injected": sum(by_kind.values()),
             "faults_injected_by_kind": {k: v for k, v in by_kind.items() if v},
-            "deliveries_outside_U": sum(not U.contains_point(np.asarray(d.input), 1e-9)
-                                        for d in delivered),
-            "rejected_messages": dict(rejected),
+            "deliveries_outside_U": sum(not U.contains_point(u, 1e-9) for u in dl[:, :m]),
+            "rejected_messages": dict(self.rejected),
             "unauthenticated_accepted": sum(
                 1 for q in from_plan if q is not None and q not in authentic and q != 0),
             "unguaranteed_steps": steps - len(guaranteed),
             "steps_beyond_alpha_since_received": beyond_alpha_since_received(
-                steps, [x.step for x in sched], self.design.alpha),
+                steps, [t for _, t in sched], self.design.alpha),
             "state_violations": classify_violations(
                 states, dist, C, s.W, guaranteed,
                 [None if q is None else authentic.get(q) for q in from_plan]),
@@ -360,17 +430,19 @@ class Monitor:
         """The run's summary (the keys `make run` and the tests rely on)."""
         steps = self.cfg.steps
         C = self.design.C
+        n, m = self._n, self._m
         cgm_tx = self.cgm_measurements()
-        tx_steps = [m.step for m in cgm_tx]
+        tx_steps = [t for t, _ in cgm_tx]
         g = schedule_gaps(tx_steps)
         pub = self.published()
         cgm_sync = self.syncs.get("cgm")
         tx = (dict(zip(cgm_sync.topics, cgm_sync.published_counts)).get(CGM_MEASUREMENT, 0)
               if cgm_sync is not None else len(tx_steps))
-        violations = [t for t, s in sorted(self.states.items())
-                      if not C.contains_point(np.asarray(s.state), 1e-6)]
-        fallback = sum(d.source == PumpDelivery.SOURCE_FALLBACK for d in self.deliveries.values())
-        glucose = [s.glucose_mg_dl for _, s in sorted(self.states.items())]
+        state_steps = self.states.steps()
+        rows = self.states.rows
+        violations = [t for t in state_steps if not C.contains_point(rows[t, :n], 1e-6)]
+        fallback = int(self.deliveries.rows[self.deliveries.steps(), m].sum())
+        glucose = [float(rows[t, -1]) for t in state_steps]
         faults = self.fault_summary(cgm_tx, self.controller_schedules())
         return {
             "system": self.design.system.name,
@@ -389,11 +461,10 @@ class Monitor:
             "transmission_steps": tx_steps,
             "state_violations_total": len(violations),
             "violation_steps": violations,
-            "fallback_steps": int(fallback),
-            "safety_events": len(self.events),
-            "safety_events_by_kind": dict(Counter(EVENT_KINDS.get(e.kind, str(e.kind))
-                                                  for e in self.events)),
-            "schedules": len(self.schedules),
+            "fallback_steps": fallback,
+            "safety_events": self.n_events,
+            "safety_events_by_kind": dict(self.event_kinds),
+            "schedules": self.n_schedules,
             "deliveries": len(self.deliveries),
             "glucose_min_mg_dl": min(glucose) if glucose else None,
             "glucose_max_mg_dl": max(glucose) if glucose else None,

@@ -67,7 +67,7 @@ class ControllerNode(GraphNode):
         self.expected_step = int(self.persisted.get("expected_step", 0))
         self.t = self.resume_step or 0
         self.pending: dict[int, CgmMeasurement] = {}
-        self.decisions: list[Decision] = []
+        self.last_decision: Decision | None = None  # only the last: no growth per step
         # Build and warm the QPs before the run so the first decision is as fast as the rest.
         x0 = np.zeros(design.system.n)
         self.ctrl.decide(0, x0)  # the problem this policy solves inside C∞
@@ -115,7 +115,7 @@ class ControllerNode(GraphNode):
     def _handle(self, msg: CgmMeasurement) -> None:
         d = self.ctrl.decide(msg.step, np.asarray(msg.state, dtype=float))
         self.expected_step = d.next_transmission_step
-        self.decisions.append(d)
+        self.last_decision = d
         if not d.inside_invariant:
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
                         "measured state outside C∞: transmitting every step until back inside")
