@@ -114,7 +114,7 @@ class ControllerNode(GraphNode):
         self.expected_step = int(self.persisted.get("expected_step", 0))
         self.t = self.resume_step or 0
         self.pending: dict[int, CgmMeasurement] = {}
-        self.decisions: list[Decision] = []
+        self.last_decision: Decision | None = None  # only the last: no growth per step
         # Build and warm the QPs before the run so the first decision is as fast as the rest.
         x0 = np.zeros(design.system.n)
         self.ctrl.decide(0, x0)  # the problem this policy solves inside C∞
@@ -181,7 +181,7 @@ class ControllerNode(GraphNode):
         d = self.ctrl.decide(msg.step, x)
         self.observer.add_plan(msg.step, d.inputs)
         self.expected_step = d.next_transmission_step
-        self.decisions.append(d)
+        self.last_decision = d
         est = self.observer.estimator
         self.publish(ESTIMATE, StateEstimate(
             stamp=step_time(msg.step, self.sample_time_min), step=msg.step, state=x.tolist(),
