@@ -186,3 +186,51 @@ def test_observer_snapshot_restores_exactly():
         obs.add_samples([(k, gs[k]) for k in range(8, 20)])
     assert np.array_equal(a.estimate(19), b.estimate(19))
     assert np.array_equal(b.estimate(19), xs[19])
+
+
+# ----- a bounded CGM error: α(v_max) ------------------------------------------------------------
+
+def test_alpha_without_sensor_error_is_the_papers():
+    from aps_offline.output_feedback import safe_time_with_error
+
+    r = safe_time_with_error(SYSTEM, DESIGN.C, 0.0)
+    assert r.estimator == "exact" and r.alpha == DESIGN.alpha == 3
+    assert np.all(r.error_box == 0)
+
+
+@pytest.mark.parametrize("v_max", [1.0, 2.0])
+def test_alpha_is_zero_with_any_sensor_error_and_why(v_max):
+    """α(v) = 0 for v > 0 on the paper's model. Not an artefact of a loose error bound: the
+    Kalman observer's actual error, driven by meals and noise at the bounds, exceeds the
+    extent of C∞ in x1 (simulated here from the error recursion, with numpy)."""
+    from aps_offline.output_feedback import kalman_gain, safe_time_with_error
+
+    r = safe_time_with_error(SYSTEM, DESIGN.C, v_max)
+    assert r.alpha == 0 and r.estimator == "kalman" and r.spectral_radius < 1
+    L = kalman_gain(SYSTEM, v_max)
+    IL = np.eye(3) - L @ C
+    F, Gw, Gv = IL @ A, IL @ E, -L
+    e, worst = np.zeros(3), 0.0
+    rng = np.random.default_rng(0)
+    for k in range(3000):  # long meals and long fasts, noise at its bounds
+        w = 5.0 if (k // 40) % 2 else -5.0  # w - w̄ with W = [0, 10], w̄ = 5
+        v = v_max * rng.choice([-1.0, 1.0])
+        e = F @ e + Gw[:, 0] * w + Gv[:, 0] * v
+        worst = max(worst, abs(e[0]))
+    extent = np.max(np.abs(DESIGN.C.vertices()[:, 0]))
+    assert worst > extent
+    assert worst <= r.error_box[0] * (1 + 1e-9)  # and the bound holds
+
+
+def test_untightened_controller_leaves_cinf_with_a_noisy_cgm():
+    """With |v| <= 2 mg/dL (seed 0) the exact estimator, which assumes a noise-free CGM,
+    diverges (|λ| = 1.68) and the true state leaves C∞; without noise it never does."""
+    from aps_bringup.loop import simulate
+    from aps_plant.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "scenarios/paper_day.yaml")
+    for v_max, leaves in ((0.0, False), (2.0, True)):
+        tr = simulate(DESIGN, sc, "self-triggered", 288, seed=0, sensor_error_mg_dl=v_max)
+        out = [t for t, x in enumerate(tr["state"])
+               if not DESIGN.C.contains_point(np.asarray(x), 1e-6)]
+        assert bool(out) == leaves, (v_max, out[:5])

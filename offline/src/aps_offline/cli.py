@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -154,9 +155,43 @@ def cmd_safe_time(args: argparse.Namespace) -> int:
     if not res.converged:
         _print_invariant(system, res)
         return EXIT_NOT_CONVERGED
+    if args.sensor_error is not None:
+        return _sensor_error_table(system, res.set, args)
     methods = ["vertex", "projection"] if args.method == "both" else [args.method]
     for m in methods:
         _print_table(safe_time(system, res.set, m, j_max=args.j_max))
+    return 0
+
+
+def _sensor_errors(text: str) -> list[float]:
+    """``--sensor-error``: comma-separated bounds v_max >= 0 [mg/dL]."""
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of "
+                                         "numbers") from None
+    if not vals or not all(math.isfinite(v) and v >= 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"sensor error bounds must be finite and >= 0: "
+                                         f"{text!r}")
+    return vals
+
+
+def _sensor_error_table(system, C, args: argparse.Namespace) -> int:
+    """α(v_max) for each bound (:mod:`aps_offline.output_feedback`)."""
+    from .output_feedback import safe_time_with_error
+
+    results = [safe_time_with_error(system, C, v, j_max=args.j_max) for v in args.sensor_error]
+    print(f"{'v_max mg/dL':>11}  {'estimator':>9}  {'alpha':>5}  {'rho(F)':>7}  "
+          f"{'est. set facets':>15}  error box |e_i| <= r_i [mg/dL]")
+    for r in results:
+        box = ", ".join("inf" if not math.isfinite(x) else f"{x:.3g}" for x in r.error_box)
+        print(f"{r.v_max:>11g}  {r.estimator:>9}  {r.alpha:>5d}  {r.spectral_radius:>7.3f}  "
+              f"{r.estimate_set_facets:>15d}  [{box}]")
+    if args.json:
+        doc = {"config": str(args.config), "C_inf_facets": C.minimal().n_constraints,
+               "solver": "HiGHS (highspy)", "rows": [r.as_dict() for r in results]}
+        Path(args.json).write_text(json.dumps(doc, indent=2, default=float))
+        print(f"written: {args.json}")
     return 0
 
 
@@ -225,6 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("safe-time", help="safe time α and the per-j table")
     common(sp)
     sp.add_argument("--method", choices=["vertex", "projection", "both"], default="vertex")
+    sp.add_argument("--sensor-error", type=_sensor_errors, default=None, metavar="V[,V...]",
+                    help="CGM error bounds |v| <= V mg/dL: α(V) with the estimator's error "
+                         "set (output feedback)")
+    sp.add_argument("--json", default=None, help="with --sensor-error: write the table here")
     sp.set_defaults(func=cmd_safe_time)
     sp = sub.add_parser("schedule", help="validate a transmission schedule")
     common(sp, config_required=False)

@@ -61,6 +61,9 @@ class RunConfig:
     run_timeout_s: float | None = None  # None: derived from steps, mode and rate (run_budget)
     extra_params: dict[str, dict] = field(default_factory=dict)
     faults_file: str | None = None
+    #: CGM error bound |v| <= this [mg/dL]: the plant's sensor noise and the controller's
+    #: design assumption (a controller given 0 with a noisy plant is "untightened")
+    sensor_error_mg_dl: float = 0.0
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -117,9 +120,11 @@ def node_params(cfg: RunConfig, key_file: str | None, out_dir: Path | None = Non
     auth = {"auth_key_file": key_file or ""}
     params = {
         "plant": {**common, "scenario_file": str(Path(cfg.scenario_file).resolve()),
-                  "seed": cfg.seed, "rate": cfg.rate},
+                  "seed": cfg.seed, "rate": cfg.rate,
+                  "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl)},
         "cgm": {**common, "use_sim_time": True},
         "controller": {**common, **auth, "policy": cfg.policy, "schedule": list(cfg.schedule),
+                       "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl),
                        "use_sim_time": True},
         "pump": {**common, **auth, "rate": cfg.rate, "use_sim_time": True},
     }

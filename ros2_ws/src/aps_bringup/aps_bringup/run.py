@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=288, help="steps of 5 min (288 = one day)")
     p.add_argument("--seed", type=int, default=-1, help="meal seed (-1: the scenario's)")
     p.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    p.add_argument("--sensor-error", type=float, default=0.0, metavar="V",
+                   help="linear backend: CGM error bound |v| <= V mg/dL (seeded noise); the "
+                        "controller refuses to start if alpha(V) = 0")
     p.add_argument("--rate", type=float, default=600.0,
                    help="realtime speed-up: a 5-min step takes 300/rate wall seconds")
     p.add_argument("--out", default="runs/latest", help="output directory")
@@ -97,6 +100,9 @@ def validate_args(args: argparse.Namespace) -> list[int]:
         # (seeded, one array) and the monitor keeps one trace row per step.
         raise ConfigError("--steps", f"must be in 1..{MAX_STEPS} (10 years of 5-min steps), "
                           f"got {args.steps}")
+    if not math.isfinite(args.sensor_error) or args.sensor_error < 0:
+        raise ConfigError("--sensor-error", f"must be a finite number >= 0, got "
+                          f"{args.sensor_error}")
     if not math.isfinite(args.rate) or args.rate <= 0:
         raise ConfigError("--rate", f"must be a finite number > 0, got {args.rate}")
     if not -1 <= args.seed < 2**63:
@@ -123,6 +129,17 @@ def validate_args(args: argparse.Namespace) -> list[int]:
         from aps_offline.design import load_design
 
         validate_schedule(schedule, load_design(args.config).alpha)
+    if args.sensor_error > 0:  # the controller would refuse to start: say so first
+        from aps_offline.design import load_design
+        from aps_offline.output_feedback import safe_time_with_error
+
+        d = load_design(args.config)
+        r = safe_time_with_error(d.system, d.C, args.sensor_error)
+        if r.alpha < 1:
+            raise ConfigError("--sensor-error", (
+                f"alpha({args.sensor_error:g} mg/dL) = 0: the {r.estimator} estimator's "
+                "error set does not fit C∞, no self-triggered plan is safe (README, "
+                "'Output feedback')"))
     return schedule
 
 
@@ -159,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
                         steps=args.steps, seed=args.seed, mode=args.mode, rate=args.rate,
                         schedule=schedule, out_dir=str(run_out),
                         authenticate=not args.no_auth, record=not args.no_bag,
-                        faults_file=args.faults if pol == args.policy else None)
+                        faults_file=args.faults if pol == args.policy else None,
+                        sensor_error_mg_dl=args.sensor_error)
         try:
             results[pol] = run(cfg, on_step=_progress(pol))
         except HarnessError as exc:

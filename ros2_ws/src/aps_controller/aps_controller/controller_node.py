@@ -9,7 +9,9 @@ Parameters: ``system_file``; ``policy`` (periodic, self-triggered, schedule, ada
 loss-tolerant); ``schedule`` (int list for ``policy: schedule``, validated against α at
 start-up); ``adaptive_max``; ``rho`` (input weight); ``estimator`` (exact, kalman, deadbeat);
 ``initial_state`` (the estimator's x̂(0): ``flat``, a flat glucose history from the first
-sample, or comma-separated numbers); ``steps``; ``mode``;
+sample, or comma-separated numbers); ``sensor_error_mg_dl`` (the CGM error bound the
+guarantee must hold for: the controller refuses to start when α(v_max) = 0,
+:mod:`aps_offline.output_feedback`); ``steps``; ``mode``;
 ``auth_key_file``. The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 """
 
@@ -58,7 +60,8 @@ from .observer import Observer, check_samples, implausible, range_reason
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "adaptive_max": 0, "rho": 1e-2, "steps": 288, "mode": "lockstep",
-            "auth_key_file": "", "estimator": "exact", "initial_state": "flat"}
+            "auth_key_file": "", "estimator": "exact", "initial_state": "flat",
+            "sensor_error_mg_dl": 0.0}
 
 
 def parse_initial_state(value: object, n: int) -> list[float]:
@@ -89,6 +92,17 @@ class ControllerNode(GraphNode):
             raise ParamError("system_file", str(exc)) from None
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
+        v_max = require_float(p, "sensor_error_mg_dl", minimum=0.0)
+        if v_max > 0:
+            from aps_offline.output_feedback import safe_time_with_error
+
+            r = safe_time_with_error(design.system, design.C, v_max)
+            if r.alpha < 1:
+                box = ", ".join(f"{x:.3g}" for x in r.error_box)
+                raise ParamError("sensor_error_mg_dl", (
+                    f"alpha({v_max:g} mg/dL) = 0: with this CGM error the {r.estimator} "
+                    f"estimator's error box [{box}] mg/dL does not fit C∞, so no open-loop "
+                    "plan is safe (README, 'Output feedback')"))
         try:
             self.ctrl = Controller(design.system, design.C, design.alpha, policy,
                                    schedule=list(p["schedule"]) if policy == "schedule" else None,
