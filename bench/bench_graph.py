@@ -5,7 +5,10 @@ Prints, side by side in one run:
   processes (time from the start signal to the last step; process start-up reported apart);
 - ``loop_steps_per_s``: the same loop in one Python process without ROS (aps_bringup.loop);
 - ``decision_ms_median`` / ``decision_ms_p99``: the controller's decision latency
-  (Controller.decide, self-triggered policy) over ``--solves`` random states in C∞.
+  (Controller.decide, self-triggered policy) over ``--solves`` random states in C∞;
+- ``decision_with_estimator_ms_median`` / ``_p99``: what the controller does per
+  transmission with output feedback (merge the backfilled samples, advance the estimator,
+  decide), timed in the closed loop (aps_bringup.loop) over ``3 * --solves`` steps.
 Targets: one simulated day in <= 2 s wall; decision p99 <= 2 ms.
 
     .venv/bin/python bench/bench_graph.py [--json] [--repeats 3] [--solves 1000]
@@ -95,9 +98,21 @@ def main() -> int:
     # shared machine adds to wall-clock latency.
     res["decision_cpu_ms_median"] = float(np.median(cpu_ms))
     res["decision_cpu_ms_p99"] = float(np.percentile(cpu_ms, 99))
+    est_lat: list[tuple[float, float]] = []
+    simulate(design, scen, "self-triggered", 3 * args.solves,
+             timings=est_lat)
+    est_ms = np.array(est_lat[1:]) * 1e3  # the first builds the QPs: skipped
+    res["decision_with_estimator_solves"] = int(est_ms.shape[0])
+    res["decision_with_estimator_ms_median"] = float(np.median(est_ms[:, 0]))
+    res["decision_with_estimator_ms_p99"] = float(np.percentile(est_ms[:, 0], 99))
+    res["decision_with_estimator_cpu_ms_median"] = float(np.median(est_ms[:, 1]))
+    res["decision_with_estimator_cpu_ms_p99"] = float(np.percentile(est_ms[:, 1], 99))
     res["load_average_1min"] = os.getloadavg()[0]
     res["target_day_le_2s"] = res["graph_day_s_median"] <= 2.0
     res["target_p99_le_2ms"] = res["decision_ms_p99"] <= 2.0
+    res["target_p99_with_estimator_le_2ms"] = res["decision_with_estimator_ms_p99"] <= 2.0
+    res["target_cpu_p99_with_estimator_le_2ms"] = (
+        res["decision_with_estimator_cpu_ms_p99"] <= 2.0)
     res["target_cpu_p99_le_2ms"] = res["decision_cpu_ms_p99"] <= 2.0
     if args.json:
         print(json.dumps(res))

@@ -12,6 +12,8 @@ loop must reproduce on the linear model with a noise-free sensor).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from aps_cgm.sensor import CgmLogic
 from aps_controller.decision import Controller
@@ -28,7 +30,8 @@ FEEDBACK = ("output", "state")
 def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
              seed: int = -1, schedule: list[int] | None = None, plant=None,
              on_step=None, feedback: str = "output", estimator: str = "exact",
-             sensor_error_mg_dl: float = 0.0, controller: Controller | None = None) -> dict:
+             sensor_error_mg_dl: float = 0.0, controller: Controller | None = None,
+             timings: list[tuple[float, float]] | None = None) -> dict:
     """Run ``steps`` steps; returns a trace shaped like the harness's ``trace.json``.
 
     ``plant``: any object with :class:`Plant`'s interface (``x``, ``cgm()``,
@@ -37,7 +40,9 @@ def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
     ``scenario`` with a CGM error bound ``sensor_error_mg_dl``. ``on_step(t, plant, decision,
     delivery)`` is called after the plant has advanced past step t (``decision`` is None at
     steps without a transmission). ``controller``: a prebuilt controller (e.g. tightened for
-    a sensor error), else one is built from ``design``.
+    a sensor error), else one is built from ``design``. ``timings``: if given, the wall and the
+    thread CPU time [s] of each transmission's handling (merge the samples, estimate,
+    decide) are appended.
     """
     if feedback not in FEEDBACK:
         raise ValueError(f"unknown feedback {feedback!r}; expected one of {FEEDBACK}")
@@ -64,12 +69,15 @@ def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
         tx = cgm.on_sample(t, plant.cgm())
         d = None
         if tx is not None:
+            t0, c0 = time.perf_counter(), time.thread_time()
             trace["transmissions"].append(t)
             trace["samples_per_transmission"].append(len(tx.samples))
             observer.add_samples([(s.step, s.glucose_mg_dl) for s in tx.samples])
             x_hat = observer.estimate(t)
             trace["estimate"][t] = x_hat.tolist()
             d = ctrl.decide(t, plant.x if feedback == "state" else x_hat)
+            if timings is not None:
+                timings.append((time.perf_counter() - t0, time.thread_time() - c0))
             observer.add_plan(t, d.inputs)
             seq += 1
             pump.offer(ScheduleData(t, t, system.m, tuple(d.inputs.reshape(-1)),
