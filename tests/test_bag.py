@@ -537,3 +537,65 @@ def test_aps_run_records_by_default(tmp_path):
     assert s["bag_messages_lost"] == 0
     assert (out / "bag" / "metadata.yaml").is_file()
     assert f"bag: {out / 'bag'}" in p.stdout
+
+
+# ----- bags of the format before output feedback ------------------------------------------------
+
+#: aps_msgs/msg/CgmMeasurement as it was recorded before the CGM sent glucose samples (the
+#: historical definition, kept here as the bag's schema would carry it).
+OLD_CGM_DEFINITION = """builtin_interfaces/Time stamp
+int64 step
+float64 glucose_mg_dl
+float64[] state
+uint32 transmission_index
+uint64 sequence
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
+
+def test_old_format_bag_still_opens(tmp_path):
+    """A bag with the old CgmMeasurement (glucose + state): `aps-bag count` reads it (one
+    sample per transmission), and replay refuses to publish it as the new type."""
+    from aps_bag.analysis import count, load_run, measurement_format, samples_of
+    from aps_bag.replay import Player
+    from mcap_ros2.writer import Writer
+
+    bag = tmp_path / "old"
+    bag.mkdir()
+    steps = [0, 3, 6, 9]
+    with open(bag / "old_0.mcap", "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef("aps_msgs/msg/CgmMeasurement", OLD_CGM_DEFINITION)
+        for i, k in enumerate(steps):
+            ns = k * 300 * 10**9
+            w.write_message("/cgm/measurement", schema, {
+                "stamp": {"sec": k * 300, "nanosec": 0}, "step": k,
+                "glucose_mg_dl": 110.0 + k, "state": [0.0, 0.0, float(k)],
+                "transmission_index": i, "sequence": i}, log_time=ns, publish_time=ns)
+        w.finish()
+    c = count(bag)
+    assert c["transmissions"] == len(steps) and c["transmission_steps"] == steps
+    assert c["measurement_format"] == "state" and c["samples"] == len(steps)
+    assert c["gaps"] == [3, 3, 3]
+    data = load_run(bag, ("/cgm/measurement",))
+    assert [samples_of(m) for m in data.measurements] == [[(k, 110.0 + k)] for k in steps]
+    assert all(measurement_format(m) == "state" for m in data.measurements)
+    # The CLI as a user runs it.
+    out = subprocess.run([str(ROOT / ".venv/bin/aps-bag"), "count", str(bag)],
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert out.returncode == 0 and "format state" in out.stdout, out.stdout + out.stderr
+    # Raw replay of the old bytes as today's type would hand subscribers garbage: skipped.
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        player = Player(bag, context=ctx)
+        assert "/cgm/measurement" in player.skipped and not player.pubs
+        assert "older format" in player.skipped["/cgm/measurement"]
+        player.node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

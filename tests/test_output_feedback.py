@@ -234,3 +234,53 @@ def test_untightened_controller_leaves_cinf_with_a_noisy_cgm():
         out = [t for t, x in enumerate(tr["state"])
                if not DESIGN.C.contains_point(np.asarray(x), 1e-6)]
         assert bool(out) == leaves, (v_max, out[:5])
+
+
+# ----- properties: lost transmissions, retries, duplicates, disorder ---------------------------
+
+@st.composite
+def link_plans(draw):
+    """Per step: is the transmission lost, is the acknowledgment lost, is an older
+    transmission delivered again (a duplicate or out-of-order arrival)."""
+    n = draw(st.integers(5, 40))
+    return [(draw(st.booleans()) and draw(st.booleans()),
+             draw(st.booleans()) and draw(st.booleans()),
+             draw(st.booleans()) and draw(st.booleans())) for _ in range(n)]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(link_plans(), st.integers(0, 2**16))
+def test_backfill_survives_any_loss_and_the_estimate_stays_exact(plan, seed):
+    """A CGM (CgmLogic) and the controller's observer over a lossy link: transmissions and
+    acknowledgments lost, old transmissions arriving again. Nothing raises; a refused
+    transmission says why; whatever arrives, the estimate at each delivered transmission is
+    the plant's state bit for bit (backfill leaves no gap)."""
+    from aps_cgm.sensor import CgmLogic
+    from aps_controller.observer import check_samples
+
+    steps = len(plan)
+    xs, gs, us = plant_run(steps, seed)
+    cgm = CgmLogic()
+    obs = Observer(SYSTEM, StateEstimator(SYSTEM, "exact"))
+    sent = []
+    for t, (lost, ack_lost, replay_old) in enumerate(plan):
+        obs.add_delivery(t - 1, us[t - 1]) if t > 0 else None
+        tx = cgm.on_sample(t, gs[t])
+        arrivals = []
+        if replay_old and sent:
+            arrivals.append(sent[len(sent) // 2])  # an old one again
+        if tx is not None:
+            sent.append(tx)
+            if not lost:
+                arrivals.append(tx)
+        for a in arrivals:
+            samples = [(s.step, s.glucose_mg_dl) for s in a.samples]
+            assert check_samples(samples, a.step) is None
+            reason = obs.add_samples(samples)
+            assert reason is None  # resent values never differ
+            if a is tx:
+                assert np.array_equal(obs.estimate(t), xs[t])
+                if not ack_lost:
+                    assert cgm.on_request(tx.sequence, t + 2) is None
+            elif a.step > obs.estimator.step:  # an old transmission not yet estimated
+                obs.estimate(a.step)
