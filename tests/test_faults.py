@@ -122,3 +122,26 @@ def test_recorder_killed_and_restarted_loses_nothing(tmp_path):
     # Two bags (the killed one reindexed); together they hold every published message.
     assert len(s["bag_dirs"]) == 2 and s["bags_reindexed"] == [s["bag_dirs"][0]]
     assert s["bag_messages_lost"] == 0
+
+
+@pytest.mark.parametrize("name, category", [("rogue-cgm", "unauthenticated"),
+                                            ("rogue-sleep", "unauthenticated"),
+                                            ("replay", "stale_or_repeated")])
+def test_every_link_is_authenticated(tmp_path, name, category):
+    """Spoofed glucose, silencing requests without the controller's key, and authentic
+    messages replayed later: every one is refused, the loop is a clean self-triggered day."""
+    f = FAULTS / f"{name}.yaml"
+    plan = load_fault_plan(f)
+    s = _run(tmp_path, name, f, "self-triggered")
+    injected = {k: v for k, v in s["faults_injected_by_kind"].items()
+                if k.startswith(f"rogue_{plan.rogue['kind']}:")}
+    assert injected and s["faults_injected"] == sum(injected.values())
+    # Each injected message is refused by its receiver with a safety event (a replayed
+    # delivery report by the controller; the plant does not infuse it either).
+    assert s["rejected_messages"] == {category: sum(injected.values())}
+    assert s["unauthenticated_accepted"] == 0 and s["deliveries_outside_U"] == 0
+    assert s["state_violations"] == {"inside_W_guaranteed": 0, "inside_W_unguaranteed": 0,
+                                     "outside_W": 0}
+    # Never silenced, never dosed on a spoofed reading: the same day as without the attack.
+    assert s["transmissions"] == STEPS // 3 and s["max_gap"] == 3
+    assert s["estimation_error_max"] == 0.0 and s["fallback_steps"] == 0

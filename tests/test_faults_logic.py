@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,7 @@ def test_drop_and_delay_steps():
 
 
 @pytest.mark.parametrize("doc, field", [
-    ({"links": {"cgm_to_moon": {"loss": 0.1}}}, "links.cgm_to_moon"),
+    ({"links": {"cgm_to_moon": {"loss": 0.1}}}, "links: unknown key 'cgm_to_moon'"),
     ({"links": {"cgm_to_controller": {"loss": 1.5}}}, "loss"),
     ({"kill": [{"node": "plant", "at_step": 3}]}, "kill[0].node"),
     ({"kill": [{"node": "controller", "at_step": 0}]}, "kill[0].at_step"),
@@ -98,3 +99,57 @@ def test_classify_violations():
     out = classify_violations(states, dist, C, W, guaranteed={1})
     # t=1 guaranteed; t=3,4 follow a disturbance outside W at step 2 (since inside at 2).
     assert out == {"inside_W_guaranteed": 1, "inside_W_unguaranteed": 0, "outside_W": 2}
+
+
+# ----- authentication of every link (aps_common.auth) -----------------------------------------
+
+def test_verifier_tag_sequence_and_freshness():
+    from aps_common import auth
+
+    key = os.urandom(32)
+    v = auth.Verifier(key, window=12)
+    content = auth.request_bytes(10, 13, 5, 4)
+    tag = auth.sign(key, content)
+    assert "unauthenticated" in v.check(content, os.urandom(32), 5, 10, 10)
+    assert "unauthenticated" in v.check(auth.request_bytes(10, 999, 5, 4), tag, 5, 10, 10)
+    assert v.check(content, tag, 5, 10, 10) is None
+    assert "stale or repeated" in v.check(content, tag, 5, 10, 10)  # replayed
+    later = auth.request_bytes(10, 13, 6, 4)
+    assert "freshness window" in v.check(later, auth.sign(key, later), 6, 10, 23)
+    assert v.check(later, auth.sign(key, later), 6, 10, 22) is None
+    open_run = auth.Verifier(None, window=12)  # no key: sequence and freshness only
+    assert open_run.check(b"", b"", 1, 0, 0) is None
+    assert open_run.check(b"", b"", 1, 0, 0) is not None
+
+
+def test_key_files_must_be_private_and_ours(tmp_path, monkeypatch):
+    from aps_common import auth
+
+    f = tmp_path / "k.key"
+    key = auth.create_key_file(f)
+    assert auth.read_key_file(f) == key
+    os.chmod(f, 0o640)
+    with pytest.raises(PermissionError, match="mode 640"):
+        auth.read_key_file(f)
+    os.chmod(f, 0o600)
+    monkeypatch.setattr(os, "getuid", lambda: os.stat(f).st_uid + 1)
+    with pytest.raises(PermissionError, match="owned by uid"):
+        auth.read_key_file(f)
+    monkeypatch.undo()
+    f.write_text("not hex")
+    os.chmod(f, 0o600)
+    with pytest.raises(ValueError, match="hex key"):
+        auth.read_key_file(f)
+
+
+def test_cgm_caps_a_sleep_longer_than_its_maximum():
+    from aps_cgm.sensor import CgmLogic
+
+    cgm = CgmLogic(max_sleep=3)
+    tx = cgm.on_sample(0, 110.0)
+    assert cgm.on_request(tx.sequence, 1000) is None  # acknowledged, sleep capped
+    assert cgm.sleeps_refused == 1 and cgm.next_step == 3
+    assert [cgm.on_sample(t, 110.0) is None for t in (1, 2)] == [True, True]
+    tx = cgm.on_sample(3, 110.0)
+    assert tx is not None and not tx.retry
+    assert cgm.on_request(tx.sequence, 6) is None and cgm.sleeps_refused == 1

@@ -113,20 +113,33 @@ class DomainLease:
         self._file.close()
 
 
-def node_params(cfg: RunConfig, key_file: str | None, out_dir: Path | None = None) -> dict:
+#: Who signs with which key, and whose keys each node verifies with (aps_common.auth).
+SIGNERS = ("cgm", "controller", "pump")
+PEERS = {"cgm": ("controller",), "controller": ("cgm", "pump"), "pump": ("controller",),
+         "plant": ("pump",)}
+
+
+def node_params(cfg: RunConfig, keys: dict[str, str] | None,
+                out_dir: Path | None = None) -> dict:
     """The ROS parameter file contents for every node of the run."""
     common = {"system_file": str(Path(cfg.system_file).resolve()), "steps": cfg.steps,
               "mode": cfg.mode}
-    auth = {"auth_key_file": key_file or ""}
+
+    def auth(node: str) -> dict:
+        if not keys:
+            return {"auth_key_file": "", "peer_key_files": ""}
+        return {"auth_key_file": keys.get(node, ""),
+                "peer_key_files": ",".join(f"{n}={keys[n]}" for n in PEERS[node])}
     params = {
-        "plant": {**common, "scenario_file": str(Path(cfg.scenario_file).resolve()),
+        "plant": {**common, "peer_key_files": auth("plant")["peer_key_files"],
+                  "scenario_file": str(Path(cfg.scenario_file).resolve()),
                   "seed": cfg.seed, "rate": cfg.rate,
                   "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl)},
-        "cgm": {**common, "use_sim_time": True},
-        "controller": {**common, **auth, "policy": cfg.policy, "schedule": list(cfg.schedule),
+        "cgm": {**common, **auth("cgm"), "use_sim_time": True},
+        "controller": {**common, **auth("controller"), "policy": cfg.policy, "schedule": list(cfg.schedule),
                        "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl),
                        "use_sim_time": True},
-        "pump": {**common, **auth, "rate": cfg.rate, "use_sim_time": True},
+        "pump": {**common, **auth("pump"), "rate": cfg.rate, "use_sim_time": True},
     }
     if cfg.record:
         bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
@@ -146,6 +159,13 @@ def node_params(cfg: RunConfig, key_file: str | None, out_dir: Path | None = Non
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
     plant, ctrl = params["plant"], params["controller"]
+    if cfg.policy == "adaptive" and "max_sleep_steps" not in params["cgm"]:
+        # τ(x) may exceed α (for that state a longer plan is robust): the CGM must accept
+        # the controller's cap on it, adaptive_max (default α + 2), not α.
+        from aps_offline.design import load_design
+
+        cap = int(ctrl.get("adaptive_max", 0)) or load_design(cfg.system_file).alpha + 2
+        params["cgm"]["max_sleep_steps"] = cap
     if "estimator" in plant:  # the estimator moved to the controller (it was a plant option)
         ctrl.setdefault("estimator", plant.pop("estimator"))
     if plant.get("backend") == "simglucose":  # a patient: noisy CGM, model error
@@ -335,11 +355,12 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
     out.mkdir(parents=True, exist_ok=True)
     from aps_common import auth
 
-    key_file = None
-    if cfg.authenticate:
-        key_file = str(out / "auth.key")
-        auth.create_key_file(key_file)
-    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, key_file, out)))
+    keys = None
+    if cfg.authenticate:  # one key per sender, each file 0600
+        keys = {n: str(out / f"{n}.key") for n in SIGNERS}
+        for f in keys.values():
+            auth.create_key_file(f)
+    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
     lease = DomainLease()
     graph: Graph | None = None
     monitor: Monitor | None = None
@@ -350,7 +371,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         plan = load_fault_plan(cfg.faults_file)
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
         nodes += injector_roles(plan)
-        monitor = Monitor(cfg, plan=plan, key_file=key_file)
+        monitor = Monitor(cfg, plan=plan, keys=keys)
         graph = Graph(cfg, out, env, nodes)
         deadline = time.monotonic() + cfg.connect_timeout_s
         while not monitor.connected(nodes):

@@ -1,5 +1,12 @@
 """Fault-injection nodes, each its own process: ``injector`` (malformed messages) and ``rogue``
-(a node that publishes insulin schedules on the pump's topic without the controller's key).
+(an attacker on the radio links, without any key: ``rogue: {kind: ...}`` in the fault file):
+
+* ``schedule`` (default): maximal-insulin schedules on the pump's topic, fresh sequences;
+* ``cgm``: spoofed high glucose on ``/cgm/measurement``, with the next sequence it sniffed;
+* ``sleep``: transmission requests that echo the CGM's latest sequence and ask it to sleep
+  for ``sleep_steps`` (default 1000) steps — silencing it, if believed;
+* ``replay``: the authentic messages it recorded on every link (measurements, requests,
+  schedules, delivery reports), re-published ``delay`` steps (default 20) later.
 
 They follow the plant's steps on ``/sim/sync/plant`` and publish what the fault file asks for
 at each step. Receivers must reject all of it; none of it advances the lockstep barrier.
@@ -13,8 +20,27 @@ import secrets
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.stamp import step_time
-from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, SCHEDULE
-from aps_msgs.msg import CgmMeasurement, CgmSample, InsulinSchedule, PlantState, StepSync
+from aps_common.topics import (
+    CGM_MEASUREMENT,
+    PLANT_STATE,
+    PUMP_DELIVERY,
+    SCHEDULE,
+    TRANSMISSION_REQUEST,
+)
+from aps_msgs.msg import (
+    CgmMeasurement,
+    CgmSample,
+    InsulinSchedule,
+    PlantState,
+    PumpDelivery,
+    StepSync,
+    TransmissionRequest,
+)
+
+ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay")
+#: Topics the rogue publishes on and listens to (sniffing sequences, recording for replay).
+ROGUE_TOPICS = {CGM_MEASUREMENT: CgmMeasurement, SCHEDULE: InsulinSchedule,
+                TRANSMISSION_REQUEST: TransmissionRequest, PUMP_DELIVERY: PumpDelivery}
 
 ROGUE_SEQUENCE_BASE = 10**12  # far above the controller's: freshness alone would not stop it
 
@@ -69,11 +95,33 @@ class InjectorNode(GraphNode):
         self.glucose = 110.0
         self.last: CgmMeasurement | None = None
         self.injected = 0
-        self.output(CGM_MEASUREMENT, CgmMeasurement)
-        self.output(SCHEDULE, InsulinSchedule)
-        self.input(PLANT_STATE, PlantState, self._on_state, counted=False)
-        self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement, counted=False)
         self.done: set[int] = set()
+        self.recorded: list[tuple[int, str, object]] = []  # (step, topic, message) for replay
+        self.last_request: TransmissionRequest | None = None
+        rogue = self.faults.rogue or {}
+        self.kind = rogue.get("kind", "schedule") if name == "rogue" else "malformed"
+        if name == "rogue":
+            for topic, typ in ROGUE_TOPICS.items():
+                self.output(topic, typ)
+            for topic, typ in ROGUE_TOPICS.items():
+                self.input(topic, typ, self._recorder(topic), counted=False)
+        else:
+            self.output(CGM_MEASUREMENT, CgmMeasurement)
+            self.output(SCHEDULE, InsulinSchedule)
+            self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement, counted=False)
+        self.input(PLANT_STATE, PlantState, self._on_state, counted=False)
+
+    def _recorder(self, topic: str):
+        def cb(msg) -> None:
+            if getattr(msg, "sequence", 0) >= ROGUE_SEQUENCE_BASE or (
+                    topic == SCHEDULE and msg.policy == "rogue"):
+                return  # its own
+            if topic == CGM_MEASUREMENT:
+                self._on_measurement(msg)
+            elif topic == TRANSMISSION_REQUEST:
+                self.last_request = msg
+            self.recorded.append((int(msg.step), topic, msg))
+        return cb
 
     def _on_state(self, msg: PlantState) -> None:
         self.glucose = float(msg.cgm_mg_dl)
@@ -100,14 +148,41 @@ class InjectorNode(GraphNode):
             r = self.faults.rogue or {}
             if step >= r.get("from_step", 0) and (step - r.get("from_step", 0)) % r.get(
                     "every", 1) == 0:
-                # Plausible and dangerous: maximal insulin, a fresh sequence, a random tag.
-                self.publish(SCHEDULE, InsulinSchedule(
-                    stamp=step_time(step), step=step, start_step=step + 1, input_dim=1,
-                    inputs=[100.0, 100.0, 100.0], next_transmission_step=step + 3,
-                    sequence=ROGUE_SEQUENCE_BASE + step, policy="rogue",
-                    auth_tag=list(secrets.token_bytes(32))))
-                self.injected += 1
+                self._attack(step, r)
         self.publish_sync(step)  # announces what was injected (for the summary and bags)
+
+
+    def _attack(self, step: int, r: dict) -> None:
+        """One attack of the rogue's kind at ``step`` (plausible and dangerous content, a
+        random tag: it has no key)."""
+        tag = list(secrets.token_bytes(32))
+        if self.kind == "schedule":  # maximal insulin, a fresh sequence
+            self.publish(SCHEDULE, InsulinSchedule(
+                stamp=step_time(step), step=step, start_step=step + 1, input_dim=1,
+                inputs=[100.0, 100.0, 100.0], next_transmission_step=step + 3,
+                sequence=ROGUE_SEQUENCE_BASE + step, policy="rogue", auth_tag=tag))
+            self.injected += 1
+        elif self.kind == "cgm":  # 350 mg/dL: the controller would dose on it
+            seq = (self.last.sequence + 1) if self.last is not None else 1
+            self.publish(CGM_MEASUREMENT, CgmMeasurement(
+                stamp=step_time(step), step=step,
+                samples=[CgmSample(step=step, glucose_mg_dl=350.0)],
+                transmission_index=seq, sequence=seq, auth_tag=tag))
+            self.injected += 1
+        elif self.kind == "sleep":  # echo the CGM's sequence, ask for a long sleep
+            ack = self.last.sequence if self.last is not None else 0
+            seq = (self.last_request.sequence + 1) if self.last_request is not None else 1
+            self.publish(TRANSMISSION_REQUEST, TransmissionRequest(
+                stamp=step_time(step), step=step,
+                next_transmission_step=step + int(r.get("sleep_steps", 1000)),
+                sequence=seq, acknowledged_sequence=ack, auth_tag=tag))
+            self.injected += 1
+        else:  # replay what was recorded `delay` steps ago, authentic tags and all
+            old = step - int(r.get("delay", 20))
+            for k, topic, msg in [x for x in self.recorded if x[0] == old]:
+                self.publish(topic, msg)
+                self.injected += 1
+            self.recorded = [x for x in self.recorded if x[0] > old]
 
 
 def main_injector(args: list[str] | None = None) -> int:

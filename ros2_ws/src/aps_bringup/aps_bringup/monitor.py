@@ -62,6 +62,8 @@ GRAPH: dict[str, dict[str, list[str]]] = {
 }
 #: Fault-injection processes: they follow the plant and publish on the modeled links.
 INJECTOR_ENTRY = {"pub": [CGM_MEASUREMENT, SCHEDULE], "sub": [PLANT_STATE, CGM_MEASUREMENT]}
+_LINKS = [CGM_MEASUREMENT, SCHEDULE, TRANSMISSION_REQUEST, PUMP_DELIVERY]
+ROGUE_ENTRY = {"pub": list(_LINKS), "sub": [*_LINKS, PLANT_STATE]}
 SYNC_TOPICS = {sync_topic(n): StepSync for n in (*NODES, "injector", "rogue")}
 MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
@@ -152,16 +154,16 @@ class Monitor:
     """Readiness, start and bookkeeping of one run (runs in the harness process)."""
 
     def __init__(self, cfg: Any, extra_subscribers: int = 1, plan: Any = None,
-                 key_file: str | None = None) -> None:
+                 keys: dict[str, str] | None = None) -> None:
+        from aps_common.auth import read_key_file
         from aps_common.faults import FaultPlan
 
         self.cfg = cfg
         self.plan = plan if plan is not None else FaultPlan()
-        self.key = None
-        if key_file:
-            from aps_common.auth import read_key_file
-
-            self.key = read_key_file(key_file)
+        # Every sender's key (a run without authentication: none): what the monitor counts as
+        # the CGM's, the controller's or the pump's message is what that sender signed.
+        self.keys = {n: read_key_file(f) for n, f in (keys or {}).items()}
+        self.key = self.keys.get("controller")
         self.design = load_design(cfg.system_file)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -176,8 +178,9 @@ class Monitor:
         from .harness import injector_roles
 
         for role in injector_roles(self.plan):
-            graph[role] = {"pub": [*INJECTOR_ENTRY["pub"], sync_topic(role)],
-                           "sub": [*INJECTOR_ENTRY["sub"], sync_topic("plant")]}
+            entry = ROGUE_ENTRY if role == "rogue" else INJECTOR_ENTRY
+            graph[role] = {"pub": [*entry["pub"], sync_topic(role)],
+                           "sub": [*entry["sub"], sync_topic("plant")]}
         self.expected = expected_matches(graph, extra_subscribers)
         self._graph, self._extra_subscribers = graph, extra_subscribers
         self._stand_in_pubs: dict[str, Any] = {}
@@ -248,7 +251,10 @@ class Monitor:
                 if msg.kind == SafetyEvent.REJECTED_MESSAGE:
                     self.rejected[reject_category(msg.reason)] += 1
             elif topic == TRANSMISSION_REQUEST:
-                self._requests.append((int(msg.step), int(msg.sequence)))
+                from aps_common.auth import request_content
+
+                if self._signed_by("controller", request_content, msg):
+                    self._requests.append((int(msg.step), int(msg.sequence)))
             elif topic == ESTIMATE:
                 self.estimates[int(msg.step)] = (list(msg.state), int(msg.assumed_inputs))
         return cb
@@ -261,8 +267,22 @@ class Monitor:
             self.states.set(msg.step, [*state, *msg.disturbance, msg.glucose_mg_dl,
                                        msg.cgm_mg_dl])
 
+    def _signed_by(self, node: str, content, msg: Any) -> bool:
+        """Did ``node`` sign ``msg`` (always True in a run without authentication)?"""
+        key = self.keys.get(node)
+        if key is None:
+            return True
+        from aps_common import auth
+
+        try:
+            return auth.verify(key, content(msg), bytes(msg.auth_tag))
+        except (struct.error, ValueError, TypeError, OverflowError):
+            return False
+
     def _on_delivery(self, msg: PumpDelivery) -> None:
-        if len(msg.input) == self._m:
+        from aps_common.auth import delivery_content
+
+        if len(msg.input) == self._m and self._signed_by("pump", delivery_content, msg):
             self.deliveries.set(msg.step, [*msg.input,
                                            float(msg.source == PumpDelivery.SOURCE_FALLBACK),
                                            float(msg.schedule_sequence)])
@@ -271,10 +291,12 @@ class Monitor:
         """Keep the CGM's own transmissions among what is seen on /cgm/measurement:
         well-formed, with strictly increasing sequence numbers (injected ones are not), in
         arrival order."""
+        from aps_common.auth import measurement_content
         from aps_controller.observer import check_samples
 
         if msg.sequence > self._last_tx_sequence and check_samples(
-                [(q.step, q.glucose_mg_dl) for q in msg.samples], msg.step) is None:
+                [(q.step, q.glucose_mg_dl) for q in msg.samples], msg.step) is None \
+                and self._signed_by("cgm", measurement_content, msg):
             self._tx.append((int(msg.step), int(msg.sequence)))
             self._tx_samples.append(len(msg.samples))
             self._last_tx_sequence = msg.sequence
@@ -420,6 +442,13 @@ class Monitor:
                                                if 0 <= d["step"] < steps)
         by_kind["malformed"] = sum(1 for m_ in self.plan.malformed if m_["step"] <= steps)
         by_kind["rogue_schedules"] = self.rogue_schedules
+        rogue = self.syncs.get("rogue")
+        if rogue is not None and (self.plan.rogue or {}).get("kind", "schedule") != "schedule":
+            # What the rogue published on each link (its own StepSync counts).
+            kind = self.plan.rogue["kind"]
+            for t, c in zip(rogue.topics, rogue.published_counts):
+                if c:
+                    by_kind[f"rogue_{kind}:{t}"] += int(c)
         authentic = dict(sched)
         rows = self.states.rows[self.states.steps()]
         states, dist = rows[:, :n], rows[:, n:n + self._p]

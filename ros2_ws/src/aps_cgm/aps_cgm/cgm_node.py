@@ -3,15 +3,29 @@
 It reads the sensor (the plant's ``cgm_mg_dl``, noise included) every step and sends, at a
 transmission, every sample since the last acknowledged one (:mod:`aps_cgm.sensor`).
 
-Parameters: ``system_file`` (sample time), ``steps``, ``mode`` (``lockstep`` or
-``realtime``), ``max_backfill`` (samples kept for backfill, default 288).
+Parameters: ``system_file`` (sample time, and the design's α), ``steps``, ``mode``
+(``lockstep`` or ``realtime``), ``max_backfill`` (samples kept for backfill, default 288),
+``max_sleep_steps`` (longest sleep the CGM accepts; 0: the design's α),
+``clinical_max_sleep_steps`` (an upper bound on it whatever α says, default 12 = 1 h),
+``auth_key_file`` (the CGM's key: signs transmissions; empty: unauthenticated run),
+``peer_key_files`` (``controller=PATH``: verifies transmission requests),
+``freshness_steps`` (largest |request step - own step| accepted, default 12).
 """
 
 from __future__ import annotations
 
+from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
-from aps_common.params import ParamError, declare, require_choice, require_file, require_int
+from aps_common.params import (
+    ParamError,
+    declare,
+    require_choice,
+    require_file,
+    require_int,
+    require_key_file,
+    require_peer_keys,
+)
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, SAFETY_EVENTS, TRANSMISSION_REQUEST
 from aps_msgs.msg import CgmMeasurement, CgmSample, PlantState, SafetyEvent, TransmissionRequest
@@ -19,16 +33,22 @@ from aps_offline.system import ConfigError, load_system
 
 from .sensor import MAX_BACKFILL, CgmLogic, Transmission
 
-DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "max_backfill": MAX_BACKFILL}
+DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "max_backfill": MAX_BACKFILL,
+            "max_sleep_steps": 0, "clinical_max_sleep_steps": 12, "auth_key_file": "",
+            "peer_key_files": "", "freshness_steps": 12}
 
 
-def measurement_message(tx: Transmission, sample_time_min: float) -> CgmMeasurement:
-    """The message of one transmission."""
-    return CgmMeasurement(
+def measurement_message(tx: Transmission, sample_time_min: float,
+                        key: bytes | None = None) -> CgmMeasurement:
+    """The message of one transmission (signed with ``key`` if given)."""
+    msg = CgmMeasurement(
         stamp=step_time(tx.step, sample_time_min), step=tx.step,
         samples=[CgmSample(step=s.step, glucose_mg_dl=s.glucose_mg_dl, quality=s.quality)
                  for s in tx.samples],
         transmission_index=tx.index, sequence=tx.sequence)
+    if key is not None:
+        msg.auth_tag = list(auth.sign(key, auth.measurement_content(msg)))
+    return msg
 
 
 class CgmNode(GraphNode):
@@ -44,32 +64,69 @@ class CgmNode(GraphNode):
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         self.sample_time_min = self.system.sample_time_min
-        self.logic = CgmLogic(require_int(p, "max_backfill", 1))
+        clinical = require_int(p, "clinical_max_sleep_steps", 1)
+        max_sleep = require_int(p, "max_sleep_steps", 0)
+        if max_sleep == 0:
+            from aps_offline.design import load_design
+
+            max_sleep = load_design(p["system_file"]).alpha
+        self.logic = CgmLogic(require_int(p, "max_backfill", 1), min(max_sleep, clinical))
         self.logic.restore(self.persisted.get("logic", {}))
+        self.key = require_key_file(p, "auth_key_file")
+        peers = require_peer_keys(p, "peer_key_files", ("controller",), self.key is not None)
+        self.requests = auth.Verifier(peers["controller"], require_int(p, "freshness_steps", 1),
+                                      int(self.persisted.get("last_request_seq", -1)))
         self.samples: dict[int, float] = {}
         self.t = self.resume_step or 0
         self.output(CGM_MEASUREMENT, CgmMeasurement)
         self.output(SAFETY_EVENTS, SafetyEvent)
-        self.input(PLANT_STATE, PlantState, self._on_state)
+        # After a restart, the readings of the steps the transmitter was down for come from
+        # the sensor's history (transient-local): kept for backfill, not transmitted.
+        self.input(PLANT_STATE, PlantState, self._on_state, keep_history=True)
         self.input(TRANSMISSION_REQUEST, TransmissionRequest, self._on_request)
 
     def persist_extra(self) -> dict:
-        return {"logic": self.logic.snapshot()}
+        return {"logic": self.logic.snapshot(), "last_request_seq": self.requests.last_sequence}
 
     def _on_state(self, msg: PlantState) -> None:
+        if self.resume_step is not None and msg.step < self.resume_step:
+            if msg.step > int(self.persisted.get("step", -1)):
+                self.logic.record(int(msg.step), float(msg.cgm_mg_dl))
+            return
         self.samples[msg.step] = float(msg.cgm_mg_dl)
 
-    def _on_request(self, msg: TransmissionRequest) -> None:
+    def _event(self, step: int, kind: int, reason: str) -> None:
+        self.publish(SAFETY_EVENTS, SafetyEvent(
+            stamp=step_time(step, self.sample_time_min), step=step, source_node="cgm",
+            kind=kind, reason=reason))
+
+    def _on_request(self, msg: TransmissionRequest) -> bool:
+        """A request from the controller; False (not the controller's: it must not advance
+        the barrier) when unauthenticated, replayed or stale."""
+        try:
+            reason = self.requests.check(auth.request_content(msg), bytes(msg.auth_tag), msg.sequence,
+                                         msg.step, self.t)
+        except (OverflowError, ValueError) as exc:  # fields out of range: malformed
+            reason = f"malformed request: {exc}"
+        if reason is not None:
+            self.get_logger().warning(f"rejected request seq {msg.sequence}: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"request rejected: {reason}")
+            return False
+        refused = self.logic.sleeps_refused
         reason = self.logic.on_request(msg.acknowledged_sequence, msg.next_transmission_step)
         if reason is not None:
-            self.publish(SAFETY_EVENTS, SafetyEvent(
-                stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
-                source_node="cgm", kind=SafetyEvent.REJECTED_MESSAGE, reason=reason))
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, reason)
+        elif self.logic.sleeps_refused > refused:
+            self._event(msg.step, SafetyEvent.SLEEP_REFUSED,
+                        f"sleep until step {msg.next_transmission_step} refused: longer than "
+                        f"{self.logic.max_sleep} steps; transmitting at {self.logic.next_step}")
+        return True
 
     def _sample(self, t: int) -> None:
         tx = self.logic.on_sample(t, self.samples.pop(t))
         if tx is not None:
-            self.publish(CGM_MEASUREMENT, measurement_message(tx, self.sample_time_min))
+            self.publish(CGM_MEASUREMENT, measurement_message(tx, self.sample_time_min,
+                                                              self.key))
         self.publish_sync(t)
 
     def progress(self) -> None:

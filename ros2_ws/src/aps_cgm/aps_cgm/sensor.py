@@ -10,7 +10,13 @@ The CGM samples glucose every step but transmits only when a transmission is due
    unacknowledged transmission are marked ``QUALITY_BACKFILL``;
 4. at most ``max_backfill`` samples are kept; older ones are dropped (the controller then sees
    a gap in the steps and says so);
-5. an acknowledgment releases the samples up to the transmission it acknowledges.
+5. an acknowledgment releases the samples up to the transmission it acknowledges; after a
+   restart the readings the sensor took while the transmitter was down are read back into
+   the buffer (:meth:`CgmLogic.record`), so that they are backfilled too;
+6. a requested sleep longer than ``max_sleep`` steps (the design's α, at most a clinical
+   maximum) is refused: the acknowledgment is taken, the next transmission capped at
+   last + ``max_sleep``, and the refusal counted (a controller, or an attacker with its
+   key, cannot silence the CGM).
 
 A sample is glucose only (mg/dL): the model state is the controller's business.
 """
@@ -55,10 +61,14 @@ def sample_quality(glucose_mg_dl: float) -> int:
 class CgmLogic:
     """When to transmit and what; counts transmissions and samples."""
 
-    def __init__(self, max_backfill: int = MAX_BACKFILL) -> None:
+    def __init__(self, max_backfill: int = MAX_BACKFILL, max_sleep: int | None = None) -> None:
         if max_backfill < 1:
             raise ValueError("max_backfill must be at least 1")
+        if max_sleep is not None and max_sleep < 1:
+            raise ValueError("max_sleep must be at least 1")
         self.max_backfill = int(max_backfill)
+        self.max_sleep = None if max_sleep is None else int(max_sleep)
+        self.sleeps_refused = 0
         self.next_step = 0
         self.transmissions = 0
         self.samples_sent = 0
@@ -69,6 +79,18 @@ class CgmLogic:
         self.buffer: list[Sample] = []  # samples not yet acknowledged, oldest first
         self.sent_steps: set[int] = set()  # of those, the ones sent at least once
         self.dropped = 0
+
+    def record(self, step: int, glucose_mg_dl: float) -> bool:
+        """Keep a sample taken while the transmitter was down (the sensor's own log, read back
+        after a restart) without transmitting; False if it is not newer than what is kept."""
+        g = float(glucose_mg_dl)
+        known = {s.step for s in self.buffer}
+        if step <= self.last_step or step in known:
+            return False
+        self.buffer.append(Sample(int(step), g, sample_quality(g)))
+        self.buffer.sort(key=lambda q: q.step)
+        self.buffer = self.buffer[-self.max_backfill:]
+        return True
 
     def on_sample(self, step: int, glucose_mg_dl: float,
                   quality: int | None = None) -> Transmission | None:
@@ -101,7 +123,7 @@ class CgmLogic:
         return tx
 
     _STATE = ("next_step", "transmissions", "samples_sent", "retries", "sequence",
-              "awaiting_ack", "last_step", "dropped")
+              "awaiting_ack", "last_step", "dropped", "sleeps_refused")
 
     def snapshot(self) -> dict:
         """What to keep across a restart (the counters and the unacknowledged samples: a
@@ -121,12 +143,16 @@ class CgmLogic:
             self.sent_steps = set(state.get("sent_steps", []))
 
     def on_request(self, acknowledged: int, next_step: int) -> str | None:
-        """The controller's request; returns a rejection reason or None if accepted."""
+        """The controller's request; returns a rejection reason or None if accepted (a sleep
+        beyond ``max_sleep`` is accepted capped; see :attr:`sleeps_refused`)."""
         if self.awaiting_ack is None or acknowledged != self.awaiting_ack:
             return f"acknowledges sequence {acknowledged}, expected {self.awaiting_ack}"
         if next_step <= self.last_step:
             return f"next transmission step {next_step} is not after {self.last_step}"
         self.awaiting_ack = None
+        if self.max_sleep is not None and next_step - self.last_step > self.max_sleep:
+            self.sleeps_refused += 1
+            next_step = self.last_step + self.max_sleep
         self.next_step = next_step
         # The acknowledged transmission delivered every sample up to its step.
         self.buffer = [s for s in self.buffer if s.step > self.last_step]

@@ -1,9 +1,15 @@
-"""Authentication of insulin schedules: HMAC-SHA256 over the schedule's content.
+"""Authentication of every control-relevant link: HMAC-SHA256 over each message's content.
 
-The tag covers a canonical serialization of every field except the tag itself (struct-packed,
-little-endian), so any change to a field invalidates it. The key is per run, read from a key
-file the harness creates with mode 0600. (Fast DDS in the PyPI wheels has no DDS Security; on
-a full ROS install SROS2 enclaves are the transport-level answer.)
+Links and signers: CGM measurements (the CGM's key), transmission requests and insulin
+schedules (the controller's key), delivery reports (the pump's key). Each sender has its own
+key; a receiver holds only the keys of the senders it listens to. A receiver accepts a message
+when (1) its tag verifies, (2) its sequence number is above the last accepted one from that
+sender (no replay, even of authentic messages), (3) its step is within a freshness window of
+the receiver's own step (:class:`Verifier`). The tag covers a canonical serialization of every
+field except the tag itself (struct-packed, little-endian), so any change to a field
+invalidates it. Keys are per run, in key files the harness creates with mode 0600; a key file
+readable by others or owned by another user is refused. (Fast DDS in the PyPI wheels has no
+DDS Security; on a full ROS install SROS2 enclaves are the transport-level answer.)
 """
 
 from __future__ import annotations
@@ -28,6 +34,71 @@ def schedule_bytes(step: int, start_step: int, input_dim: int, inputs: Sequence[
     return head + body + policy.encode()
 
 
+def measurement_bytes(step: int, samples: Sequence[tuple[int, float, int]],
+                      transmission_index: int, sequence: int) -> bytes:
+    """Canonical bytes of a CGM transmission: its step, (step, glucose, quality) samples and
+    counters."""
+    head = struct.pack("<qIQI", step, transmission_index, sequence, len(samples))
+    return head + b"".join(struct.pack("<qdB", k, g, q) for k, g, q in samples)
+
+
+def request_bytes(step: int, next_transmission_step: int, sequence: int,
+                  acknowledged_sequence: int) -> bytes:
+    """Canonical bytes of a transmission request."""
+    return struct.pack("<qqQQ", step, next_transmission_step, sequence, acknowledged_sequence)
+
+
+def delivery_bytes(step: int, inputs: Sequence[float], source: int, schedule_sequence: int,
+                   sequence: int) -> bytes:
+    """Canonical bytes of a pump delivery report."""
+    return struct.pack(f"<qBQQI{len(inputs)}d", step, source, schedule_sequence, sequence,
+                       len(inputs), *inputs)
+
+
+def measurement_content(msg) -> bytes:
+    """What a CgmMeasurement's tag signs (any object with its fields)."""
+    return measurement_bytes(msg.step, [(s.step, s.glucose_mg_dl, s.quality)
+                                        for s in msg.samples],
+                             msg.transmission_index, msg.sequence)
+
+
+def request_content(msg) -> bytes:
+    """What a TransmissionRequest's tag signs."""
+    return request_bytes(msg.step, msg.next_transmission_step, msg.sequence,
+                         msg.acknowledged_sequence)
+
+
+def delivery_content(msg) -> bytes:
+    """What a PumpDelivery's tag signs."""
+    return delivery_bytes(msg.step, list(msg.input), msg.source, msg.schedule_sequence,
+                          msg.sequence)
+
+
+class Verifier:
+    """Accepts a sender's messages: valid tag, increasing sequence, fresh step.
+
+    ``key`` None: no authentication (tags are not checked; sequence and freshness still are).
+    ``window``: largest |message step - receiver step| accepted [steps].
+    """
+
+    def __init__(self, key: bytes | None, window: int, last_sequence: int = -1) -> None:
+        self.key, self.window, self.last_sequence = key, int(window), int(last_sequence)
+
+    def check(self, content: bytes, tag: bytes, sequence: int, step: int,
+              now: int) -> str | None:
+        """Why the message must be refused (``unauthenticated``, stale or repeated sequence,
+        outside the freshness window), or None; a None result records the sequence."""
+        if self.key is not None and not verify(self.key, content, bytes(tag)):
+            return "authentication failed (unauthenticated)"
+        if sequence <= self.last_sequence:
+            return f"stale or repeated sequence {sequence} (last {self.last_sequence})"
+        if abs(int(step) - int(now)) > self.window:
+            return (f"step {step} outside the freshness window of {self.window} steps "
+                    f"around {now} (stale or repeated)")
+        self.last_sequence = int(sequence)
+        return None
+
+
 def sign(key: bytes, content: bytes) -> bytes:
     """HMAC-SHA256 tag of ``content``."""
     return hmac.new(key, content, hashlib.sha256).digest()
@@ -50,12 +121,19 @@ def create_key_file(path: str | Path) -> bytes:
 
 
 def read_key_file(path: str | Path) -> bytes:
-    """Read a key file; refuses files readable by group or others."""
+    """Read a key file; refuses files readable by group or others, or owned by another user."""
     path = Path(path)
-    mode = stat.S_IMODE(path.stat().st_mode)
+    st = path.stat()
+    mode = stat.S_IMODE(st.st_mode)
     if mode & 0o077:
         raise PermissionError(f"key file {path} has mode {mode:o}; expected 600")
-    key = bytes.fromhex(path.read_text().strip())
+    if st.st_uid != os.getuid():
+        raise PermissionError(f"key file {path} is owned by uid {st.st_uid}, not this user "
+                              f"({os.getuid()})")
+    try:
+        key = bytes.fromhex(path.read_text().strip())
+    except (UnicodeDecodeError, ValueError):
+        raise ValueError(f"key file {path} does not hold a hex key") from None
     if len(key) < 16:
         raise ValueError(f"key file {path} holds {len(key)} bytes; expected >= 16")
     return key

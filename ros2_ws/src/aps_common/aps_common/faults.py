@@ -16,6 +16,8 @@ A fault file (``scenarios/faults/*.yaml``)::
     malformed:                    # messages injected by a separate process
       - {step: 30, kind: nan_measurement}
     rogue: {from_step: 20, every: 4}   # a rogue node publishing schedules on the pump's topic
+                                       # (kind: schedule | cgm | sleep | replay; delay for
+                                       # replay, sleep_steps for sleep)
 
 Loss and delay act at the receiver, as a lossy radio would: the message was sent (and
 counted by the lockstep barrier and by bags) but the receiving node never sees it, or sees it
@@ -108,7 +110,8 @@ DELAY_KEYS = ("steps", "by")
 KILL_KEYS = ("node", "at_step", "restart_after")
 DISTURBANCE_KEYS = ("step", "w")
 MALFORMED_KEYS = ("step", "kind")
-ROGUE_KEYS = ("from_step", "every")
+ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps")
+ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay")
 
 
 def _is_int(v: object) -> bool:
@@ -204,6 +207,11 @@ def parse_fault_plan(doc: object) -> FaultPlan:
         if (not _is_int(rogue.get("from_step", 0)) or rogue.get("from_step", 0) < 0
                 or not _is_int(rogue.get("every", 1)) or rogue.get("every", 1) < 1):
             raise FaultError("rogue: must be {from_step: int >= 0, every: int >= 1}")
+        if rogue.get("kind", "schedule") not in ROGUE_KINDS:
+            raise FaultError(f"rogue.kind: must be one of {', '.join(ROGUE_KINDS)}")
+        for k in ("delay", "sleep_steps"):
+            if k in rogue and (not _is_int(rogue[k]) or rogue[k] < 1):
+                raise FaultError(f"rogue.{k}: must be an integer >= 1")
     policy = doc.get("policy")
     if policy is not None and not isinstance(policy, str):
         raise FaultError("policy: must be a string")

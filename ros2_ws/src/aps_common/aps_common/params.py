@@ -83,3 +83,35 @@ def require_key_file(params: dict, name: str) -> bytes | None:
         return read_key_file(path)
     except (OSError, ValueError) as exc:
         raise ParamError(name, str(exc)) from None
+
+
+def require_peer_keys(params: dict, name: str, peers: tuple[str, ...],
+                      authenticated: bool) -> dict[str, bytes | None]:
+    """The verification keys of the senders a node listens to, from ``name``:
+    ``"node=path,node=path"``. Every peer in ``peers`` needs one when the run is
+    ``authenticated`` (the node has its own key); otherwise all are None."""
+    text = params[name]
+    if not isinstance(text, str):
+        raise ParamError(name, "must be a string 'node=path,...'")
+    if not authenticated:
+        if text.strip():
+            raise ParamError(name, "peer keys without the node's own auth_key_file")
+        return dict.fromkeys(peers)
+    given: dict[str, str] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        node, sep, path = part.partition("=")
+        if not sep or not path:
+            raise ParamError(name, f"{part!r} is not node=path")
+        given[node.strip()] = path.strip()
+    missing = [n for n in peers if n not in given]
+    if missing:
+        raise ParamError(name, f"no key for {', '.join(missing)} (authenticated run)")
+    from .auth import read_key_file
+
+    out: dict[str, bytes | None] = {}
+    for n in peers:
+        try:
+            out[n] = read_key_file(given[n])
+        except (OSError, ValueError) as exc:
+            raise ParamError(name, str(exc)) from None
+    return out

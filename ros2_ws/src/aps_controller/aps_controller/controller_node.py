@@ -12,7 +12,9 @@ start-up); ``adaptive_max``; ``rho`` (input weight); ``estimator`` (exact, kalma
 sample, or comma-separated numbers); ``sensor_error_mg_dl`` (the CGM error bound the
 guarantee must hold for: the controller refuses to start when α(v_max) = 0,
 :mod:`aps_offline.output_feedback`); ``steps``; ``mode``;
-``auth_key_file``. The decision itself is :meth:`aps_controller.decision.Controller.decide`.
+``auth_key_file`` (the controller's key: signs schedules and transmission requests),
+``peer_key_files`` (``cgm=PATH,pump=PATH``: verify measurements and delivery reports),
+``freshness_steps`` (largest |message step - own step| accepted). The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from aps_common.params import (
     require_float,
     require_int,
     require_key_file,
+    require_peer_keys,
 )
 from aps_common.stamp import step_time
 from aps_common.topics import (
@@ -61,7 +64,7 @@ from .observer import Observer, check_samples, implausible, range_reason
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "adaptive_max": 0, "rho": 1e-2, "steps": 288, "mode": "lockstep",
             "auth_key_file": "", "estimator": "exact", "initial_state": "flat",
-            "sensor_error_mg_dl": 0.0}
+            "sensor_error_mg_dl": 0.0, "peer_key_files": "", "freshness_steps": 12}
 
 
 def parse_initial_state(value: object, n: int) -> list[float]:
@@ -113,6 +116,13 @@ class ControllerNode(GraphNode):
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None
         self.key = require_key_file(p, "auth_key_file")
+        peers = require_peer_keys(p, "peer_key_files", ("cgm", "pump"), self.key is not None)
+        window = require_int(p, "freshness_steps", 1)
+        self.measurement_auth = auth.Verifier(peers["cgm"], window,
+                                              int(self.persisted.get("last_measurement_seq",
+                                                                     -1)))
+        self.delivery_auth = auth.Verifier(peers["pump"], window,
+                                           int(self.persisted.get("last_delivery_seq", -1)))
         kind = require_choice(p, "estimator", ESTIMATORS)
         x0 = parse_initial_state(p["initial_state"], design.system.n)
         try:
@@ -151,39 +161,64 @@ class ControllerNode(GraphNode):
 
     def persist_extra(self) -> dict:
         return {"sequence": self.sequence, "last_measurement_seq": self.last_measurement_seq,
+                "last_delivery_seq": self.delivery_auth.last_sequence,
                 "expected_step": self.expected_step, "observer": self.observer.snapshot()}
 
-    def _on_delivery(self, msg: PumpDelivery) -> None:
+    def _now(self, step: int) -> int:
+        """The step freshness is judged against: the controller's own in lockstep; in
+        realtime it has no step of its own (sequence numbers still stop replays)."""
+        return self.t if self.mode == "lockstep" else step
+
+    def _on_delivery(self, msg: PumpDelivery) -> bool:
+        """A delivery report; False (not the pump's) when unauthenticated or replayed."""
+        try:
+            reason = self.delivery_auth.check(auth.delivery_content(msg), bytes(msg.auth_tag), msg.sequence,
+                                              msg.step, self._now(msg.step))
+        except (OverflowError, ValueError, TypeError) as exc:
+            reason = f"malformed delivery report: {exc}"
+        if reason is None and len(msg.input) != self.ctrl.system.m:
+            reason = f"malformed delivery report: {len(msg.input)} inputs"
+        if reason is not None:
+            self.get_logger().warning(f"rejected delivery report of step {msg.step}: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        f"delivery report rejected: {reason}")
+            return False
         self.observer.add_delivery(msg.step, list(msg.input))
+        return True
 
     def _on_measurement(self, msg: CgmMeasurement) -> bool:
         """Validate on arrival. Returns False (not the CGM's: it must not advance the
-        barrier) for unreadable or replayed messages: no samples, non-finite values, steps
-        out of order, a stale or repeated sequence number. Readable ones with implausible
-        content (glucose outside the sensor range, a resent sample that changed) are
+        barrier) for unreadable, unauthenticated or replayed messages: no samples,
+        non-finite values, steps out of order, a bad tag, a stale or repeated sequence
+        number, a step outside the freshness window. Authentic ones with implausible content
+        (the newest glucose outside the sensor range, a resent sample that changed) are
         rejected too, but still count as the CGM's transmission."""
         samples = [(int(s.step), float(s.glucose_mg_dl)) for s in msg.samples]
         reason = check_samples(samples, msg.step)
-        readable = reason is None
-        # The newest reading outside what a CGM reports: no decision on it (as for a spoofed
-        # one). Readings of a fresh transmission still feed the estimate: it is what the
-        # sensor read, and one missing sample would be an error the exact estimator never
-        # forgets (its error dynamics are unstable).
-        if readable and msg.step in set(implausible(samples)):
-            reason = range_reason(samples[-1][1])
-        fresh = msg.sequence > self.last_measurement_seq
-        if readable and not fresh:
-            reason = (f"stale or repeated sequence {msg.sequence} "
-                      f"(last {self.last_measurement_seq})")
-        if readable and fresh:
-            self.last_measurement_seq = msg.sequence
-        if readable and fresh:
-            merge = self.observer.add_samples(samples)
-            reason = reason or merge
+        if reason is None:
+            try:
+                reason = self.measurement_auth.check(
+                    auth.measurement_content(msg), bytes(msg.auth_tag), msg.sequence, msg.step,
+                    self._now(msg.step))
+            except (OverflowError, ValueError, TypeError) as exc:
+                reason = f"malformed measurement: {exc}"
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
-            return readable and fresh
+            return False
+        self.last_measurement_seq = msg.sequence
+        # The newest reading outside what a CGM reports: no decision on it. Readings of an
+        # authentic transmission still feed the estimate: it is what the sensor read, and one
+        # missing sample would be an error the exact estimator never forgets (its error
+        # dynamics are unstable).
+        if msg.step in set(implausible(samples)):
+            reason = range_reason(samples[-1][1])
+        merge = self.observer.add_samples(samples)
+        reason = reason or merge
+        if reason is not None:
+            self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
+            return True
         if self.mode == "realtime":
             self._handle(msg)
         else:
@@ -217,10 +252,14 @@ class ControllerNode(GraphNode):
                 msg.step, msg.step, self.ctrl.system.m, inputs, d.next_transmission_step,
                 self.sequence, policy)))
         self.publish(SCHEDULE, sched)
-        self.publish(TRANSMISSION_REQUEST, TransmissionRequest(
+        req = TransmissionRequest(
             stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
             next_transmission_step=d.next_transmission_step, sequence=self.sequence,
-            acknowledged_sequence=msg.sequence))
+            acknowledged_sequence=msg.sequence)
+        if self.key is not None:
+            req.auth_tag = list(auth.sign(self.key, auth.request_bytes(
+                req.step, req.next_transmission_step, req.sequence, req.acknowledged_sequence)))
+        self.publish(TRANSMISSION_REQUEST, req)
 
     def progress(self) -> None:
         if self.mode != "lockstep":

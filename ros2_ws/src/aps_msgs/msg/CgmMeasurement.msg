@@ -8,3 +8,4 @@ int64 step                     # step of the newest sample = the transmission st
 CgmSample[] samples            # oldest first, steps strictly increasing, the last at `step`
 uint32 transmission_index      # count of transmissions so far; the first transmission carries 0
 uint64 sequence                # per-publisher message counter, monotonic
+uint8[] auth_tag               # HMAC-SHA256 of the content with the CGM's key (aps_common.auth)

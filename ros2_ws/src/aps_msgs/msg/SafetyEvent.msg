@@ -6,6 +6,7 @@ uint8 REJECTED_MESSAGE=2         # a message failed authentication or a freshnes
 uint8 MISSED_TRANSMISSION=3      # an expected CGM transmission did not arrive at its step
 uint8 INPUT_CLIPPED=4            # an input was clipped to its admissible bounds
 uint8 INFEASIBLE=5               # the controller's optimization problem was infeasible
+uint8 SLEEP_REFUSED=6            # the CGM refused a sleep longer than its maximum (capped it)
 uint8 OTHER=255                  # anything else; see `reason`
 
 builtin_interfaces/Time stamp    # simulated time of the event

@@ -6,3 +6,4 @@ int64 step                     # 5-min step index at which the request was issue
 int64 next_transmission_step   # step index at which the CGM must transmit next
 uint64 sequence                # request counter, monotonic
 uint64 acknowledged_sequence   # `sequence` of the CgmMeasurement being acknowledged
+uint8[] auth_tag               # HMAC-SHA256 of the content with the controller's key

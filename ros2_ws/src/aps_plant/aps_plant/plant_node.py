@@ -7,6 +7,7 @@ thing that reaches the controller, through the CGM node.
 Parameters: ``system_file``, ``scenario_file``, ``seed`` (-1: the scenario's), ``steps``,
 ``mode`` (``lockstep``: advance when the pump has delivered u(t); ``realtime``: one step per
 ``sample_time_min * 60 / rate`` wall seconds, with whatever the pump delivered), ``rate``,
+``peer_key_files`` (``pump=PATH``: only deliveries the pump signed infuse),
 ``sensor_error_mg_dl`` (linear backend: the CGM reads glucose + v, |v| <= this bound, v
 uniform and seeded; 0 = noise-free).
 
@@ -19,6 +20,7 @@ patient, :mod:`aps_plant.patient`, with ``scenario_file`` a patient scenario), `
 from __future__ import annotations
 
 import numpy as np
+from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -28,6 +30,7 @@ from aps_common.params import (
     require_file,
     require_float,
     require_int,
+    require_peer_keys,
 )
 from aps_common.stamp import step_time
 from aps_common.topics import CLOCK, PLANT_STATE, PUMP_DELIVERY
@@ -44,7 +47,7 @@ PATIENT_DEFAULTS = {"backend": "linear", "patient": "adolescent#001",
                     "max_basal_multiple": 4.0, "gain_safety_factor": 1.0}
 
 DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
-            "mode": "lockstep", "rate": 600.0, "sensor_error_mg_dl": 0.0}
+            "mode": "lockstep", "rate": 600.0, "sensor_error_mg_dl": 0.0, "peer_key_files": ""}
 
 
 class PlantNode(GraphNode):
@@ -81,6 +84,10 @@ class PlantNode(GraphNode):
             self.plant = Plant(system, w, x0, v_max, seed)
         self.sample_time_min = system.sample_time_min
         self.delivered: dict[int, np.ndarray] = {}
+        text = p["peer_key_files"]
+        peers = require_peer_keys(p, "peer_key_files", ("pump",), bool(text))
+        self.pump_auth = auth.Verifier(peers["pump"], 12,
+                                       int(self.persisted.get("last_delivery_seq", -1)))
         self.output(CLOCK, ClockMsg)
         self.output(PLANT_STATE, PlantState)
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
@@ -105,8 +112,19 @@ class PlantNode(GraphNode):
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
 
-    def _on_delivery(self, msg: PumpDelivery) -> None:
+    def _on_delivery(self, msg: PumpDelivery) -> bool:
+        """The pump's infusion of a step. In the emulation the infusion line and the pump's
+        report share the topic, so only what the pump signed infuses (a message a rogue
+        node publishes there is not insulin); False: not counted by the barrier."""
+        try:
+            reason = self.pump_auth.check(auth.delivery_content(msg), bytes(msg.auth_tag),
+                                          msg.sequence, msg.step, self.plant.t)
+        except (OverflowError, ValueError, TypeError):
+            reason = "malformed"
+        if reason is not None or len(msg.input) != self.plant.system.m:
+            return False
         self.delivered[msg.step] = np.asarray(msg.input, dtype=float)
+        return True
 
     def _publish_state(self) -> None:
         t = self.plant.t

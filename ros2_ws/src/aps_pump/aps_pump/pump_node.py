@@ -2,11 +2,13 @@
 
 Parameters: ``system_file`` (for U), ``steps``, ``mode`` (``lockstep``: deliver u(t) once the
 controller has finished step t; ``realtime``: deliver half a step after the plant's sample),
-``rate`` (realtime speed factor), ``auth_key_file`` (empty: schedules are not authenticated).
+``rate`` (realtime speed factor), ``auth_key_file`` (the pump's key: signs delivery reports;
+empty: an unauthenticated run), ``peer_key_files`` (``controller=PATH``: verifies schedules).
 """
 
 from __future__ import annotations
 
+from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -17,6 +19,7 @@ from aps_common.params import (
     require_float,
     require_int,
     require_key_file,
+    require_peer_keys,
 )
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
@@ -27,7 +30,7 @@ from rclpy.clock import Clock, ClockType
 from .buffer import PumpLogic, ScheduleData
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
-            "auth_key_file": ""}
+            "auth_key_file": "", "peer_key_files": ""}
 
 
 def schedule_data(msg: InsulinSchedule) -> ScheduleData:
@@ -50,15 +53,17 @@ class PumpNode(GraphNode):
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         self.rate = require_float(p, "rate", positive=True)
-        key = require_key_file(p, "auth_key_file")
+        self.key = require_key_file(p, "auth_key_file")
+        peers = require_peer_keys(p, "peer_key_files", ("controller",), self.key is not None)
         try:
-            self.logic = PumpLogic(system.U, system.m, key)
+            self.logic = PumpLogic(system.U, system.m, peers["controller"])
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.sample_time_min = system.sample_time_min
         # After a restart the buffer is gone (basal until the next schedule), but the last
         # accepted sequence is kept so that no old schedule can be replayed into the pump.
         self.logic.last_sequence = int(self.persisted.get("last_sequence", -1))
+        self.report_sequence = int(self.persisted.get("report_sequence", 0))
         self.t = self.resume_step or 0
         self.logic.next_step = self.t
         self.output(PUMP_DELIVERY, PumpDelivery)
@@ -73,14 +78,18 @@ class PumpNode(GraphNode):
             kind=kind, reason=reason))
 
     def persist_extra(self) -> dict:
-        return {"last_sequence": self.logic.last_sequence}
+        return {"last_sequence": self.logic.last_sequence,
+                "report_sequence": self.report_sequence}
 
     def _on_schedule(self, msg: InsulinSchedule) -> bool:
-        """Offer a schedule to the buffer; False when it is not from the controller
-        (unauthenticated or unreadable), so that it does not advance the barrier."""
+        """Offer a schedule to the buffer; False when it is not the controller's message of
+        now (unauthenticated, unreadable, or replayed), so that it does not advance the
+        barrier."""
         try:
             data = schedule_data(msg)
-            authentic = self.logic.authentic(data)
+            # A replayed schedule is authentic but not the controller's message of now: only
+            # a fresh sequence counts for the barrier.
+            authentic = self.logic.authentic(data) and data.sequence > self.logic.last_sequence
             reason = self.logic.offer(data)
         except (ValueError, TypeError) as exc:  # never crash on a malformed message
             authentic, reason = False, f"malformed schedule: {exc}"
@@ -91,10 +100,14 @@ class PumpNode(GraphNode):
 
     def _deliver(self, t: int) -> None:
         d = self.logic.deliver(t)
-        self.publish(PUMP_DELIVERY, PumpDelivery(
+        self.report_sequence += 1
+        msg = PumpDelivery(
             stamp=step_time(t, self.sample_time_min), step=t, input=d.u.tolist(),
             source=PumpDelivery.SOURCE_FALLBACK if d.fallback else PumpDelivery.SOURCE_SCHEDULE,
-            schedule_sequence=d.schedule_sequence))
+            schedule_sequence=d.schedule_sequence, sequence=self.report_sequence)
+        if self.key is not None:
+            msg.auth_tag = list(auth.sign(self.key, auth.delivery_content(msg)))
+        self.publish(PUMP_DELIVERY, msg)
         if d.fallback:
             self._event(t, SafetyEvent.FALLBACK_BASAL, "schedule buffer empty: basal delivered")
         self.publish_sync(t)
