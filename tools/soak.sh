@@ -10,6 +10,7 @@ fails=0
 for i in $(seq 1 "$N"); do
   t0=$(date +%s)
   if APS_REQUIRE_ROS=1 .venv/bin/python -m pytest -q -p no:cacheprovider tests/test_faults.py \
+      --basetemp="${TMPDIR:-/tmp}/aps_soak_run_$i" \
       > "${TMPDIR:-/tmp}/aps_soak_$i.log" 2>&1; then
     echo "round $i/$N: passed ($(tail -1 "${TMPDIR:-/tmp}/aps_soak_$i.log")) in $(( $(date +%s) - t0 )) s"
   else
