@@ -53,6 +53,7 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "samples": "sequence<aps_msgs/CgmSample>",
         "transmission_index": "uint32",
         "sequence": "uint64",
+        "auth_tag": "sequence<uint8>",
     },
     "StateEstimate": {
         "stamp": "builtin_interfaces/Time",
@@ -80,6 +81,7 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "next_transmission_step": "int64",
         "sequence": "uint64",
         "acknowledged_sequence": "uint64",
+        "auth_tag": "sequence<uint8>",
     },
     "PumpDelivery": {
         "stamp": "builtin_interfaces/Time",
@@ -87,6 +89,8 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "input": "sequence<double>",
         "source": "uint8",
         "schedule_sequence": "uint64",
+        "sequence": "uint64",
+        "auth_tag": "sequence<uint8>",
     },
     "PlantState": {
         "stamp": "builtin_interfaces/Time",
@@ -135,6 +139,7 @@ EXPECTED_CONSTANTS: dict[str, dict[str, int]] = {
         "MISSED_TRANSMISSION": 3,
         "INPUT_CLIPPED": 4,
         "INFEASIBLE": 5,
+        "SLEEP_REFUSED": 6,
         "OTHER": 255,
     },
 }
