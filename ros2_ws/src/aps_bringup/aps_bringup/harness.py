@@ -170,7 +170,26 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         ctrl.setdefault("estimator", plant.pop("estimator"))
     if plant.get("backend") == "simglucose":  # a patient: noisy CGM, model error
         ctrl.setdefault("estimator", "kalman")
+        params["pump"].setdefault("infusion_limits", patient_limits(cfg, plant))
     return {node: {"ros__parameters": p} for node, p in params.items()}
+
+
+def patient_limits(cfg: RunConfig, plant: dict) -> str:
+    """The ``infusion_limits`` of a virtual patient's pump (model units), as its plant maps
+    them (rates 0 .. max_basal_multiple x basal)."""
+    from aps_offline.system import load_system
+    from aps_plant import mapping
+    from aps_plant.patient import MAX_BASAL_MULTIPLE, patient_info
+
+    info = patient_info(plant.get("patient", "adolescent#001"))
+    system = load_system(cfg.system_file)
+    k_model = mapping.check_vh_structure(system.A, system.B, system.C)
+    scale = mapping.model_unit(k_model, info["tdi_u_per_day"],
+                               float(plant.get("gain_safety_factor", 1.0)))
+    basal = info["basal_u_per_min"]
+    top = float(plant.get("max_basal_multiple", MAX_BASAL_MULTIPLE)) * basal
+    return (f"{mapping.to_model(0.0, basal, scale)!r},"
+            f"{mapping.to_model(top, basal, scale)!r}")
 
 
 def injector_roles(plan: FaultPlan) -> list[str]:

@@ -55,7 +55,9 @@ def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
     ctrl = controller or Controller(system, design.C, design.alpha, policy, schedule=schedule,
                                     horizon_steps=steps)
     observer = Observer(system, StateEstimator(system, estimator), record=True)
-    pump = PumpLogic(system.U, system.m)
+    # A patient's pump infuses only rates 0 .. max_rate: the pump logic delivers (and
+    # reports) what it can infuse, as the pump node does with its infusion_limits.
+    pump = PumpLogic(system.U, system.m, limits=getattr(plant, "limits", None))
     trace: dict = {"step": [], "state": [], "disturbance": [], "input": [], "fallback": [],
                    "transmissions": [], "estimate": {}, "samples_per_transmission": []}
     seq = 0
@@ -87,8 +89,7 @@ def simulate(design: Design, scenario: Scenario | None, policy: str, steps: int,
         trace["input"].append(dl.u.tolist())
         trace["fallback"].append(dl.fallback)
         plant.advance(dl.u)
-        # The pump's delivery report, as the pump node publishes it (the input it delivered
-        # within U; a patient plant may clip it further to what its pump can infuse).
+        # The pump's delivery report, as the pump node publishes it: what it infused.
         observer.add_delivery(t, dl.u)
         if on_step is not None:
             on_step(t, plant, d, dl)

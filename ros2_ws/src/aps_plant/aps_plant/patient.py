@@ -215,6 +215,13 @@ class PatientPlant:
         self.last_rate = self.basal
         self.saturated = False  # the last command was outside what the pump can deliver
 
+    @property
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """What this patient's pump can infuse, in model units: rates 0 .. max_rate."""
+        lo = mapping.to_model(0.0, self.basal, self.scale)
+        hi = mapping.to_model(self.max_rate, self.basal, self.scale)
+        return np.array([lo]), np.array([hi])
+
     def disturbance(self, t: int) -> np.ndarray:
         """Carbohydrate [g] announced during step t (one entry per disturbance input)."""
         lo, hi = t * self.minutes, (t + 1) * self.minutes

@@ -49,8 +49,13 @@ class PumpLogic:
     """Schedule buffer with validation; :meth:`deliver` gives one input per step."""
 
     def __init__(self, U: Polytope, m: int, key: bytes | None = None,
-                 rtol: float = 1e-9) -> None:
+                 rtol: float = 1e-9,
+                 limits: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.U, self.m, self.key, self.rtol = U, m, key, rtol
+        #: What the pump hardware can infuse (model units; None: all of U): a scheduled input
+        #: beyond it is delivered at the limit, and the delivery says so (what was infused).
+        self.limits = None if limits is None else (np.asarray(limits[0], dtype=float),
+                                                    np.asarray(limits[1], dtype=float))
         # For a box U, accepted inputs are also clipped into it, so that a value accepted
         # within the tolerance is still delivered exactly inside U.
         V = U.vertices()
@@ -119,6 +124,8 @@ class PumpLogic:
             del self.buffer[k]
         if u is None:
             return Delivery(step, self.basal.copy(), True, self.last_accepted_sequence)
+        if self.limits is not None:
+            u = np.clip(u, *self.limits)
         return Delivery(step, u, False, self.last_accepted_sequence)
 
 

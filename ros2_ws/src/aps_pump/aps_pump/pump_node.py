@@ -3,11 +3,13 @@
 Parameters: ``system_file`` (for U), ``steps``, ``mode`` (``lockstep``: deliver u(t) once the
 controller has finished step t; ``realtime``: deliver half a step after the plant's sample),
 ``rate`` (realtime speed factor), ``auth_key_file`` (the pump's key: signs delivery reports;
-empty: an unauthenticated run), ``peer_key_files`` (``controller=PATH``: verifies schedules).
+empty: an unauthenticated run), ``peer_key_files`` (``controller=PATH``: verifies schedules), ``infusion_limits`` (what the
+hardware can infuse, model units, ``lo,...,hi,...``; empty: all of U — a patient's pump).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
@@ -30,7 +32,7 @@ from rclpy.clock import Clock, ClockType
 from .buffer import PumpLogic, ScheduleData
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
-            "auth_key_file": "", "peer_key_files": ""}
+            "auth_key_file": "", "peer_key_files": "", "infusion_limits": ""}
 
 
 def schedule_data(msg: InsulinSchedule) -> ScheduleData:
@@ -38,6 +40,22 @@ def schedule_data(msg: InsulinSchedule) -> ScheduleData:
     return ScheduleData(msg.step, msg.start_step, msg.input_dim, tuple(msg.inputs),
                         msg.next_transmission_step, msg.sequence, msg.policy,
                         bytes(msg.auth_tag))
+
+
+def parse_limits(value: object, m: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """``infusion_limits``: "" (all of U) or "lo_1..lo_m,hi_1..hi_m" in model units."""
+    if not isinstance(value, str):
+        raise ParamError("infusion_limits", "must be a string 'lo,...,hi,...'")
+    if not value.strip():
+        return None
+    try:
+        v = np.array([float(x) for x in value.split(",")])
+    except ValueError:
+        raise ParamError("infusion_limits", f"{value!r} is not comma-separated numbers") from None
+    if v.size != 2 * m or not np.all(np.isfinite(v)) or np.any(v[:m] > v[m:]):
+        raise ParamError("infusion_limits", f"needs {m} lower then {m} upper bounds, lower "
+                         f"<= upper, got {value!r}")
+    return v[:m], v[m:]
 
 
 class PumpNode(GraphNode):
@@ -55,8 +73,9 @@ class PumpNode(GraphNode):
         self.rate = require_float(p, "rate", positive=True)
         self.key = require_key_file(p, "auth_key_file")
         peers = require_peer_keys(p, "peer_key_files", ("controller",), self.key is not None)
+        limits = parse_limits(p["infusion_limits"], system.m)
         try:
-            self.logic = PumpLogic(system.U, system.m, peers["controller"])
+            self.logic = PumpLogic(system.U, system.m, peers["controller"], limits=limits)
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.sample_time_min = system.sample_time_min
