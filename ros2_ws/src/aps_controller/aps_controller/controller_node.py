@@ -33,7 +33,7 @@ from aps_offline.system import ConfigError
 from .decision import POLICIES, Controller, Decision, check_measurement
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
-            "adaptive_max": 0, "rho": 1e-2, "steps": 288, "mode": "lockstep",
+            "adaptive_max": 0, "rho": 1e-2, "tail_steps": -1, "steps": 288, "mode": "lockstep",
             "auth_key_file": ""}
 
 
@@ -55,7 +55,9 @@ class ControllerNode(GraphNode):
                                    schedule=list(p["schedule"]) if policy == "schedule" else None,
                                    horizon_steps=self.steps,
                                    adaptive_max=require_int(p, "adaptive_max", 0) or None,
-                                   rho=require_float(p, "rho", minimum=0.0))
+                                   rho=require_float(p, "rho", minimum=0.0),
+                                   tail_steps=None if p["tail_steps"] == -1 else require_int(
+                                       p, "tail_steps", 0))
         except (ScheduleError, ValueError) as exc:
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None
@@ -119,19 +121,20 @@ class ControllerNode(GraphNode):
         if not d.inside_invariant:
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
                         "measured state outside C∞: transmitting every step until back inside")
-        self.sequence += 1
         inputs = d.inputs.reshape(-1).tolist()
         policy = self.ctrl.policy
-        sched = InsulinSchedule(
-            stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
-            start_step=msg.step, input_dim=self.ctrl.system.m, inputs=inputs,
-            next_transmission_step=d.next_transmission_step, sequence=self.sequence,
-            policy=policy)
-        if self.key is not None:
-            sched.auth_tag = list(auth.sign(self.key, auth.schedule_bytes(
-                msg.step, msg.step, self.ctrl.system.m, inputs, d.next_transmission_step,
-                self.sequence, policy)))
-        self.publish(SCHEDULE, sched)
+        for _ in range(d.copies):  # copies: one plan, each with its own sequence and tag
+            self.sequence += 1
+            sched = InsulinSchedule(
+                stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
+                start_step=msg.step, input_dim=self.ctrl.system.m, inputs=inputs,
+                next_transmission_step=d.next_transmission_step, sequence=self.sequence,
+                policy=policy)
+            if self.key is not None:
+                sched.auth_tag = list(auth.sign(self.key, auth.schedule_bytes(
+                    msg.step, msg.step, self.ctrl.system.m, inputs, d.next_transmission_step,
+                    self.sequence, policy)))
+            self.publish(SCHEDULE, sched)
         self.publish(TRANSMISSION_REQUEST, TransmissionRequest(
             stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
             next_transmission_step=d.next_transmission_step, sequence=self.sequence,

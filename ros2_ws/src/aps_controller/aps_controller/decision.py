@@ -8,7 +8,8 @@ At a transmission at step t with measured state x:
 2. **Horizon τ** from the policy: ``periodic`` 1; ``self-triggered`` α; ``schedule`` the gap to
    the next entry of a validated schedule; ``adaptive`` τ(x) = max{j : x in X_j} (capped);
    ``loss-tolerant`` α - 1, so that one lost transmission retried a step later still lands
-   inside α.
+   inside α, and each schedule sent twice (a lost schedule cannot be retried: nothing tells
+   the controller it was lost).
 3. **Inputs** u_t..u_{t+k-1}, k = max(τ, α) + tail: the robust open-loop problem (eq. (8))
 
        minimize   sum_k ||C x̄_k||² + rho ||u_k||²   (x̄: nominal prediction, w = min of W)
@@ -59,6 +60,7 @@ class Decision:
     inside_invariant: bool
     status: str
     solve_time_s: float
+    copies: int = 1  # identical schedules to send (see Controller.schedule_copies)
 
 
 @dataclass(frozen=True)
@@ -202,6 +204,11 @@ class Controller:
             validate_schedule(self.schedule, alpha)
         if policy == "loss-tolerant" and alpha < 2:
             raise ValueError("policy 'loss-tolerant' needs alpha >= 2")
+        # loss-tolerant sends each schedule twice (two messages, one plan): with a gap of
+        # α - 1 a lost schedule leaves the step after the old plan's last input uncovered
+        # (no transmission comes before it, and X_{α+1} = ∅ so no longer plan is robust);
+        # a second copy makes that a double loss. CGM transmissions are unchanged.
+        self.schedule_copies = 2 if policy == "loss-tolerant" else 1
 
     def planned_horizon(self, step: int, x: np.ndarray) -> int:
         """τ for a state inside C∞ measured at ``step``, by policy (always 1..α, or τ(x))."""
@@ -233,7 +240,8 @@ class Controller:
             u = self.planner.plan(x, self.alpha + n_tail, hard_steps=0)
             if u is None:  # the soft QP cannot be infeasible; guard against solver failure
                 u = np.zeros((self.alpha, self.system.m))
-            return Decision(step, u, 1, step + 1, False, "outside", time.perf_counter() - t0)
+            return Decision(step, u, 1, step + 1, False, "outside", time.perf_counter() - t0,
+                            self.schedule_copies)
         j = self.planned_horizon(step, x)
         # Plan (and buffer in the pump) at least α robust inputs even when the next
         # transmission is sooner: a transmission lost and retried a step later still finds
@@ -248,7 +256,8 @@ class Controller:
             jt, useq = tau(self.system, self.C, x, j_max=n_plan, rtol=self.rtol)
             j = min(j, max(jt, 1))
             u, status = (useq if jt else np.zeros((1, self.system.m))), "fallback-lp"
-        return Decision(step, u, j, step + j, True, status, time.perf_counter() - t0)
+        return Decision(step, u, j, step + j, True, status, time.perf_counter() - t0,
+                        self.schedule_copies)
 
 
 def check_measurement(state: Sequence[float], glucose_mg_dl: float, system: System,
