@@ -124,7 +124,8 @@ def _mapping(v: object, where: str, keys: tuple[str, ...]) -> dict:
         raise FaultError(f"{where}: must be a mapping")
     unknown = [str(k) for k in v if k not in keys]
     if unknown:
-        raise FaultError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
+        name = unknown[0] if where == "<top>" else f"{where}.{unknown[0]}"
+        raise FaultError(f"{name}: unknown key (known: {', '.join(keys)})")
     return v
 
 
