@@ -155,9 +155,15 @@ def main() -> int:
     ap.add_argument("--figure", default=str(ROOT / "docs/loss_curve.png"))
     ap.add_argument("--table", default=str(ROOT / "docs/loss_curve.md"))
     ap.add_argument("--readme", default=None, help="README whose loss-curve block to replace")
+    ap.add_argument("--render", default=None, metavar="RESULTS",
+                    help="do not run: redraw the table, figure and README block from RESULTS")
     args = ap.parse_args()
+    if args.render:
+        res = json.loads(Path(args.render).read_text())
+        write_outputs(res, args)
+        return 0
     extra = parse_params(args.param)
-    command = "python bench/bench_loss.py " + " ".join(sys.argv[1:])
+    command = " ".join(["python bench/bench_loss.py", *sys.argv[1:]])
     runs: list[dict] = []
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="aps_bench_loss_") as tmp:
@@ -171,20 +177,26 @@ def main() -> int:
                           f"{r['outside_cinf']}, fallbacks {r['fallback_steps']}, tx "
                           f"{r['transmissions']}, broken promises {r['inside_W_guaranteed']}",
                           file=sys.stderr)
-    med = medians(runs, args.levels)
     res = {"command": command, "steps": args.steps, "seeds": args.seeds,
-           "levels": args.levels, "params": extra, "medians": med, "runs": runs}
+           "levels": args.levels, "params": extra, "medians": medians(runs, args.levels),
+           "runs": runs}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2))
-    block = table(med, args.levels, command, args.seeds, args.steps)
+    write_outputs(res, args)
+    print(f"results: {args.out}")
+    return 0
+
+
+def write_outputs(res: dict, args: argparse.Namespace) -> None:
+    """Table (Markdown file, optionally the README block) and figure from a results dict."""
+    block = table(res["medians"], res["levels"], res["command"], res["seeds"], res["steps"])
     Path(args.table).parent.mkdir(parents=True, exist_ok=True)
     Path(args.table).write_text(block)
-    figure(med, args.levels, Path(args.figure))
+    figure(res["medians"], res["levels"], Path(args.figure))
     if args.readme:
         replace_block(Path(args.readme), block)
     print(block)
-    print(f"results: {args.out}\nfigure: {args.figure}\ntable: {args.table}")
-    return 0
+    print(f"figure: {args.figure}\ntable: {args.table}")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Parameters: ``system_file``; ``policy`` (periodic, self-triggered, schedule, adaptive,
 loss-tolerant); ``schedule`` (int list for ``policy: schedule``, validated against α at
 start-up); ``adaptive_max``; ``rho`` (input weight); ``tail_steps`` (best-effort inputs
-planned beyond the robust ones, default 0); ``steps``; ``mode``; ``auth_key_file``.
+planned beyond the robust ones, default 0); ``schedule_copies`` (messages per
+schedule, 0: the policy's, 2 for loss-tolerant); ``steps``; ``mode``; ``auth_key_file``.
 The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 """
 
@@ -34,7 +35,7 @@ from aps_offline.system import ConfigError
 from .decision import POLICIES, Controller, Decision, check_measurement
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
-            "adaptive_max": 0, "rho": 1e-2, "tail_steps": 0, "steps": 288, "mode": "lockstep",
+            "adaptive_max": 0, "rho": 1e-2, "tail_steps": 0, "schedule_copies": 0, "steps": 288, "mode": "lockstep",
             "auth_key_file": ""}
 
 
@@ -57,7 +58,8 @@ class ControllerNode(GraphNode):
                                    horizon_steps=self.steps,
                                    adaptive_max=require_int(p, "adaptive_max", 0) or None,
                                    rho=require_float(p, "rho", minimum=0.0),
-                                   tail_steps=require_int(p, "tail_steps", 0))
+                                   tail_steps=require_int(p, "tail_steps", 0),
+                                   schedule_copies=require_int(p, "schedule_copies", 0) or None)
         except (ScheduleError, ValueError) as exc:
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None

@@ -186,7 +186,8 @@ class Controller:
     def __init__(self, system: System, C: Polytope, alpha: int, policy: str,
                  schedule: Sequence[int] | None = None, horizon_steps: int = 288,
                  adaptive_max: int | None = None, rho: float = 1e-2,
-                 rtol: float = DEFAULT_RTOL, tail_steps: int | None = None) -> None:
+                 rtol: float = DEFAULT_RTOL, tail_steps: int | None = None,
+                 schedule_copies: int | None = None) -> None:
         if policy not in POLICIES:
             raise ValueError(f"unknown policy {policy!r}; expected one of {', '.join(POLICIES)}")
         if alpha < 1:
@@ -208,7 +209,11 @@ class Controller:
         # α - 1 a lost schedule leaves the step after the old plan's last input uncovered
         # (no transmission comes before it, and X_{α+1} = ∅ so no longer plan is robust);
         # a second copy makes that a double loss. CGM transmissions are unchanged.
-        self.schedule_copies = 2 if policy == "loss-tolerant" else 1
+        if schedule_copies is None:
+            schedule_copies = 2 if policy == "loss-tolerant" else 1
+        if schedule_copies < 1:
+            raise ValueError(f"schedule_copies must be >= 1, got {schedule_copies}")
+        self.schedule_copies = int(schedule_copies)
 
     def planned_horizon(self, step: int, x: np.ndarray) -> int:
         """τ for a state inside C∞ measured at ``step``, by policy (always 1..α, or τ(x))."""
