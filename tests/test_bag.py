@@ -518,9 +518,14 @@ def test_sigkill_mid_run_leaves_readable_chunks_and_reindex(tmp_path):
     steps = _contiguous_steps(bag)
     assert 10 <= len(steps) < 101
     c = json.loads(_aps_bag("count", bag, "--json").stdout)
-    assert c["transmissions"] == info["topics_with_message_count"][[
-        t["topic_metadata"]["name"] for t in info["topics_with_message_count"]].index(
-        "/cgm/measurement")]["message_count"]
+    # The bag ends mid-run: it says so, and counts over the steps it holds completely.
+    assert c["incomplete"] is True and c["damaged_files"] == [mcap_file.name]
+    assert 1 <= c["steps"] <= len(steps) and c["last_step_covered"] == c["steps"] - 1
+    from mcap_ros2.reader import read_ros2_messages
+
+    tx = [int(m.ros_msg.step) for m in read_ros2_messages(str(mcap_file),
+                                                         topics=["/cgm/measurement"])]
+    assert c["transmissions"] == len([t for t in tx if t < c["steps"]])
 
 
 # ----- aps-run ---------------------------------------------------------------------------------

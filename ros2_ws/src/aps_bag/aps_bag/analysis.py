@@ -154,9 +154,10 @@ def incomplete_warning(c: dict[str, Any]) -> str | None:
     """The one-line warning for a count over an incomplete bag (None when complete)."""
     if not c.get("incomplete"):
         return None
-    files = ", ".join(c["damaged_files"]) or "no damaged file"
+    why = (f"truncated: {', '.join(c['damaged_files'])}" if c["damaged_files"]
+           else "recording stopped before the run's end")
     last = "none" if c["last_step_covered"] is None else f"0..{c['last_step_covered']}"
-    return (f"bag incomplete (truncated: {files}): recovered {c['recovered_messages']} "
+    return (f"bag incomplete ({why}): recovered {c['recovered_messages']} "
             f"messages covering steps {last} of {c['steps_expected']}; the counts cover "
             "those steps only")
 
