@@ -230,6 +230,15 @@ def check_plan_for_run(plan: FaultPlan, steps: int, disturbance_dim: int) -> Non
         if m["step"] > steps:
             raise FaultError(f"malformed[{i}].step: {m['step']} is after the run's last step "
                              f"({steps})")
+    for name, lf in plan.links.items():
+        for what, at in (("drop_steps", lf.drop_steps), ("delay.steps", lf.delay_steps)):
+            late = sorted(t for t in at if t >= steps)
+            if late:
+                raise FaultError(f"links.{name}.{what}: step {late[0]} is not before the run's "
+                                 f"last step ({steps})")
+    if plan.rogue is not None and plan.rogue.get("from_step", 0) >= steps:
+        raise FaultError(f"rogue.from_step: {plan.rogue['from_step']} is not before the run's "
+                         f"last step ({steps})")
 
 
 def load_fault_plan(path: str | Path | None) -> FaultPlan:
