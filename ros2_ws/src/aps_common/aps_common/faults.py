@@ -128,7 +128,8 @@ def _mapping(v: object, where: str, keys: tuple[str, ...]) -> dict:
         raise FaultError(f"{where}: must be a mapping")
     unknown = [str(k) for k in v if k not in keys]
     if unknown:
-        raise FaultError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
+        name = unknown[0] if where == "<top>" else f"{where}.{unknown[0]}"
+        raise FaultError(f"{name}: unknown key (known: {', '.join(keys)})")
     return v
 
 
@@ -238,6 +239,15 @@ def check_plan_for_run(plan: FaultPlan, steps: int, disturbance_dim: int) -> Non
         if m["step"] > steps:
             raise FaultError(f"malformed[{i}].step: {m['step']} is after the run's last step "
                              f"({steps})")
+    for name, lf in plan.links.items():
+        for what, at in (("drop_steps", lf.drop_steps), ("delay.steps", lf.delay_steps)):
+            late = sorted(t for t in at if t >= steps)
+            if late:
+                raise FaultError(f"links.{name}.{what}: step {late[0]} is not before the run's "
+                                 f"last step ({steps})")
+    if plan.rogue is not None and plan.rogue.get("from_step", 0) >= steps:
+        raise FaultError(f"rogue.from_step: {plan.rogue['from_step']} is not before the run's "
+                         f"last step ({steps})")
 
 
 def load_fault_plan(path: str | Path | None) -> FaultPlan:

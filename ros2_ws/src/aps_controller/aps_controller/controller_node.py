@@ -7,14 +7,17 @@ pump's delivery reports (``/pump/delivery``). Each estimate is published on
 
 Parameters: ``system_file``; ``policy`` (periodic, self-triggered, schedule, adaptive,
 loss-tolerant); ``schedule`` (int list for ``policy: schedule``, validated against α at
-start-up); ``adaptive_max``; ``rho`` (input weight); ``estimator`` (exact, kalman, deadbeat);
+start-up); ``adaptive_max``; ``rho`` (input weight); ``tail_steps`` (best-effort inputs
+planned beyond the robust ones, default 0); ``schedule_copies`` (messages per
+schedule, 0: the policy's, 2 for loss-tolerant); ``estimator`` (exact, kalman, deadbeat);
 ``initial_state`` (the estimator's x̂(0): ``flat``, a flat glucose history from the first
 sample, or comma-separated numbers); ``sensor_error_mg_dl`` (the CGM error bound the
 guarantee must hold for: the controller refuses to start when α(v_max) = 0,
 :mod:`aps_offline.output_feedback`); ``steps``; ``mode``;
 ``auth_key_file`` (the controller's key: signs schedules and transmission requests),
 ``peer_key_files`` (``cgm=PATH,pump=PATH``: verify measurements and delivery reports),
-``freshness_steps`` (largest |message step - own step| accepted). The decision itself is :meth:`aps_controller.decision.Controller.decide`.
+``freshness_steps`` (largest |message step - own step| accepted).
+The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 """
 
 from __future__ import annotations
@@ -62,7 +65,8 @@ from .estimator import StateEstimator
 from .observer import Observer, check_samples, implausible, range_reason
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
-            "adaptive_max": 0, "rho": 1e-2, "steps": 288, "mode": "lockstep",
+            "adaptive_max": 0, "rho": 1e-2, "tail_steps": 0, "schedule_copies": 0,
+            "steps": 288, "mode": "lockstep",
             "auth_key_file": "", "estimator": "exact", "initial_state": "flat",
             "sensor_error_mg_dl": 0.0, "peer_key_files": "", "freshness_steps": 12}
 
@@ -111,7 +115,9 @@ class ControllerNode(GraphNode):
                                    schedule=list(p["schedule"]) if policy == "schedule" else None,
                                    horizon_steps=self.steps,
                                    adaptive_max=require_int(p, "adaptive_max", 0) or None,
-                                   rho=require_float(p, "rho", minimum=0.0))
+                                   rho=require_float(p, "rho", minimum=0.0),
+                                   tail_steps=require_int(p, "tail_steps", 0),
+                                   schedule_copies=require_int(p, "schedule_copies", 0) or None)
         except (ScheduleError, ValueError) as exc:
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None
@@ -239,19 +245,20 @@ class ControllerNode(GraphNode):
         if not d.inside_invariant:
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
                         "estimated state outside C∞: transmitting every step until back inside")
-        self.sequence += 1
         inputs = d.inputs.reshape(-1).tolist()
         policy = self.ctrl.policy
-        sched = InsulinSchedule(
-            stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
-            start_step=msg.step, input_dim=self.ctrl.system.m, inputs=inputs,
-            next_transmission_step=d.next_transmission_step, sequence=self.sequence,
-            policy=policy)
-        if self.key is not None:
-            sched.auth_tag = list(auth.sign(self.key, auth.schedule_bytes(
-                msg.step, msg.step, self.ctrl.system.m, inputs, d.next_transmission_step,
-                self.sequence, policy)))
-        self.publish(SCHEDULE, sched)
+        for _ in range(d.copies):  # copies: one plan, each with its own sequence and tag
+            self.sequence += 1
+            sched = InsulinSchedule(
+                stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
+                start_step=msg.step, input_dim=self.ctrl.system.m, inputs=inputs,
+                next_transmission_step=d.next_transmission_step, sequence=self.sequence,
+                policy=policy)
+            if self.key is not None:
+                sched.auth_tag = list(auth.sign(self.key, auth.schedule_bytes(
+                    msg.step, msg.step, self.ctrl.system.m, inputs, d.next_transmission_step,
+                    self.sequence, policy)))
+            self.publish(SCHEDULE, sched)
         req = TransmissionRequest(
             stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
             next_transmission_step=d.next_transmission_step, sequence=self.sequence,
