@@ -45,7 +45,7 @@ def test_drop_and_delay_steps():
 
 
 @pytest.mark.parametrize("doc, field", [
-    ({"links": {"cgm_to_moon": {"loss": 0.1}}}, "links: unknown key 'cgm_to_moon'"),
+    ({"links": {"cgm_to_moon": {"loss": 0.1}}}, "links.cgm_to_moon"),
     ({"links": {"cgm_to_controller": {"loss": 1.5}}}, "loss"),
     ({"kill": [{"node": "plant", "at_step": 3}]}, "kill[0].node"),
     ({"kill": [{"node": "controller", "at_step": 0}]}, "kill[0].at_step"),
