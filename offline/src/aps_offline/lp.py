@@ -117,3 +117,50 @@ def solve_lp(
     if st == highspy.HighsModelStatus.kUnbounded:
         return LPResult("unbounded", None, -np.inf)
     raise RuntimeError(f"LP solver failed: {h.modelStatusToString(st)}")
+
+
+def solve_lp_family(c: np.ndarray, A_ub: np.ndarray, B_ub: np.ndarray,
+                    bounds: object = (None, None)) -> tuple[np.ndarray, np.ndarray]:
+    """Solve ``min c @ x  s.t.  A_ub x <= B_ub[i]`` for every row ``i`` of ``B_ub``.
+
+    The same matrix with a different right-hand side per problem (the safe-time LP of one
+    vertex after another): the model is passed to HiGHS once and each problem only changes
+    the row bounds, so HiGHS starts from the previous optimal basis (dual simplex hot start).
+    Same solver and tolerances as :func:`solve_lp`, on a second ``Highs`` object of its own.
+    Returns ``(values, X)``; a problem that is not optimal raises ``RuntimeError``.
+    """
+    if len(_HIGHS) < 2:
+        while len(_HIGHS) < 2:
+            _HIGHS.append(_new_highs())
+    h = _HIGHS[1]
+    c = np.asarray(c, dtype=float).reshape(-1)
+    B_ub = np.atleast_2d(np.asarray(B_ub, dtype=float))
+    n, k = c.size, B_ub.shape[1]
+    inf = highspy.kHighsInf
+    A = sparse.csc_matrix(A_ub)
+    lo_c, up_c = _bounds(bounds, n)
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n, k
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = c, lo_c, up_c
+    lp.row_lower_ = np.full(k, -inf)
+    lp.row_upper_ = B_ub[0].copy()
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
+    h.clearSolver()
+    h.passModel(lp)
+    h.setOptionValue("presolve", "off")  # presolve would discard the basis between solves
+    idx = np.arange(k, dtype=np.int32)
+    lower = np.full(k, -inf)
+    values = np.empty(B_ub.shape[0])
+    X = np.empty((B_ub.shape[0], n))
+    for i, b in enumerate(B_ub):
+        if i:
+            h.changeRowsBounds(k, idx, lower, b)
+        h.run()
+        st = h.getModelStatus()
+        if st != highspy.HighsModelStatus.kOptimal:
+            raise RuntimeError(f"LP {i} of the family: {h.modelStatusToString(st)}")
+        values[i] = h.getInfo().objective_function_value
+        X[i] = h.getSolution().col_value
+    h.setOptionValue("presolve", "choose")
+    return values, X

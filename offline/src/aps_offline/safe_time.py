@@ -24,7 +24,7 @@ import numpy as np
 from scipy import sparse
 
 from . import budget
-from .lp import solve_lp
+from .lp import solve_lp, solve_lp_family
 from .polytope import DEFAULT_RTOL, Polytope
 from .prediction import prediction_matrices
 from .system import System
@@ -73,12 +73,21 @@ def _min_slack(olc: OpenLoopConstraints, X0: np.ndarray) -> tuple[np.ndarray, np
     """For each row x0 of X0: the smallest s with ``F x0 + G û <= g + s`` on state rows.
 
     Returns ``(s, U)`` with the minimizing input sequences as rows of U (length j*m).
-    Blocks are independent, so one LP with the sum of slacks as cost solves them all.
+    The problems are independent: one x0 is one LP with the same matrix ``[G, -1]``. A
+    single x0 is solved as one LP; several, one after another from the previous optimal
+    basis (:func:`aps_offline.lp.solve_lp_family`, measured much faster than one block LP
+    over all of them, whose simplex iterations grow with the number of blocks). Either way
+    each slack is its LP's optimum, within HiGHS's 1e-9 feasibility tolerances.
     """
     nv, q = X0.shape[0], olc.G.shape[1]
     ns = olc.n_state_rows
     slack_col = np.zeros((olc.G.shape[0], 1))
     slack_col[:ns] = -1.0
+    if nv > 1:
+        c = np.r_[np.zeros(q), 1.0]
+        _, X = solve_lp_family(c, np.hstack([olc.G, slack_col]),
+                               olc.g[None, :] - X0 @ olc.F.T)
+        return X[:, -1], X[:, :-1]
     blk = sparse.csr_matrix(np.hstack([olc.G, slack_col]))
     A_ub = sparse.kron(sparse.identity(nv, format="csr"), blk, format="csr")
     b_ub = (olc.g[None, :] - X0 @ olc.F.T).ravel()
@@ -163,7 +172,8 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
               on_row: Callable[[SafeTimeRow], None] | None = None) -> SafeTimeResult:
     """α = max{j : X_j = C}, with the table of X_j for j = 1, 2, ... until X_j is empty.
 
-    ``vertex``: a vertex v passes when its least slack is ``<= 10 * rtol * scale(C)``.
+    ``vertex``: a vertex v passes when its least slack is ``<= 10 * rtol * scale(C)``
+    (tested at horizon j only if it passed at j - 1).
     ``projection``: X_j computed by projection and compared with C by vertex containment.
     A vertex count for the projection method is the number of C's vertices inside X_j.
     Stops at ``j_max >= 1``; when X_j = C still holds there, the result is ``capped`` (α is
@@ -177,14 +187,20 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
     tol = C.tol(rtol) * 10
     rows: list[SafeTimeRow] = []
     alpha = 0
+    # Vertices still in X_j. X_{j+1} ⊆ X_j (one more constraint block), so a vertex that
+    # failed at j fails at every larger j: the LP of the next horizon covers only the
+    # vertices that passed (its least slack is monotone in j, up to HiGHS's 1e-9).
+    alive = np.ones(len(V), dtype=bool)
     for j in range(1, j_max + 1):
         budget.check(f"safe time, horizon j = {j}")
         empty, _ = feasible_set_empty(system, C, j, rtol)
         if empty:
             passed = 0
         elif method == "vertex":
-            s, _ = _min_slack(open_loop_constraints(system, C, j), V)
-            passed = int(np.sum(s <= tol))
+            if alive.any():
+                s, _ = _min_slack(open_loop_constraints(system, C, j), V[alive])
+                alive[np.flatnonzero(alive)[s > tol]] = False
+            passed = int(alive.sum())
         elif method == "projection":
             Xj = feasible_set(system, C, j)
             passed = int(sum(Xj.contains_point(v, rtol * 10) for v in V))
