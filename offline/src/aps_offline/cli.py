@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -17,7 +18,7 @@ import numpy as np
 from .invariant import InvariantResult, certify_invariance, max_rci
 from .lp import SOLVER_NAME
 from .polytope import DEFAULT_RTOL, Polytope
-from .safe_time import SafeTimeResult, feasible_set, safe_time
+from .safe_time import SafeTimeResult, feasible_set, safe_time, safe_time_bounded
 from .schedule import (
     ScheduleError,
     extend_schedule,
@@ -36,9 +37,19 @@ def _progress(k: int, facets: int, elapsed: float) -> None:
           file=sys.stderr, flush=True)
 
 
+class UsageError(ValueError):
+    """A command-line value is out of range; printed as one line, exit code 2."""
+
+
 def compute_invariant(system: System, args: argparse.Namespace) -> InvariantResult:
-    """C∞ with the budgets from the command line, progress on stderr."""
+    """C∞ with the budgets from the command line, progress on stderr.
+
+    Runs in a worker process with a hard deadline (``isolate``), so ``--time-budget`` holds
+    even inside one long Qhull call.
+    """
     res = max_rci(system, max_iter=args.max_iter, time_budget_s=args.time_budget,
+                  max_facets=args.facet_budget,
+                  memory_budget_bytes=args.memory_budget * 2**20, isolate=True,
                   on_iteration=_progress if sys.stderr.isatty() or args.progress else None)
     if sys.stderr.isatty() or args.progress:
         print(file=sys.stderr)
@@ -60,7 +71,9 @@ def _print_invariant(system: System, res: InvariantResult) -> None:
 
 
 def _print_table(st: SafeTimeResult) -> None:
-    print(f"safe time ({st.method} method): alpha = {st.alpha}")
+    capped = (f" (capped: X_j = C∞ still holds at --j-max {st.alpha}, so alpha >= "
+              f"{st.alpha}; alpha_capped: true)") if st.capped else ""
+    print(f"safe time ({st.method} method): alpha = {st.alpha}{capped}")
     print("   j  vertices pass  X_j empty  X_j = C∞")
     for r in st.table:
         print(f"{r.j:4d}  {r.vertices_pass:5d} / {r.n_vertices:<5d}  {r.empty!s:>9}  "
@@ -94,16 +107,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return EXIT_NOT_CONVERGED
     C = res.set
     t = time.perf_counter()
-    st = safe_time(system, C, "vertex", j_max=args.j_max)
+    st = _bounded_safe_time(system, C, "vertex", args)
     timings["alpha_vertex_s"] = time.perf_counter() - t
-    t = time.perf_counter()
-    st_proj = safe_time(system, C, "projection", j_max=args.j_max)
-    timings["alpha_projection_s"] = time.perf_counter() - t
+    if not st.complete:
+        print(f"safe time: {st.reason}; alpha not determined beyond j = {st.last_j}")
+        results.update(status="alpha_not_determined", reason=st.reason)
+        (out / "results.json").write_text(json.dumps(results, indent=2))
+        print(f"wrote {out / 'results.json'}")
+        return EXIT_NOT_CONVERGED
     cert = certify_invariance(system, C)
     _print_table(st)
-    agree = st.alpha == st_proj.alpha and all(
-        a.empty == b.empty and a.equals_C == b.equals_C for a, b in zip(st.table, st_proj.table))
-    print(f"projection method: alpha = {st_proj.alpha} ({'agrees' if agree else 'DISAGREES'})")
     print(f"invariance certificate: {'passed' if cert.passed else 'FAILED'}, largest violation "
           f"{cert.max_violation:.3g} (tol {cert.tol:.1g}) over {cert.n_vertices} vertices")
     horizon = args.horizon
@@ -113,12 +126,21 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
           f"{horizon}: {red:.2f} % fewer")
     results.update(
         facets=C.n_constraints, vertices=len(C.vertices()), alpha=st.alpha,
+        alpha_capped=st.capped, j_max=args.j_max,
         reduction_percent=round(red, 4), horizon_steps=horizon, transmissions=n_tx,
         invariant_set=_set_json(C), safe_time_table=[r.as_dict() for r in st.table],
-        safe_time_table_projection=[r.as_dict() for r in st_proj.table], methods_agree=agree,
         certificate={"passed": cert.passed, "max_violation": cert.max_violation,
                      "tol": cert.tol},
     )
+    # The default method's answer is on disk before the cross-check starts.
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    t = time.perf_counter()
+    st_proj = _bounded_safe_time(system, C, "projection", args)
+    timings["alpha_projection_s"] = time.perf_counter() - t
+    agree = _report_cross_check(st, st_proj)
+    results.update(safe_time_table_projection=[r.as_dict() for r in st_proj.table],
+                   methods_agree=agree, cross_check_complete=st_proj.complete,
+                   cross_checked_up_to_j=st_proj.last_j)
     if system.n == 3 and not args.no_figures:
         from .figures import fig_feasible_sets, fig_invariant
 
@@ -135,6 +157,27 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     (out / "results.json").write_text(json.dumps(results, indent=2))
     print(f"wrote {out / 'results.json'} and figures in {out}")
     return 0 if (cert.passed and agree) else EXIT_CHECK_FAILED
+
+
+def _bounded_safe_time(system: System, C: Polytope, method: str,
+                       args: argparse.Namespace) -> SafeTimeResult:
+    """safe_time under the command line's time and memory budgets (forked worker)."""
+    return safe_time_bounded(system, C, method, args.j_max, args.time_budget,  # type: ignore[arg-type]
+                             args.memory_budget * 2**20)
+
+
+def _report_cross_check(st: SafeTimeResult, st_proj: SafeTimeResult) -> bool:
+    """Print the projection cross-check's verdict; True if it agrees where it got to."""
+    agree = all(a.empty == b.empty and a.equals_C == b.equals_C
+                for a, b in zip(st.table, st_proj.table))
+    if st_proj.complete:
+        agree = agree and st.alpha == st_proj.alpha and len(st.table) == len(st_proj.table)
+        print(f"projection method: alpha = {st_proj.alpha} "
+              f"({'agrees' if agree else 'DISAGREES'})")
+    else:
+        print(f"projection method: {st_proj.reason}: not cross-checked beyond j = "
+              f"{st_proj.last_j} ({'agrees' if agree else 'DISAGREES'} up to there)")
+    return agree
 
 
 def cmd_invariant(args: argparse.Namespace) -> int:
@@ -156,7 +199,11 @@ def cmd_safe_time(args: argparse.Namespace) -> int:
         return EXIT_NOT_CONVERGED
     methods = ["vertex", "projection"] if args.method == "both" else [args.method]
     for m in methods:
-        _print_table(safe_time(system, res.set, m, j_max=args.j_max))
+        st = _bounded_safe_time(system, res.set, m, args)
+        _print_table(st)
+        if not st.complete:
+            print(f"{m} method: {st.reason}: not determined beyond j = {st.last_j}")
+            return EXIT_NOT_CONVERGED
     return 0
 
 
@@ -190,25 +237,33 @@ def cmd_verify(args: argparse.Namespace) -> int:
         _print_invariant(system, res)
         return EXIT_NOT_CONVERGED
     cert = certify_invariance(system, res.set)
-    a = safe_time(system, res.set, "vertex", j_max=args.j_max)
-    b = safe_time(system, res.set, "projection", j_max=args.j_max)
+    a = _bounded_safe_time(system, res.set, "vertex", args)
     print(f"certificate: {'passed' if cert.passed else 'FAILED'} (largest violation "
           f"{cert.max_violation:.3g}, tol {cert.tol:.1g}, {cert.n_vertices} vertices)")
-    print(f"alpha: vertex method {a.alpha}, projection method {b.alpha}")
-    ok = cert.passed and a.alpha == b.alpha
-    return 0 if ok else EXIT_CHECK_FAILED
+    if not a.complete:
+        print(f"vertex method: {a.reason}: not determined beyond j = {a.last_j}")
+        return EXIT_NOT_CONVERGED
+    print(f"alpha (vertex method): {a.alpha}{' (capped)' if a.capped else ''}")
+    b = _bounded_safe_time(system, res.set, "projection", args)
+    agree = _report_cross_check(a, b)
+    return 0 if cert.passed and agree else EXIT_CHECK_FAILED
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``aps-offline`` argument parser."""
-    p = argparse.ArgumentParser(prog="aps-offline", description=__doc__.splitlines()[0])
+    p = _Parser(prog="aps-offline", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def common(sp: argparse.ArgumentParser, config_required: bool = True) -> None:
         sp.add_argument("--config", required=config_required, help="system YAML file")
         sp.add_argument("--max-iter", type=int, default=200, help="Pre-set iteration budget")
         sp.add_argument("--time-budget", type=float, default=60.0,
-                        help="seconds before the Pre-set iteration gives up")
+                        help="seconds for the Pre-set iteration, and again for each safe-time "
+                             "method (checked inside the steps; a worker is stopped at it)")
+        sp.add_argument("--facet-budget", type=int, default=2000,
+                        help="largest facet count of a Pre-set iterate")
+        sp.add_argument("--memory-budget", type=float, default=2048,
+                        help="MiB a computation may allocate beyond its start (default 2048)")
         sp.add_argument("--j-max", type=int, default=20, help="largest horizon j examined")
         sp.add_argument("--progress", action="store_true", help="show iteration progress")
 
@@ -245,12 +300,34 @@ def _int_arg(s: str) -> int:
         raise argparse.ArgumentTypeError(f"{s!r} is not an integer step") from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line (``aps-offline: error: ...``), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"aps-offline: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse out-of-range budgets and horizons (UsageError, one line): a NaN budget would
+    disable every comparison with it, a j_max below 1 would report alpha = 0."""
+    for name in ("time_budget", "memory_budget"):
+        v = getattr(args, name, None)
+        if v is not None and (math.isnan(v) or v <= 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {v:g}")
+    for name in ("j_max", "max_iter", "facet_budget", "horizon"):
+        v = getattr(args, name, None)
+        if v is not None and v < 1:
+            raise UsageError(f"--{name.replace('_', '-')} must be an integer >= 1, got {v}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; bad input gives one line on stderr and exit code 2."""
     args = build_parser().parse_args(argv)
     try:
+        check_args(args)
         return args.func(args)
-    except (ConfigError, ScheduleError) as exc:
+    except (ConfigError, ScheduleError, UsageError) as exc:
         print(f"aps-offline: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -195,13 +195,20 @@ def _max_rci_isolated(system: System, max_iter: int, time_budget_s: float, max_f
 
     run = budget.run_bounded(_iterate_in_worker, (system, max_iter, max_facets, rtol),
                              time_budget_s, memory_budget_bytes, on_progress=shown)
+    def irredundant(H: np.ndarray, h: np.ndarray) -> Polytope:
+        # The worker's iterates are already minimal: mark them so (no second reduction,
+        # so the set is row for row the one found in-process).
+        P = Polytope(H, h)
+        P._cache[("minimal", rtol)] = P
+        return P
+
     if run.status == "done":
         r = run.result
-        S = None if r["H"] is None else Polytope(r["H"], r["h"]).minimal(rtol)
+        S = None if r["H"] is None else irredundant(r["H"], r["h"])
         return InvariantResult(r["status"], S, r["iterations"], r["facets"], run.elapsed_s,
                                r["reason"])
     last = run.progress[-1] if run.progress else None
-    S = None if last is None else Polytope(last["H"], last["h"]).minimal(rtol)
+    S = None if last is None else irredundant(last["H"], last["h"])
     return InvariantResult("not_converged", S, 0 if last is None else last["k"],
                            [] if last is None else last["facets"], run.elapsed_s, run.reason)
 
