@@ -18,10 +18,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy import sparse
 
 from . import budget
-from .lp import solve_lp
+from .lp import solve_lp_family
 from .polytope import DEFAULT_RTOL, Polytope, SupportBound
 from .system import System
 
@@ -60,8 +59,13 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
         H = np.vstack([H, np.hstack([Wn.H, np.zeros((Wn.n_constraints, m))])])
         h = np.concatenate([h, Wn.h])
     bounds = None
+    Vx = None
     if within is not None and m <= 2 and within.is_bounded() and within.is_full_dim():
-        Vx = within.minimal().vertices()
+        try:
+            Vx = within.minimal().vertices()
+        except ValueError:
+            Vx = None  # Qhull failed on `within`: no filter (slower, same result)
+    if Vx is not None:
         Vu = system.U.vertices() if m > 1 else np.zeros((0, m))
         box_u = system.U.box() is not None
 
@@ -233,9 +237,10 @@ def certify_invariance(system: System, C: Polytope, rtol: float = DEFAULT_RTOL) 
     """Independent check that ``C`` is robust control invariant.
 
     For every vertex v of C some admissible u must keep ``A v + B u + E w`` in C for every
-    w in W. By convexity of C and linearity, checking the vertices suffices. One block LP:
-    per vertex, variables (u_v, s_v) with ``H (A v + B u_v) + t <= h + s_v``, ``u_v in U``;
-    minimizing the sum of s_v minimizes each s_v independently.
+    w in W. By convexity of C and linearity, checking the vertices suffices. Per vertex one
+    LP in (u_v, s_v): minimize s_v subject to ``H (A v + B u_v) + t <= h + s_v``,
+    ``u_v in U``; the vertices' LPs share their matrix and are solved one after another
+    from the previous basis (:func:`aps_offline.lp.solve_lp_family`).
     """
     C = C.minimal()
     V = C.vertices()
@@ -245,13 +250,13 @@ def certify_invariance(system: System, C: Polytope, rtol: float = DEFAULT_RTOL) 
     HB = C.H @ system.B
     blk = np.vstack([np.hstack([HB, -np.ones((k, 1))]),
                      np.hstack([U.H, np.zeros((U.n_constraints, 1))])])
-    A_ub = sparse.kron(sparse.identity(nv, format="csr"), sparse.csr_matrix(blk), format="csr")
-    rhs = [np.concatenate([C.h - t - C.H @ system.A @ v, U.h]) for v in V]
-    c = np.tile(np.r_[np.zeros(m), 1.0], nv)
-    res = solve_lp(c, A_ub, np.concatenate(rhs))
-    if res.status != "optimal":
-        raise RuntimeError(f"certificate LP is {res.status}")
-    s = res.x.reshape(nv, m + 1)[:, -1]
+    rhs = np.hstack([C.h - t - V @ (C.H @ system.A).T, np.tile(U.h, (nv, 1))])
+    c = np.r_[np.zeros(m), 1.0]
+    try:
+        _, X = solve_lp_family(c, blk, rhs)
+    except RuntimeError as exc:
+        raise RuntimeError(f"certificate LP failed: {exc}") from None
+    s = X[:, -1]
     worst = int(np.argmax(s))
     tol = C.tol(rtol) * 10
     return Certificate(bool(s[worst] <= tol), float(s[worst]), tol, nv, V[worst])
