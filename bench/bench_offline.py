@@ -62,18 +62,32 @@ from typing import Any
 
 import numpy as np
 import scipy
-from aps_offline.invariant import max_rci
+from aps_offline.invariant import certify_invariance, max_rci
 from aps_offline.lp import SOLVER_NAME
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
-from aps_offline.safe_time import _min_slack, feasible_set, open_loop_constraints, safe_time
+from aps_offline.safe_time import (
+    _min_slack,
+    feasible_set,
+    open_loop_constraints,
+    safe_time,
+    safe_time_bounded,
+)
 from aps_offline.system import System, load_system
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = {
     "paper": REPO / "offline" / "configs" / "paper.yaml",
     "six_state": REPO / "offline" / "configs" / "six_state.yaml",
+    "chain6": REPO / "offline" / "configs" / "chain6.yaml",
+    "chain8": REPO / "offline" / "configs" / "chain8.yaml",
 }
+#: The larger scaling cases (issue 14): C∞ + α time targets (seconds, ours) and the speed-up
+#: over the peer required where the peer finishes. The projection method is only run as
+#: the bounded cross-check (``safe_time_bounded``, ``--projection-budget`` seconds) and
+#: the per-horizon comparison is skipped: it enumerates vertices in 6 + j*m dimensions.
+LARGE_TARGETS_S = {"chain6": 10.0, "chain8": 60.0}
+LARGE_SPEEDUP = 4.0
 #: Relative volume difference below which the peer's C∞ counts as the same set as ours.
 VOLUME_RTOL = 1e-6
 #: Longest horizon the peer's Algorithm 1 tries (ours: safe_time's j_max default).
@@ -130,9 +144,16 @@ def fresh(P: Polytope) -> Polytope:
     return Polytope(P.H.copy(), P.h.copy())
 
 
-def qhull_volume(V: np.ndarray) -> float:
-    """Exact volume of the convex hull of the points V (rows)."""
-    return float(ConvexHull(V).volume)
+def qhull_volume(V: np.ndarray) -> float | None:
+    """Volume of the convex hull of the points V (rows): exact, or with Qhull's joggle
+    ("QJ", relative perturbation ~1e-11) when the exact hull hits a precision error, as it
+    can for thousands of nearly degenerate vertices in 6-8 dimensions; None if both fail."""
+    for opts in (None, "QJ"):
+        try:
+            return float(ConvexHull(V, qhull_options=opts).volume)
+        except QhullError:
+            continue
+    return None
 
 
 # ----- ours -------------------------------------------------------------------------------
@@ -146,6 +167,46 @@ def projection_test(system: System, C: Polytope, V: np.ndarray, j: int, rtol: fl
     """Projection method at one horizon: X_j by projection, then C's vertices in X_j."""
     Xj = feasible_set(system, C, j)
     return all(Xj.contains_point(v, rtol * 10) for v in V)
+
+
+def bench_ours_large(path: Path, repeats: int, projection_budget_s: float) -> tuple[dict, Polytope]:
+    """Our timings for a large case: C∞, α (vertex), the certificate, a bounded cross-check."""
+    rci = time_median(lambda: (load_system(path),), max_rci, repeats)
+    res = rci.result
+    if not res.converged:
+        raise RuntimeError(f"{path.name}: max_rci did not converge ({res.reason})")
+    C = res.set
+    V = C.vertices()
+    out: dict = {
+        "n": None, "m": None, "p": None,
+        "rci_s": rci.median_s, "rci_runs_s": rci.runs_s,
+        "rci_iterations": res.iterations, "facets": C.n_constraints,
+        "facet_growth": res.facets, "vertices": int(V.shape[0]), "volume": qhull_volume(V),
+    }
+
+    def st_setup() -> tuple:
+        return load_system(path), fresh(C)
+
+    vx = time_median(st_setup, lambda s, c: safe_time(s, c, "vertex"), repeats)
+    out.update(alpha=vx.result.alpha, alpha_capped=vx.result.capped,
+               alpha_vertex_s=vx.median_s, alpha_vertex_runs_s=vx.runs_s,
+               safe_time_table=[r.as_dict() for r in vx.result.table])
+    cert = time_median(st_setup, certify_invariance, 1)
+    out.update(certificate_passed=cert.result.passed,
+               certificate_max_violation=cert.result.max_violation,
+               certificate_tol=cert.result.tol, certificate_s=cert.median_s)
+    t0 = time.perf_counter()
+    pj = safe_time_bounded(load_system(path), fresh(C), "projection", 20, projection_budget_s)
+    out.update(alpha_projection=pj.alpha if pj.complete else None,
+               projection_complete=pj.complete, projection_reason=pj.reason,
+               projection_cross_checked_up_to_j=pj.last_j,
+               projection_wall_s=time.perf_counter() - t0,
+               projection_agrees_where_done=all(
+                   a.empty == b.empty and a.equals_C == b.equals_C
+                   for a, b in zip(vx.result.table, pj.table)))
+    out.update(alpha_projection_s=None, ratio=None, per_j=[], vertex_j3_s=None,
+               projection_j3_s=None, ratio_j3=None)
+    return out, C
 
 
 def bench_ours(path: Path, repeats: int) -> tuple[dict, Polytope]:
@@ -450,7 +511,7 @@ def bench_peer(path: Path, ours: dict, C: Polytope, repeats: int, limit_s: float
     out["peer_alpha_note"] = al.note
     out["peer_alpha"] = al.summary["alpha"] if al.error is None and al.summary else None
     out["peer_per_j"] = al.summary["table"] if al.error is None and al.summary else None
-    vol_ok = (out["peer_volume"] is not None
+    vol_ok = (out["peer_volume"] is not None and ours["volume"] is not None
               and abs(out["peer_volume"] - ours["volume"]) <= VOLUME_RTOL * ours["volume"])
     out["peer_matches_ours"] = {
         "facets": out["peer_facets"] == ours["facets"] if out["peer_facets"] else None,
@@ -467,19 +528,44 @@ def ratio_or_none(num: float | None, den: float | None) -> float | None:
     return None if num is None or den is None or den == 0 else num / den
 
 
-def bench_case(name: str, repeats: int, limit_s: float, budget_s: float) -> dict:
+def bench_case(name: str, repeats: int, limit_s: float, budget_s: float,
+               large_repeats: int = 1, projection_budget_s: float = 60.0) -> dict:
     """All figures for one system file."""
     path = CONFIGS[name]
     system = load_system(path)
     log(f"{name} ({path.relative_to(REPO)}): n={system.n}, m={system.m}, p={system.p}")
-    ours, C = bench_ours(path, repeats)
+    large = name in LARGE_TARGETS_S
+    if large:
+        repeats = large_repeats
+        ours, C = bench_ours_large(path, repeats, projection_budget_s)
+    else:
+        ours, C = bench_ours(path, repeats)
     ours.update(n=system.n, m=system.m, p=system.p)
     log(f"  ours: rci {ours['rci_s']:.4f} s, alpha {ours['alpha']} (vertex "
-        f"{ours['alpha_vertex_s']:.4f} s, projection {ours['alpha_projection_s']:.4f} s)")
+        f"{ours['alpha_vertex_s']:.4f} s, projection {fmt(ours['alpha_projection_s'], 's')})")
     peer = bench_peer(path, ours, C, repeats, limit_s, budget_s)
     out = {"config": str(path.relative_to(REPO)), **ours, **peer}
     out["speedup_rci"] = ratio_or_none(out["peer_rci_s"], out["rci_s"])
     out["speedup_alpha"] = ratio_or_none(out["peer_alpha_s"], out["alpha_vertex_s"])
+    if large:
+        total = out["rci_s"] + out["alpha_vertex_s"]
+        peer_total = (None if out["peer_rci_s"] is None or out["peer_alpha_s"] is None
+                      else out["peer_rci_s"] + out["peer_alpha_s"])
+        out["rci_plus_alpha_s"] = total
+        out["peer_rci_plus_alpha_s"] = peer_total
+        out["speedup_total"] = ratio_or_none(peer_total, total)
+        sr, sa = out["speedup_rci"], out["speedup_alpha"]
+        out["targets"] = {
+            f"rci_plus_alpha_le_{LARGE_TARGETS_S[name]:g}s": bool(
+                total <= LARGE_TARGETS_S[name]),
+            "certificate_passed": out["certificate_passed"],
+            f"speedup_rci_ge_{LARGE_SPEEDUP:g}_where_peer_finishes":
+                None if sr is None else bool(sr >= LARGE_SPEEDUP),
+            f"speedup_alpha_ge_{LARGE_SPEEDUP:g}_where_peer_finishes":
+                None if sa is None else bool(sa >= LARGE_SPEEDUP),
+        }
+        out["target_under_0_1s"] = None
+        return out
     out["target_under_0_1s"] = bool(out["rci_s"] + out["alpha_vertex_s"] < 0.1)
     sr, sa, r3 = out["speedup_rci"], out["speedup_alpha"], out["ratio_j3"]
     out["targets"] = {
@@ -541,7 +627,9 @@ TABLE_ROWS = [
     ("speedup_alpha", "x"), ("rci_iterations", ""), ("facets", ""), ("peer_facets", ""),
     ("vertices", ""), ("volume", ""), ("peer_volume", ""), ("peer_set_equals_ours", ""),
     ("alpha", ""), ("alpha_projection", ""), ("peer_alpha", ""), ("peer_projection", ""),
-    ("target_under_0_1s", ""),
+    ("target_under_0_1s", ""), ("rci_plus_alpha_s", "s"), ("peer_rci_plus_alpha_s", "s"),
+    ("speedup_total", "x"), ("certificate_passed", ""),
+    ("projection_cross_checked_up_to_j", ""),
 ]
 
 
@@ -637,7 +725,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clock", choices=list(CLOCKS), default="wall",
                     help="wall time (default) or this process's CPU time, less sensitive to "
                          "other load on the machine")
-    ap.add_argument("--cases", default="paper,six_state",
+    ap.add_argument("--large-repeats", type=int, default=1,
+                    help="timed runs per figure for the large cases chain6, chain8 (default 1)")
+    ap.add_argument("--projection-budget", type=float, default=60.0,
+                    help="seconds for the projection cross-check of the large cases")
+    ap.add_argument("--cases", default="paper,six_state,chain6,chain8",
                     help="comma-separated subset of: " + ", ".join(CONFIGS))
     ap.add_argument("--profile", action="store_true",
                     help="print a cProfile of max_rci + safe_time (vertex) on the first of "
@@ -653,7 +745,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile:
         profile_paper(cases[0])
         return 0
-    results = {c: bench_case(c, args.repeats, args.peer_time_limit, args.peer_budget)
+    results = {c: bench_case(c, args.repeats, args.peer_time_limit, args.peer_budget,
+                             args.large_repeats, args.projection_budget)
                for c in cases}
     info = meta(args.repeats, args.peer_time_limit, args.peer_budget, args.clock)
     if args.json:
