@@ -662,14 +662,13 @@ def print_table(results: dict[str, dict]) -> None:
 def profile_paper(name: str = "paper") -> None:
     """Profile max_rci + safe_time(vertex) (after a warm-up run), and call counts.
 
-    The counts come from counting wrappers around ``scipy.optimize.linprog`` (as
-    ``aps_offline.lp`` calls it) and Qhull's ``HalfspaceIntersection`` / ``ConvexHull`` (as
+    The counts come from counting wrappers around ``solve_lp`` / ``solve_lp_family`` (as
+    the library's modules call them) and Qhull's ``HalfspaceIntersection`` / ``ConvexHull`` (as
     ``aps_offline.polytope`` calls them), installed with ``unittest.mock.patch`` for the
     profiled run only; the library is not modified.
     """
     from unittest import mock
 
-    import aps_offline.lp as lp_mod
     import aps_offline.polytope as poly_mod
 
     path = CONFIGS[name]
@@ -679,7 +678,15 @@ def profile_paper(name: str = "paper") -> None:
 
     work(load_system(path))
     system = load_system(path)  # outside the profile, as in the timings
-    targets = {"linprog (HiGHS)": (lp_mod, "linprog"),
+    import aps_offline.invariant as inv_mod
+    import aps_offline.safe_time as st_mod
+
+    targets = {"solve_lp (HiGHS), from polytope": (poly_mod, "solve_lp"),
+               "solve_lp (HiGHS), from safe_time": (st_mod, "solve_lp"),
+               "solve_lp_family (HiGHS, hot-started), from safe_time":
+                   (st_mod, "solve_lp_family"),
+               "solve_lp_family (HiGHS, hot-started), from invariant":
+                   (inv_mod, "solve_lp_family"),
                "HalfspaceIntersection (Qhull)": (poly_mod, "HalfspaceIntersection"),
                "ConvexHull (Qhull)": (poly_mod, "ConvexHull")}
     counts = dict.fromkeys(targets, 0)

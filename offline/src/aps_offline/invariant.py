@@ -60,12 +60,14 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
         h = np.concatenate([h, Wn.h])
     bounds = None
     Vx = None
-    if within is not None and m <= 2 and within.is_bounded() and within.is_full_dim():
+    if within is not None and m <= 2:
         try:
+            # Raises for an unbounded or flat `within` (and when Qhull fails on it); an
+            # iterate's vertices are already known from its redundancy removal.
             Vx = within.minimal().vertices()
         except ValueError:
-            Vx = None  # Qhull failed on `within`: no filter (slower, same result)
-    if Vx is not None:
+            Vx = None  # no filter: slower, same result
+    if Vx is not None and Vx.shape[0]:
         Vu = system.U.vertices() if m > 1 else np.zeros((0, m))
         box_u = system.U.box() is not None
 
