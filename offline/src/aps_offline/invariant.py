@@ -18,10 +18,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy import sparse
 
 from . import budget
-from .lp import solve_lp
+from .lp import solve_lp_family
 from .polytope import DEFAULT_RTOL, Polytope, SupportBound
 from .system import System
 
@@ -60,8 +59,15 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
         H = np.vstack([H, np.hstack([Wn.H, np.zeros((Wn.n_constraints, m))])])
         h = np.concatenate([h, Wn.h])
     bounds = None
-    if within is not None and m <= 2 and within.is_bounded() and within.is_full_dim():
-        Vx = within.minimal().vertices()
+    Vx = None
+    if within is not None and m <= 2:
+        try:
+            # Raises for an unbounded or flat `within` (and when Qhull fails on it); an
+            # iterate's vertices are already known from its redundancy removal.
+            Vx = within.minimal().vertices()
+        except ValueError:
+            Vx = None  # no filter: slower, same result
+    if Vx is not None and Vx.shape[0]:
         Vu = system.U.vertices() if m > 1 else np.zeros((0, m))
         box_u = system.U.box() is not None
 
@@ -195,13 +201,20 @@ def _max_rci_isolated(system: System, max_iter: int, time_budget_s: float, max_f
 
     run = budget.run_bounded(_iterate_in_worker, (system, max_iter, max_facets, rtol),
                              time_budget_s, memory_budget_bytes, on_progress=shown)
+    def irredundant(H: np.ndarray, h: np.ndarray) -> Polytope:
+        # The worker's iterates are already minimal: mark them so (no second reduction,
+        # so the set is row for row the one found in-process).
+        P = Polytope(H, h)
+        P._cache[("minimal", rtol)] = P
+        return P
+
     if run.status == "done":
         r = run.result
-        S = None if r["H"] is None else Polytope(r["H"], r["h"]).minimal(rtol)
+        S = None if r["H"] is None else irredundant(r["H"], r["h"])
         return InvariantResult(r["status"], S, r["iterations"], r["facets"], run.elapsed_s,
                                r["reason"])
     last = run.progress[-1] if run.progress else None
-    S = None if last is None else Polytope(last["H"], last["h"]).minimal(rtol)
+    S = None if last is None else irredundant(last["H"], last["h"])
     return InvariantResult("not_converged", S, 0 if last is None else last["k"],
                            [] if last is None else last["facets"], run.elapsed_s, run.reason)
 
@@ -226,9 +239,10 @@ def certify_invariance(system: System, C: Polytope, rtol: float = DEFAULT_RTOL) 
     """Independent check that ``C`` is robust control invariant.
 
     For every vertex v of C some admissible u must keep ``A v + B u + E w`` in C for every
-    w in W. By convexity of C and linearity, checking the vertices suffices. One block LP:
-    per vertex, variables (u_v, s_v) with ``H (A v + B u_v) + t <= h + s_v``, ``u_v in U``;
-    minimizing the sum of s_v minimizes each s_v independently.
+    w in W. By convexity of C and linearity, checking the vertices suffices. Per vertex one
+    LP in (u_v, s_v): minimize s_v subject to ``H (A v + B u_v) + t <= h + s_v``,
+    ``u_v in U``; the vertices' LPs share their matrix and are solved one after another
+    from the previous basis (:func:`aps_offline.lp.solve_lp_family`).
     """
     C = C.minimal()
     V = C.vertices()
@@ -238,13 +252,13 @@ def certify_invariance(system: System, C: Polytope, rtol: float = DEFAULT_RTOL) 
     HB = C.H @ system.B
     blk = np.vstack([np.hstack([HB, -np.ones((k, 1))]),
                      np.hstack([U.H, np.zeros((U.n_constraints, 1))])])
-    A_ub = sparse.kron(sparse.identity(nv, format="csr"), sparse.csr_matrix(blk), format="csr")
-    rhs = [np.concatenate([C.h - t - C.H @ system.A @ v, U.h]) for v in V]
-    c = np.tile(np.r_[np.zeros(m), 1.0], nv)
-    res = solve_lp(c, A_ub, np.concatenate(rhs))
-    if res.status != "optimal":
-        raise RuntimeError(f"certificate LP is {res.status}")
-    s = res.x.reshape(nv, m + 1)[:, -1]
+    rhs = np.hstack([C.h - t - V @ (C.H @ system.A).T, np.tile(U.h, (nv, 1))])
+    c = np.r_[np.zeros(m), 1.0]
+    try:
+        _, X = solve_lp_family(c, blk, rhs)
+    except RuntimeError as exc:
+        raise RuntimeError(f"certificate LP failed: {exc}") from None
+    s = X[:, -1]
     worst = int(np.argmax(s))
     tol = C.tol(rtol) * 10
     return Certificate(bool(s[worst] <= tol), float(s[worst]), tol, nv, V[worst])
