@@ -1,0 +1,1 @@
+"""Per-patient identification and clinical set design (no ROS)."""
