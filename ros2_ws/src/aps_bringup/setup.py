@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "aps-run = aps_bringup.run:main",
             "aps-cohort = aps_bringup.cohort:main",
+            "aps-study = aps_bringup.study:main",
         ],
     },
 )

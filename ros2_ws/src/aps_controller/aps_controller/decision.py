@@ -19,6 +19,30 @@ At a transmission at step t with measured state x:
 
 The math (C∞, α, τ(x), F/G/g, prediction matrices) comes from ``aps_offline``; this module only
 chooses among its feasible sequences.
+
+**The clinical controller** (:class:`ClinicalController`, per-patient designs from
+``aps-design identify``; robust state z = (e, r), predictor state x̂ of the identified model,
+see :mod:`aps_controller.clinical_model`). At a transmission at step t:
+
+4. **Inside C∞?** as in 1., on z (which leaves C∞ only when the residual left W).
+5. **Horizon τ** by policy as in 2. (``adaptive``: τ(z) capped at ``adaptive_max``).
+6. **Plan** u_0..u_{N-1} [U/h of temp basal above basal], N = ``horizon_steps`` (default 36,
+   3 h; inputs blocked: the first max(τ, α) free, then blocks of ``block`` steps):
+
+       minimize   Σ_k q_hi s_hi,k² + q_lo s_lo,k² + ρ Σ_t u_t²
+       subject to ŷ_k = C A^k x̂ + Σ C A^(k-1-i) B u_i      (every 2nd step k = 2..N; x̂ carries
+                                                           insulin and carbs on board)
+                  lo - s_lo,k <= ŷ_k <= hi + s_hi,k, s >= 0 (glucose zone, default 90-140)
+                  F z + G u_0..u_{j-1} <= g               (robust: z_1..z_j in C∞ for every w
+                                                           in W, j = max(τ, α); hard inside C∞,
+                                                           softened by SOFT_PENALTY outside)
+                  u in U                                  (all N steps: never outside U)
+
+   solved by Clarabel (interior point, default tolerances 1e-8) on matrices built once per j;
+   each decision only changes the right-hand side.
+7. **Predictive low-glucose suspend** (last line): if ŷ with the plan falls below ``plgs_mg_dl``
+   (80) within ``plgs_steps`` (6 steps, 30 min), the first j inputs become the suspension u_min
+   = -basal, if that sequence satisfies the robust rows (otherwise the QP's plan stays; counted).
 """
 
 from __future__ import annotations
@@ -267,3 +291,229 @@ def check_measurement(state: Sequence[float], glucose_mg_dl: float, system: Syst
     if abs(expected - glucose_mg_dl) > 1e-6 * max(1.0, abs(expected)):
         return f"glucose {glucose_mg_dl:g} mg/dL does not match the state ({expected:g})"
     return None
+
+
+# ----- the clinical controller ---------------------------------------------------------------
+
+#: Glucose zone [mg/dL], low-glucose suspend threshold and look-ahead.
+ZONE_MG_DL = (90.0, 140.0)
+PLGS_MG_DL = 80.0
+PLGS_STEPS = 6
+
+
+@dataclass(frozen=True)
+class ClinicalSettings:
+    """Tuning of :class:`ClinicalController` (weights per (mg/dL)² and per (U/h)²)."""
+
+    horizon_steps: int = 36
+    block: int = 6
+    zone_mg_dl: tuple[float, float] = ZONE_MG_DL
+    q_hi: float = 1.0
+    q_lo: float = 20.0
+    rho: float = 200.0
+    plgs_mg_dl: float = PLGS_MG_DL
+    plgs_steps: int = PLGS_STEPS
+    adaptive_max: int = 12
+
+
+@dataclass(frozen=True)
+class _ClinicalQP:
+    """Clarabel data of one horizon j: ½ vᵀPv + qᵀv, A v + s = b0 + Bx x̂ + Bz z, s >= 0."""
+
+    P: object
+    q: np.ndarray
+    A: object
+    b0: np.ndarray
+    Bx: np.ndarray
+    Bz: np.ndarray
+    T: np.ndarray
+    Yx: np.ndarray
+    Yu: np.ndarray
+    nv: int
+    rows: int
+
+
+class ClinicalController:
+    """The clinical decision around the paper's guarantee (steps 4-7 of the module docstring)."""
+
+    def __init__(self, design, C: Polytope, alpha: int, policy: str,
+                 settings: ClinicalSettings | None = None, rtol: float = DEFAULT_RTOL) -> None:
+        if policy not in ("periodic", "self-triggered", "adaptive"):
+            raise ValueError(f"unknown policy {policy!r} for the clinical controller; expected "
+                             "periodic, self-triggered or adaptive")
+        if alpha < 1:
+            raise ValueError(f"safe time alpha = {alpha}: no self-triggered schedule exists")
+        self.des, self.system = design, design.system()
+        self.C, self.alpha, self.policy, self.rtol = C.minimal(), int(alpha), policy, rtol
+        self.cfg = settings or ClinicalSettings()
+        self.Ap, self.Bp, self.Cp = design.predictor_matrices()
+        V = self.system.U.vertices()
+        self.u_min, self.u_max = float(V.min()), float(V.max())
+        self._qp: dict[tuple[int, bool], _ClinicalQP] = {}
+        self.plgs_count = 0
+        self.plgs_blocked = 0
+        import clarabel
+
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+        # Build every QP this policy can need once, before the first decision.
+        js = range(self.alpha, max(self.alpha, self.cfg.adaptive_max) + 1) \
+            if policy == "adaptive" else [self.alpha]
+        for j in js:
+            self._qp[(j, True)] = self._build(j, True)
+        self._qp[(self.alpha, False)] = self._build(self.alpha, False)
+
+    # -- horizon ----------------------------------------------------------------------------
+    def inside(self, z: np.ndarray) -> bool:
+        """Is the robust state in C∞ (tolerance 10 rtol x scale of C∞)?"""
+        return self.C.contains_point(z, self.rtol * 10)
+
+    def planned_horizon(self, z: np.ndarray) -> int:
+        """τ by policy for a state inside C∞."""
+        if self.policy == "periodic":
+            return 1
+        if self.policy == "self-triggered":
+            return self.alpha
+        j, _ = tau(self.system, self.C, z, j_max=self.cfg.adaptive_max, rtol=self.rtol)
+        return max(j, 1)
+
+    # -- the QP -----------------------------------------------------------------------------
+    def _build(self, j: int, hard: bool) -> _ClinicalQP:
+        cfg, N = self.cfg, self.cfg.horizon_steps
+        # Input blocking: the first j inputs free, then blocks of cfg.block steps.
+        cols: list[np.ndarray] = []
+        for i in range(j):
+            c = np.zeros(N)
+            c[i] = 1.0
+            cols.append(c)
+        for s0 in range(j, N, cfg.block):
+            c = np.zeros(N)
+            c[s0:s0 + cfg.block] = 1.0
+            cols.append(c)
+        T = np.column_stack(cols)
+        nv = T.shape[1]
+        ks = np.arange(2, N + 1, 2)
+        n = self.Ap.shape[0]
+        Apow = [np.eye(n)]
+        for _ in range(N):
+            Apow.append(self.Ap @ Apow[-1])
+        Yx = np.vstack([self.Cp @ Apow[k] for k in ks])
+        # Known inputs of step 0 (bolus as U/h, announced carbs): their effect C A^(k-1) B.
+        Yx = np.hstack([Yx, np.vstack([self.Cp @ Apow[k - 1] @ self.Bp for k in ks])])
+        n = n + 2
+        Yu = np.zeros((ks.size, N))
+        bu = self.Bp[:, 0]
+        for r, k in enumerate(ks):
+            for i in range(k):
+                Yu[r, i] = float((self.Cp @ Apow[k - 1 - i] @ bu)[0])
+        YuT = Yu @ T
+        ny = ks.size
+        olc = open_loop_constraints(self.system, self.C, j)
+        Gt = olc.G[:olc.n_state_rows] @ T[:j]
+        nr = Gt.shape[0]
+        nsig = 0 if hard else nr
+        nz = nv + 2 * ny + nsig
+        lo, hi = (v - self.des.gb for v in cfg.zone_mg_dl)
+        blocks, b0, Bx, Bz = [], [], [], []
+
+        def row(Av, Ahi, Alo, Asig, b, bx, bz) -> None:
+            m = Av.shape[0]
+            blocks.append(np.hstack([Av, Ahi if Ahi is not None else np.zeros((m, ny)),
+                                     Alo if Alo is not None else np.zeros((m, ny)),
+                                     Asig if Asig is not None else np.zeros((m, nsig))]))
+            b0.append(b)
+            Bx.append(bx)
+            Bz.append(bz)
+
+        I_y, Z_x, Z_z = np.eye(ny), np.zeros((ny, n)), np.zeros((ny, 2))
+        # ŷ - s_hi <= hi  and  -ŷ - s_lo <= -lo, with ŷ = Yx x̂ + YuT v.
+        row(YuT, -I_y, None, None, np.full(ny, hi), -Yx, Z_z)
+        row(-YuT, None, -I_y, None, np.full(ny, -lo), Yx, Z_z)
+        row(np.zeros((ny, nv)), -I_y, None, None, np.zeros(ny), Z_x, Z_z)
+        row(np.zeros((ny, nv)), None, -I_y, None, np.zeros(ny), Z_x, Z_z)
+        # u in U for the blocked inputs (every u_t equals one v).
+        Iv = np.eye(nv)
+        row(Iv, None, None, None, np.full(nv, self.u_max), np.zeros((nv, n)), np.zeros((nv, 2)))
+        row(-Iv, None, None, None, np.full(nv, -self.u_min), np.zeros((nv, n)),
+            np.zeros((nv, 2)))
+        # Robust rows: F z + G u <= g (softened by sigma >= 0 when outside C∞).
+        F, g = olc.F[:olc.n_state_rows], olc.g[:olc.n_state_rows]
+        row(Gt, None, None, None if hard else -np.eye(nr), g, np.zeros((nr, n)), -F)
+        if not hard:
+            row(np.zeros((nr, nv)), None, None, -np.eye(nr), np.zeros(nr), np.zeros((nr, n)),
+                np.zeros((nr, 2)))
+        A = sp.csc_matrix(np.vstack(blocks))
+        Pd = np.zeros((nz, nz))
+        Pd[:nv, :nv] = 2 * cfg.rho * (T.T @ T)
+        Pd[nv:nv + ny, nv:nv + ny] = 2 * cfg.q_hi * I_y
+        Pd[nv + ny:nv + 2 * ny, nv + ny:nv + 2 * ny] = 2 * cfg.q_lo * I_y
+        q = np.zeros(nz)
+        if not hard:
+            q[nv + 2 * ny:] = SOFT_PENALTY
+        return _ClinicalQP(sp.triu(sp.csc_matrix(Pd)).tocsc(), q, A, np.concatenate(b0),
+                           np.vstack(Bx), np.vstack(Bz), T, Yx, Yu, nv, A.shape[0])
+
+    def plan(self, z: np.ndarray, xhat: np.ndarray, j: int, hard: bool = True,
+             known0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray | None:
+        """The N planned temp-basal deviations [U/h] (None if the solver failed);
+        ``known0`` = (bolus of this step as U/h, announced carbs of this step [g])."""
+        import clarabel
+
+        key = (j, hard)
+        if key not in self._qp:
+            self._qp[key] = self._build(j, hard)
+        c = self._qp[key]
+        th = np.concatenate([np.asarray(xhat, dtype=float), np.asarray(known0, dtype=float)])
+        b = c.b0 + c.Bx @ th + c.Bz @ np.asarray(z, dtype=float)
+        solver = clarabel.DefaultSolver(c.P, c.q, c.A, b, [clarabel.NonnegativeConeT(c.rows)],
+                                        self._settings)
+        res = solver.solve()
+        if res.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+            return None
+        u = c.T @ np.asarray(res.x)[:c.nv]
+        return np.clip(u, self.u_min, self.u_max)
+
+    def predicted(self, xhat: np.ndarray, u: np.ndarray,
+                  known0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+        """Predicted glucose [mg/dL] at steps 1..len(u) for the plan u (U/h above basal)."""
+        x = np.asarray(xhat, dtype=float).copy()
+        out = np.empty(len(u))
+        for t, ut in enumerate(u):
+            x = self.Ap @ x + self.Bp[:, 0] * ut
+            if t == 0:
+                x = x + self.Bp @ np.asarray(known0, dtype=float)
+            out[t] = self.des.gb + float((self.Cp @ x)[0])
+        return out
+
+    def _robust_ok(self, z: np.ndarray, u: np.ndarray, j: int) -> bool:
+        olc = open_loop_constraints(self.system, self.C, j)
+        ns = olc.n_state_rows
+        tol = self.C.tol(self.rtol) * 10
+        return bool(np.all(olc.F[:ns] @ z + olc.G[:ns] @ u[:j] <= olc.g[:ns] + tol))
+
+    def decide(self, step: int, z: np.ndarray, xhat: np.ndarray,
+               known0: tuple[float, float] = (0.0, 0.0)) -> Decision:
+        """The decision after a transmission at ``step`` (robust state z, predictor x̂;
+        ``known0``: this step's bolus as U/h and announced carbs [g])."""
+        t0 = time.perf_counter()
+        z = np.asarray(z, dtype=float)
+        inside = self.inside(z)
+        j = self.planned_horizon(z) if inside else 1
+        n_plan = max(j, self.alpha)
+        u = self.plan(z, xhat, n_plan, hard=inside, known0=known0)
+        status = "optimal" if inside else "outside"
+        if u is None:
+            u = np.zeros(self.cfg.horizon_steps)
+            status = "solver-failed"
+        pred = self.predicted(xhat, u[:self.cfg.plgs_steps], known0)
+        if np.min(pred) < self.cfg.plgs_mg_dl and np.any(u[:n_plan] > self.u_min):
+            susp = u.copy()
+            susp[:n_plan] = self.u_min
+            if not inside or self._robust_ok(z, susp, n_plan):
+                u, status = susp, "plgs"
+                self.plgs_count += 1
+            else:
+                self.plgs_blocked += 1
+        nxt = step + (j if inside else 1)
+        return Decision(step, u[:n_plan].reshape(-1, 1), j if inside else 1, nxt, inside,
+                        status, time.perf_counter() - t0)

@@ -32,7 +32,10 @@ r in W} (the band is configurable); U = [-basal, min(pump max_basal, m x basal) 
 U/h (no negative insulin; m = 4 by default, the pump's own limit of 30 U/min never binds);
 W = the central ``coverage`` quantile interval of the residual (default 0.99). When C∞ is
 empty at that coverage the design lowers the coverage over :data:`COVERAGES` and records the
-coverage it reached.
+coverage it reached. It also requires basal at rest to be robustly safe, i.e. the origin
+(e, r) = (0, 0) in C∞: otherwise the guarantee could only be kept by running the patient
+permanently below basal (measured: for 14 of 30 patients the 0.99-coverage W has
+w_lo < 70 - Gb, so C∞ demanded e > 0, i.e. less insulin than basal, at every step).
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ from .experiment import STEPS_PER_DAY, Plan, run_plan
 from .model import InsulinModel, MealModel, fit_insulin, fit_meal, nrmse
 
 BAND_MG_DL = (70.0, 250.0)
-COVERAGES = (0.99, 0.98, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7)
+COVERAGES = (0.99, 0.98, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55, 0.5)
 CARB_ERROR = 0.2
 #: The CGM may sleep at most this many steps (safe_time's j_max): 30 min.
 ALPHA_CAP = 6
@@ -234,6 +237,9 @@ def design_sets(ident: dict, band: tuple[float, float] = BAND_MG_DL,
         res = max_rci(s, time_budget_s=10.0)
         if not res.converged:
             last = res.status
+            continue
+        if not res.set.contains_point(np.zeros(2)):
+            last = "basal at rest not in C∞"
             continue
         a = safe_time(s, res.set, j_max=alpha_cap).alpha
         if a >= 1:

@@ -108,6 +108,8 @@ class PatientScenario:
           random: true          # simglucose's RandomScenario, seeded: a new day every 24 h
           # or a fixed daily list (clock time in minutes after midnight, grams):
           # list: [{time_min: 420, carbs_g: 45}, {time_min: 720, carbs_g: 70}]
+        announce: false         # true: each meal is announced to the controller
+        carb_error: 0.2         # announced = grams * (1 + uniform(-e, e)), seeded
     """
 
     name: str
@@ -116,6 +118,8 @@ class PatientScenario:
     random_meals: bool
     meal_list: tuple[tuple[int, float], ...]
     text: str
+    announce: bool = False
+    carb_error: float = 0.2
 
     def meals(self, steps: int, sample_time_min: float, seed: int | None = None
               ) -> list[tuple[int, float]]:
@@ -170,8 +174,14 @@ def load_patient_scenario(path: str | Path) -> PatientScenario:
                     np.isfinite(g) and g >= 0):
                 raise ConfigError(f"{f}.carbs_g", "must be a number >= 0", src)
             items.append((t, float(g)))
+    announce = doc.get("announce", False)
+    if not isinstance(announce, bool):
+        raise ConfigError("announce", "must be true or false", src)
+    err = doc.get("carb_error", 0.2)
+    if isinstance(err, bool) or not isinstance(err, (int, float)) or not 0 <= err < 1:
+        raise ConfigError("carb_error", "must be a number in [0, 1)", src)
     return PatientScenario(str(doc.get("name", Path(path).stem)), seed, sensor, random_meals,
-                           tuple(items), text)
+                           tuple(items), text, announce, float(err))
 
 
 # ----- the plant ------------------------------------------------------------------------------

@@ -1,0 +1,159 @@
+# Written by aps-design identify (do not edit): the robust system of one patient
+# in aps-offline's schema, plus what the controller and the study need.
+name: adolescent#001
+sample_time_min: 5
+A:
+- - 0.985339141054868
+  - 0.0
+- - 0.0
+  - 0.0
+B:
+- - -1.595707033313447
+- - 0.0
+E:
+- - 0.0
+- - 1.0
+C:
+- - 1.0
+  - 1.0
+state:
+  H:
+  - - 1.0
+    - 1.0
+  - - -1.0
+    - -1.0
+  - - 0.0
+    - 1.0
+  - - 0.0
+    - -1.0
+  h:
+  - 100.97999999999999
+  - 79.02000000000001
+  - 18.84202939462625
+  - 70.89874234204461
+input:
+  lower:
+  - -0.8361353339990045
+  upper:
+  - 2.5084060019970136
+disturbance:
+  lower:
+  - -70.89874234204461
+  upper:
+  - 18.84202939462625
+patient:
+  name: adolescent#001
+  gb_mg_dl: 149.02
+  basal_u_per_h: 0.8361353339990045
+  cr_g_per_u: 12.0
+  cf_mg_dl_per_u: 15.0360283441
+  tdi_u_per_day: 36.7339146827
+  pump: Insulet
+  max_basal_multiple: 4.0
+identified:
+  insulin:
+    K: -0.009260528104437258
+    p1: 0.9560174767728408
+    p2: 0.9560173963604367
+    input: U/h above basal
+    steady_state_gain_mg_dl_per_u_per_h: -108.84130590747438
+  meal:
+    Km: 0.104798005557325
+    q1: 0.9586928465175555
+    q2: 0.958693216748676
+    d: 8
+    input: g per step
+  first_order:
+    pe: 0.985339141054868
+    ke: -1.595707033313447
+  nrmse:
+    insulin_day_fit: 0.15263419505520462
+    meal_day_fit: 0.23066952484196074
+    validation_day: 0.2640133913049721
+design:
+  band_mg_dl:
+  - 70.0
+  - 250.0
+  coverage: 0.99
+  alpha: 6
+  alpha_cap: 6
+  facets: 6
+  vertices: 6
+  status: ok
+  state: 'z = (e, r): e insulin effect of temp basal, r = CGM - Gb - e'
+experiments:
+  insulin:
+    description: 'insulin: bolus 40/CF at 1 h, 2x basal 9-11 h, suspend 16-18 h'
+    events:
+    - bolus:
+        step: 12
+        u: 2.6603
+    - temp_basal:
+        step: 108
+        steps: 24
+        u_per_h: 1.6723
+    - temp_basal:
+        step: 192
+        steps: 24
+        u_per_h: 0.0
+  meal:
+    description: meals 40/60/50 g at 2/8/15 h with bolus carbs/CR
+    events:
+    - meal:
+        step: 24
+        g: 40.0
+    - bolus:
+        step: 24
+        u: 3.3333
+    - meal:
+        step: 96
+        g: 60.0
+    - bolus:
+        step: 96
+        u: 5.0
+    - meal:
+        step: 180
+        g: 50.0
+    - bolus:
+        step: 180
+        u: 4.1667
+  validation:
+    description: 'validation: 50/75/65 g at 7:30/12:30/19:00 with bolus, 0.5x basal 15-17 h, 2x basal
+      22-23 h'
+    events:
+    - meal:
+        step: 90
+        g: 50.0
+    - bolus:
+        step: 90
+        u: 4.1667
+    - meal:
+        step: 150
+        g: 75.0
+    - bolus:
+        step: 150
+        u: 6.25
+    - meal:
+        step: 228
+        g: 65.0
+    - bolus:
+        step: 228
+        u: 5.4167
+    - temp_basal:
+        step: 180
+        steps: 24
+        u_per_h: 0.4181
+    - temp_basal:
+        step: 264
+        steps: 12
+        u_per_h: 1.6723
+  residual:
+    description: "residual: 5 days RandomScenario(seed=1000), announced \xB120%, IOB-aware bolus, GuardianRT"
+    days: 5
+    seed: 1000
+    cgm_sensor: GuardianRT
+    pump: Insulet
+versions:
+  simglucose: 0.2.11
+  numpy: 2.4.6
+  scipy: 1.17.1

@@ -1,0 +1,159 @@
+# Written by aps-design identify (do not edit): the robust system of one patient
+# in aps-offline's schema, plus what the controller and the study need.
+name: adolescent#004
+sample_time_min: 5
+A:
+- - 0.9881334105248203
+  - 0.0
+- - 0.0
+  - 0.0
+B:
+- - -2.6294362005139766
+- - 0.0
+E:
+- - 0.0
+- - 1.0
+C:
+- - 1.0
+  - 1.0
+state:
+  H:
+  - - 1.0
+    - 1.0
+  - - -1.0
+    - -1.0
+  - - 0.0
+    - 1.0
+  - - 0.0
+    - -1.0
+  h:
+  - 105.29999999999998
+  - 74.70000000000002
+  - 76.93785018883003
+  - 95.25622963925511
+input:
+  lower:
+  - -0.8736313439996088
+  upper:
+  - 2.6208940319988265
+disturbance:
+  lower:
+  - -95.25622963925511
+  upper:
+  - 76.93785018883003
+patient:
+  name: adolescent#004
+  gb_mg_dl: 144.70000000000002
+  basal_u_per_h: 0.8736313439996088
+  cr_g_per_u: 14.0
+  cf_mg_dl_per_u: 21.8224838663
+  tdi_u_per_day: 35.2528665417
+  pump: Insulet
+  max_basal_multiple: 4.0
+identified:
+  insulin:
+    K: -0.009997196726787408
+    p1: 0.9643999963315396
+    p2: 0.9644003491947558
+    input: U/h above basal
+    steady_state_gain_mg_dl_per_u_per_h: -221.58314366682475
+  meal:
+    Km: 0.21446726560413298
+    q1: 0.9648903266429949
+    q2: 0.9648902755395602
+    d: 5
+    input: g per step
+  first_order:
+    pe: 0.9881334105248203
+    ke: -2.6294362005139766
+  nrmse:
+    insulin_day_fit: 0.0671542268760028
+    meal_day_fit: 0.23270756099239265
+    validation_day: 0.3194815934206921
+design:
+  band_mg_dl:
+  - 70.0
+  - 250.0
+  coverage: 0.9
+  alpha: 6
+  alpha_cap: 6
+  facets: 6
+  vertices: 6
+  status: ok
+  state: 'z = (e, r): e insulin effect of temp basal, r = CGM - Gb - e'
+experiments:
+  insulin:
+    description: 'insulin: bolus 40/CF at 1 h, 2x basal 9-11 h, suspend 16-18 h'
+    events:
+    - bolus:
+        step: 12
+        u: 1.833
+    - temp_basal:
+        step: 108
+        steps: 24
+        u_per_h: 1.7473
+    - temp_basal:
+        step: 192
+        steps: 24
+        u_per_h: 0.0
+  meal:
+    description: meals 40/60/50 g at 2/8/15 h with bolus carbs/CR
+    events:
+    - meal:
+        step: 24
+        g: 40.0
+    - bolus:
+        step: 24
+        u: 2.8571
+    - meal:
+        step: 96
+        g: 60.0
+    - bolus:
+        step: 96
+        u: 4.2857
+    - meal:
+        step: 180
+        g: 50.0
+    - bolus:
+        step: 180
+        u: 3.5714
+  validation:
+    description: 'validation: 50/75/65 g at 7:30/12:30/19:00 with bolus, 0.5x basal 15-17 h, 2x basal
+      22-23 h'
+    events:
+    - meal:
+        step: 90
+        g: 50.0
+    - bolus:
+        step: 90
+        u: 3.5714
+    - meal:
+        step: 150
+        g: 75.0
+    - bolus:
+        step: 150
+        u: 5.3571
+    - meal:
+        step: 228
+        g: 65.0
+    - bolus:
+        step: 228
+        u: 4.6429
+    - temp_basal:
+        step: 180
+        steps: 24
+        u_per_h: 0.4368
+    - temp_basal:
+        step: 264
+        steps: 12
+        u_per_h: 1.7473
+  residual:
+    description: "residual: 5 days RandomScenario(seed=1000), announced \xB120%, IOB-aware bolus, GuardianRT"
+    days: 5
+    seed: 1000
+    cgm_sensor: GuardianRT
+    pump: Insulet
+versions:
+  simglucose: 0.2.11
+  numpy: 2.4.6
+  scipy: 1.17.1

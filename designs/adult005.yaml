@@ -1,0 +1,159 @@
+# Written by aps-design identify (do not edit): the robust system of one patient
+# in aps-offline's schema, plus what the controller and the study need.
+name: adult#005
+sample_time_min: 5
+A:
+- - 0.9872667216975303
+  - 0.0
+- - 0.0
+  - 0.0
+B:
+- - -0.798872223796854
+- - 0.0
+E:
+- - 0.0
+- - 1.0
+C:
+- - 1.0
+  - 1.0
+state:
+  H:
+  - - 1.0
+    - 1.0
+  - - -1.0
+    - -1.0
+  - - 0.0
+    - 1.0
+  - - 0.0
+    - -1.0
+  h:
+  - 107.32999999999998
+  - 72.67000000000002
+  - 43.31043966336771
+  - 69.90086626045745
+input:
+  lower:
+  - -1.1798300979964507
+  upper:
+  - 3.5394902939893518
+disturbance:
+  lower:
+  - -69.90086626045745
+  upper:
+  - 43.31043966336771
+patient:
+  name: adult#005
+  gb_mg_dl: 142.67000000000002
+  basal_u_per_h: 1.1798300979964507
+  cr_g_per_u: 5.0
+  cf_mg_dl_per_u: 8.23126750783
+  tdi_u_per_day: 68.315922352
+  pump: Insulet
+  max_basal_multiple: 4.0
+identified:
+  insulin:
+    K: -0.0034972086829398123
+    p1: 0.9618001386141802
+    p2: 0.9618001783317826
+    input: U/h above basal
+    steady_state_gain_mg_dl_per_u_per_h: -62.7389274639435
+  meal:
+    Km: 0.11499260857951137
+    q1: 0.9693475724148147
+    q2: 0.9693476914857726
+    d: 5
+    input: g per step
+  first_order:
+    pe: 0.9872667216975303
+    ke: -0.798872223796854
+  nrmse:
+    insulin_day_fit: 0.0580951952944203
+    meal_day_fit: 0.4041616796514685
+    validation_day: 0.44199780382843074
+design:
+  band_mg_dl:
+  - 70.0
+  - 250.0
+  coverage: 0.99
+  alpha: 6
+  alpha_cap: 6
+  facets: 6
+  vertices: 6
+  status: ok
+  state: 'z = (e, r): e insulin effect of temp basal, r = CGM - Gb - e'
+experiments:
+  insulin:
+    description: 'insulin: bolus 40/CF at 1 h, 2x basal 9-11 h, suspend 16-18 h'
+    events:
+    - bolus:
+        step: 12
+        u: 4.8595
+    - temp_basal:
+        step: 108
+        steps: 24
+        u_per_h: 2.3597
+    - temp_basal:
+        step: 192
+        steps: 24
+        u_per_h: 0.0
+  meal:
+    description: meals 40/60/50 g at 2/8/15 h with bolus carbs/CR
+    events:
+    - meal:
+        step: 24
+        g: 40.0
+    - bolus:
+        step: 24
+        u: 8.0
+    - meal:
+        step: 96
+        g: 60.0
+    - bolus:
+        step: 96
+        u: 12.0
+    - meal:
+        step: 180
+        g: 50.0
+    - bolus:
+        step: 180
+        u: 10.0
+  validation:
+    description: 'validation: 50/75/65 g at 7:30/12:30/19:00 with bolus, 0.5x basal 15-17 h, 2x basal
+      22-23 h'
+    events:
+    - meal:
+        step: 90
+        g: 50.0
+    - bolus:
+        step: 90
+        u: 10.0
+    - meal:
+        step: 150
+        g: 75.0
+    - bolus:
+        step: 150
+        u: 15.0
+    - meal:
+        step: 228
+        g: 65.0
+    - bolus:
+        step: 228
+        u: 13.0
+    - temp_basal:
+        step: 180
+        steps: 24
+        u_per_h: 0.5899
+    - temp_basal:
+        step: 264
+        steps: 12
+        u_per_h: 2.3597
+  residual:
+    description: "residual: 5 days RandomScenario(seed=1000), announced \xB120%, IOB-aware bolus, GuardianRT"
+    days: 5
+    seed: 1000
+    cgm_sensor: GuardianRT
+    pump: Insulet
+versions:
+  simglucose: 0.2.11
+  numpy: 2.4.6
+  scipy: 1.17.1

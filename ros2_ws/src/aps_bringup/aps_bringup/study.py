@@ -1,0 +1,459 @@
+"""``aps-study``: the clinical controller on the 30 simglucose patients over several days.
+
+Per (patient, policy) one in-process closed loop (the same logic classes the nodes use: the
+clinical decision, the bolus calculator, the pump model), 5-min steps, simglucose's ODE at
+1-min steps, GuardianRT CGM, the patient's design file from ``aps-design identify``:
+
+* ``periodic``, ``self-triggered``, ``adaptive``: :class:`aps_controller.decision.
+  ClinicalController` (robust state z, predictor x̂, zone cost, PLGS); an announced meal is a
+  transmission too (the controller asks for a sample to dose the bolus, IOB-aware,
+  :mod:`aps_controller.bolus`).
+* ``bb``: simglucose's own ``BBController`` (basal, and at an announced meal its bolus from the
+  announced carbs), through the same pump model; it reads the CGM every step.
+* ``basal``: the basal rate only.
+
+Writes to ``--out``: ``study.csv`` / ``study.md`` (per patient, cohort medians, paired
+differences against periodic and against bb), ``study.json`` (rows, medians, paired, the
+command, seeds, versions, timings), ``traces/`` (BG, CGM, insulin, transmissions per run, with
+``--traces``) and figures. Glucose metrics by the international consensus (Battelino et al.
+2019) on simglucose's BG over all samples: TIR 70-180, < 70, < 54, > 180, > 250 (% of
+samples), CV (%). Exit codes: 0 ok, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+POLICIES = ("periodic", "self-triggered", "adaptive", "bb", "basal")
+CONTROLLED = ("periodic", "self-triggered", "adaptive")
+COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct",
+           "above_180_pct", "above_250_pct", "cv_pct", "mean_bg_mg_dl", "transmissions",
+           "reduction_pct", "outside_cinf_steps", "residual_exit_steps",
+           "outside_unexplained_steps", "plgs_decisions", "insulin_u_per_day",
+           "bolus_u_per_day", "decisions", "decision_p99_ms", "min_bg_mg_dl")
+OUTCOMES = (("tir_70_180_pct", np.less), ("below_70_pct", np.greater),
+            ("below_54_pct", np.greater), ("above_250_pct", np.greater),
+            ("transmissions", None))
+STEPS_PER_DAY = 288
+
+
+def repo_root() -> Path:
+    """The repository root (the directory holding ``designs/`` and ``scenarios/``), found
+    from this file's location, so the default paths work from any directory."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "scenarios").is_dir() and (parent / "offline").is_dir():
+            return parent
+    return Path.cwd()
+
+
+def _design(path: str):
+    """(PatientDesign, C∞, α) for a design file (C∞ and α recomputed with aps-offline)."""
+    from aps_controller.clinical_model import PatientDesign
+    from aps_offline.invariant import max_rci
+    from aps_offline.safe_time import safe_time
+
+    des = PatientDesign.load(path)
+    system = des.system()
+    res = max_rci(system, time_budget_s=10.0)
+    if not res.converged:
+        raise ValueError(f"{path}: no invariant set ({res.status})")
+    cap = int(des.doc.get("design", {}).get("alpha_cap", 6))
+    alpha = safe_time(system, res.set, j_max=cap).alpha
+    return des, res.set.minimal(), alpha
+
+
+def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed: int,
+            announce: bool, traces: bool = False, settings: dict | None = None) -> dict:
+    """One patient under one policy for ``steps`` 5-min steps: ``{"row", "trace", "timing"}``."""
+    import logging
+
+    from aps_controller.bolus import BolusCalculator
+    from aps_controller.clinical_model import Predictor, RobustState
+    from aps_controller.decision import ClinicalController, ClinicalSettings
+    from aps_plant.announce import announcements
+    from aps_plant.patient import load_patient_scenario, make_patient
+    from aps_pump.pump_model import PumpModel
+    from simglucose.patient.t1dpatient import Action
+    from simglucose.sensor.cgm import CGMSensor
+
+    for name in ("simglucose.patient.t1dpatient", "simglucose.sensor.cgm",
+                 "simglucose.controller.basal_bolus_ctrller"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    t_setup = time.perf_counter()
+    des, C, alpha = _design(design_file)
+    sc = load_patient_scenario(scenario_file)
+    meals = sc.meals(steps, 5.0, seed)
+    ann = {a.step: a for a in announcements(meals, sc.carb_error, seed)} if announce else {}
+    meal_at: dict[int, float] = {}
+    for minute, grams in meals:
+        meal_at[minute] = meal_at.get(minute, 0.0) + grams
+    patient = make_patient(des.patient)
+    sensor = CGMSensor.withName(sc.sensor, seed=seed)
+    pump = PumpModel.named(des.pump)
+    basal = des.basal_u_per_h / 60.0  # U/min
+    ctrl = (ClinicalController(des, C, alpha, policy, ClinicalSettings(**(settings or {})))
+            if policy in CONTROLLED else None)
+    bb = None
+    if policy == "bb":
+        from simglucose.controller.basal_bolus_ctrller import BBController
+
+        bb = BBController()
+    calc = BolusCalculator(des.cr, des.cf, pump)
+    cgm = float(sensor.measure(patient))
+    bg = [float(patient.observation.Gsub)]
+    cgms = [cgm]
+    zst = RobustState(des, cgm)
+    pred = Predictor(des, cgm)
+    W = des.system().W.vertices().ravel()
+    w_lo, w_hi = float(W.min()), float(W.max())
+    tol = C.tol() * 10
+    buffer: list[float] = []
+    buf_start = 0
+    next_tx = 0
+    tx: list[int] = []
+    rates: list[float] = []
+    boluses: list[float] = []
+    statuses: list[str] = []
+    dec_times: list[float] = []
+    outside = exits = unexplained = 0
+    inside_prev = C.contains_point(zst.z, 1e-6)
+    t_ode = t_dec = t_est = 0.0
+    setup_s = time.perf_counter() - t_setup
+    for t in range(steps):
+        a = ann.get(t)
+        bolus = 0.0
+        u = 0.0  # temp basal above basal [U/h]
+        carbs_known = a.announced_g if a is not None else 0.0
+        if ctrl is not None:
+            if a is not None:
+                bolus = calc.bolus(a.announced_g, cgm)
+            if t >= next_tx or a is not None:
+                t0 = time.perf_counter()
+                d = ctrl.decide(t, zst.z, pred.x, (12.0 * bolus, carbs_known))
+                t_dec += time.perf_counter() - t0
+                dec_times.append(d.solve_time_s)
+                tx.append(t)
+                statuses.append(d.status)
+                buffer, buf_start = [float(v) for v in d.inputs[:, 0]], t
+                next_tx = d.next_transmission_step
+            k = t - buf_start
+            u = buffer[k] if 0 <= k < len(buffer) else 0.0
+        elif bb is not None:
+            from collections import namedtuple
+
+            obs = namedtuple("obs", ["CGM"])(cgm)
+            act = bb.policy(obs, 0, False, patient_name=des.patient,
+                            meal=(a.announced_g / 5.0 if a is not None else 0.0), sample_time=5)
+            u = (act.basal - basal) * 60.0
+            bolus = act.bolus * 5.0
+            tx.append(t)
+        rate_basal = pump.basal(basal + u / 60.0)
+        rate_bolus = pump.bolus_rate(bolus / 5.0)
+        rate = rate_basal + rate_bolus
+        t0 = time.perf_counter()
+        for m in range(5):
+            patient.step(Action(CHO=meal_at.get(5 * t + m, 0.0), insulin=rate))
+        cgm = float(sensor.measure(patient))
+        t_ode += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        u_temp = (rate_basal - basal) * 60.0
+        w = zst.update(u_temp, cgm)
+        pred.update((rate - basal) * 60.0, carbs_known, cgm)
+        calc.record((rate - basal) * 5.0)
+        t_est += time.perf_counter() - t0
+        exit_w = not (w_lo - tol <= w <= w_hi + tol)
+        exits += exit_w
+        inside = C.contains_point(zst.z, 1e-6)
+        if not inside:
+            outside += 1
+            if inside_prev and not exit_w:
+                unexplained += 1
+        inside_prev = inside
+        bg.append(float(patient.observation.Gsub))
+        cgms.append(cgm)
+        rates.append(rate)
+        boluses.append(rate_bolus * 5.0)
+    bgv = np.asarray(bg)
+    days = steps / STEPS_PER_DAY
+    row = {
+        "patient": des.patient, "policy": policy,
+        "tir_70_180_pct": 100.0 * float(np.mean((bgv >= 70) & (bgv <= 180))),
+        "below_70_pct": 100.0 * float(np.mean(bgv < 70)),
+        "below_54_pct": 100.0 * float(np.mean(bgv < 54)),
+        "above_180_pct": 100.0 * float(np.mean(bgv > 180)),
+        "above_250_pct": 100.0 * float(np.mean(bgv > 250)),
+        "cv_pct": 100.0 * float(np.std(bgv) / np.mean(bgv)),
+        "mean_bg_mg_dl": float(np.mean(bgv)),
+        "transmissions": len(tx), "reduction_pct": 100.0 * (1.0 - len(tx) / steps),
+        "outside_cinf_steps": outside, "residual_exit_steps": exits,
+        "outside_unexplained_steps": unexplained,
+        "plgs_decisions": int(sum(s == "plgs" for s in statuses)),
+        "insulin_u_per_day": float(np.sum(rates) * 5.0 / days),
+        "bolus_u_per_day": float(np.sum(boluses) / days),
+        "decisions": len(dec_times),
+        "decision_p99_ms": float(np.percentile(dec_times, 99) * 1e3) if dec_times else 0.0,
+        "min_bg_mg_dl": float(np.min(bgv)),
+    }
+    trace = None
+    if traces:
+        trace = {"patient": des.patient, "policy": policy, "bg": bg, "cgm": cgms,
+                 "rate_u_per_min": rates, "bolus_u": boluses, "transmissions": tx,
+                 "status": statuses, "meals": meals,
+                 "announced": [[a.step, a.announced_g] for a in ann.values()]}
+    return {"row": row, "trace": trace, "bg": bg,
+            "timing": {"setup_s": setup_s, "ode_s": t_ode, "decision_s": t_dec,
+                       "estimator_s": t_est, "decision_times_s": dec_times}}
+
+
+# ----- tables ---------------------------------------------------------------------------------
+
+def medians(rows: list[dict], policies: list[str]) -> dict:
+    """Median over patients of every numeric column, per policy."""
+    return {p: {c: float(np.median([r[c] for r in rows if r["policy"] == p]))
+                for c in COLUMNS[2:]} for p in policies}
+
+
+def paired(rows: list[dict], policies: list[str], base: str) -> dict:
+    """Per policy: median over patients of (policy - base), and patients worse/better."""
+    by = {(r["patient"], r["policy"]): r for r in rows}
+    pats = list(dict.fromkeys(r["patient"] for r in rows))
+    out = {}
+    if base not in policies:
+        return out
+    for pol in policies:
+        if pol == base:
+            continue
+        d = {}
+        for c, worse in OUTCOMES:
+            diff = np.array([by[(p, pol)][c] - by[(p, base)][c] for p in pats])
+            d[c] = {"median_diff": float(np.median(diff)),
+                    "worse": None if worse is None else int(np.sum(worse(diff, 0.0))),
+                    "better": None if worse is None else int(np.sum(worse(-diff, 0.0)))}
+        out[pol] = d
+    return out
+
+
+def _f(v) -> str:
+    return f"{v:.1f}" if isinstance(v, float) else str(v)
+
+
+def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -> dict:
+    """study.csv, study.md; returns the medians and paired differences."""
+    med = medians(rows, policies)
+    pair = {b: paired(rows, policies, b) for b in ("periodic", "bb")}
+    with open(out / "study.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        for r in rows:
+            w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in COLUMNS])
+    cols = COLUMNS[2:]
+    L = [f"# Study: {meta['n_patients']} patients x {meta['days']:g} days, meals "
+         f"{'announced (carb error ±' + format(meta['carb_error'], '.0%') + ')' if meta['announce'] else 'unannounced'}",
+         "", f"Scenario `{meta['scenario']}`, seed {meta['seed']}, designs `{meta['designs']}`. "
+         "Glucose metrics on simglucose's BG, all samples; medians over patients.", "",
+         "| policy | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for p in policies:
+        L.append(f"| {p} | " + " | ".join(_f(med[p][c]) for c in cols) + " |")
+    for base, pr in pair.items():
+        if not pr:
+            continue
+        keys = [c for c, _ in OUTCOMES]
+        L += ["", f"## Paired with {base} (median over patients of policy - {base}; "
+              "patients worse/better)", "", "| policy | " + " | ".join(keys) + " |",
+              "|---|" + "---|" * len(keys)]
+        for pol, d in pr.items():
+            L.append(f"| {pol} | " + " | ".join(
+                f"{v['median_diff']:+.1f}" + (f" ({v['worse']} worse, {v['better']} better)"
+                                              if v["worse"] is not None else "")
+                for v in d.values()) + " |")
+    L += ["", "## Per patient", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    L += ["| " + " | ".join(_f(r[c]) for c in COLUMNS) + " |" for r in rows]
+    L += ["", f"Reproduce: `{meta['command']}`", ""]
+    (out / "study.md").write_text("\n".join(L))
+    return {"medians": med, "paired": pair}
+
+
+def write_figures(out: Path, rows: list[dict], bgs: dict, policies: list[str]) -> None:
+    """fig_tir.png (per patient), fig_transmissions.png, fig_glucose.png (median day)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pats = sorted({r["patient"] for r in rows})
+    by = {(r["patient"], r["policy"]): r for r in rows}
+    x = np.arange(len(pats))
+    wb = 0.8 / len(policies)
+    for key, name, lab in (("tir_70_180_pct", "fig_tir.png", "time in 70-180 mg/dL [%]"),
+                           ("transmissions", "fig_transmissions.png", "CGM transmissions")):
+        fig, ax = plt.subplots(figsize=(max(8, 0.45 * len(pats)), 4.5))
+        for i, p in enumerate(policies):
+            ax.bar(x + (i - (len(policies) - 1) / 2) * wb, [by[(q, p)][key] for q in pats], wb,
+                   label=p)
+        ax.set_xticks(x, pats, rotation=70, fontsize=8)
+        ax.set_ylabel(lab)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for p in policies:
+        arr = np.array([b for (q, pol), b in bgs.items() if pol == p])
+        if arr.size == 0:
+            continue
+        days = (arr.shape[1] - 1) // STEPS_PER_DAY
+        day = arr[:, :days * STEPS_PER_DAY].reshape(arr.shape[0], days, STEPS_PER_DAY)
+        ax.plot(np.arange(STEPS_PER_DAY) * 5 / 60, np.median(day, axis=(0, 1)), label=p)
+    for lvl in (54, 70, 180, 250):
+        ax.axhline(lvl, color="k", lw=0.5, ls=":")
+    ax.set_xlabel("hour of day")
+    ax.set_ylabel("median BG [mg/dL] (patients x days)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig_glucose.png", dpi=110)
+    plt.close(fig)
+
+
+# ----- command line ---------------------------------------------------------------------------
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("simglucose", "numpy", "scipy", "clarabel", "highspy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "?"
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aps-study`` argument parser (default paths relative to the repository)."""
+    root = repo_root()
+    p = argparse.ArgumentParser(prog="aps-study", description=__doc__.splitlines()[0])
+    p.add_argument("--designs", default=str(root / "designs"), help="aps-design output dir")
+    p.add_argument("--scenario", default=str(root / "scenarios" / "patient_week.yaml"))
+    p.add_argument("--patients", default="all", help="all, a group or a comma list")
+    p.add_argument("--policies", default=",".join(POLICIES))
+    p.add_argument("--days", type=float, default=7.0)
+    p.add_argument("--seed", type=int, default=-1, help="-1: the scenario's")
+    ann = p.add_mutually_exclusive_group()
+    ann.add_argument("--announce", dest="announce", action="store_true", default=None)
+    ann.add_argument("--no-announce", dest="announce", action="store_false")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", default=str(root / "runs" / "study"))
+    p.add_argument("--traces", action="store_true", help="write traces/ per run")
+    p.add_argument("--settings", default="{}",
+                   help="JSON overrides of ClinicalSettings, e.g. '{\"q_lo\": 5}'")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``aps-study``."""
+    from aps_offline.system import ConfigError
+    from aps_plant.patient import load_patient_scenario
+
+    from .cohort import select_patients
+
+    args = build_parser().parse_args(argv)
+    policies = [s.strip() for s in args.policies.split(",") if s.strip()]
+    try:
+        bad = [p for p in policies if p not in POLICIES]
+        if bad or not policies:
+            raise ConfigError("--policies", f"must be among {', '.join(POLICIES)}")
+        if not args.days > 0 or args.workers < 1:
+            raise ConfigError("--days/--workers", "must be > 0 / >= 1")
+        sc = load_patient_scenario(args.scenario)
+        patients = select_patients(args.patients)
+        try:
+            settings = json.loads(args.settings)
+            from aps_controller.decision import ClinicalSettings
+
+            ClinicalSettings(**settings)
+        except (json.JSONDecodeError, TypeError) as exc:
+            raise ConfigError("--settings", f"not valid ClinicalSettings JSON ({exc})") from None
+        files = {p: Path(args.designs) / (p.replace("#", "") + ".yaml") for p in patients}
+        missing = [str(f) for f in files.values() if not f.is_file()]
+        if missing:
+            raise ConfigError("--designs", f"no design file {missing[0]} (run aps-design "
+                              "identify --patient all --out DIR)")
+    except ValueError as exc:
+        print(f"aps-study: error: {exc}", file=sys.stderr)
+        return 2
+    announce = sc.announce if args.announce is None else args.announce
+    seed = sc.seed if args.seed < 0 else args.seed
+    steps = int(round(args.days * STEPS_PER_DAY))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(p, pol) for p in patients for pol in policies]
+    t0 = time.monotonic()
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc="patient-runs", unit="run", file=sys.stderr)
+    res: dict = {}
+    with ProcessPoolExecutor(max_workers=min(args.workers, len(jobs))) as ex:
+        futs = {ex.submit(run_one, str(files[p]), args.scenario, pol, steps, seed, announce,
+                          args.traces, settings): (p, pol) for p, pol in jobs}
+        for f in as_completed(futs):
+            res[futs[f]] = f.result()
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    wall = time.monotonic() - t0
+    rows = [res[j]["row"] for j in jobs]
+    if args.traces:
+        (out / "traces").mkdir(exist_ok=True)
+        for (p, pol) in jobs:
+            (out / "traces" / f"{p.replace('#', '')}_{pol}.json").write_text(
+                json.dumps(res[(p, pol)]["trace"]))
+    tim = {k: float(sum(res[j]["timing"][k] for j in jobs))
+           for k in ("setup_s", "ode_s", "decision_s", "estimator_s")}
+    dts = np.concatenate([res[j]["timing"]["decision_times_s"] for j in jobs
+                          if res[j]["timing"]["decision_times_s"]] or [np.zeros(1)])
+    meta = {"command": "aps-study " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "scenario": Path(args.scenario).name, "designs": Path(args.designs).name,
+            "seed": seed, "days": steps / STEPS_PER_DAY, "announce": announce,
+            "settings": settings,
+            "carb_error": sc.carb_error, "policies": policies, "n_patients": len(patients),
+            "workers": args.workers, "wall_s": round(wall, 2),
+            "patient_days": len(jobs) * steps / STEPS_PER_DAY,
+            "patient_days_per_min": len(jobs) * steps / STEPS_PER_DAY / wall * 60.0,
+            "worker_time_s": {k: round(v, 2) for k, v in tim.items()},
+            "decision_ms": {"median": float(np.median(dts) * 1e3),
+                            "p99": float(np.percentile(dts, 99) * 1e3), "n": int(dts.size)},
+            "cpu_count": os.cpu_count(), "versions": _versions()}
+    summ = write_tables(out, rows, policies, meta)
+    (out / "study.json").write_text(json.dumps({"meta": meta, "rows": rows, **summ}, indent=1))
+    if not args.no_figures:
+        write_figures(out, rows, {j: res[j]["bg"] for j in jobs}, policies)
+    for pol in policies:
+        m = summ["medians"][pol]
+        print(f"{pol:>15s}: TIR {m['tir_70_180_pct']:.1f} %, <70 {m['below_70_pct']:.2f} %, "
+              f"<54 {m['below_54_pct']:.2f} %, >250 {m['above_250_pct']:.1f} %, "
+              f"transmissions {m['transmissions']:.0f}, outside C∞ {m['outside_cinf_steps']:.0f}"
+              f" (unexplained {m['outside_unexplained_steps']:.0f})")
+    print(f"{len(jobs)} runs, {meta['patient_days']:g} patient-days in {wall:.1f} s "
+          f"({meta['patient_days_per_min']:.1f} patient-days/min); worker time: "
+          + ", ".join(f"{k} {v:.1f} s" for k, v in tim.items())
+          + f"; decision p99 {meta['decision_ms']['p99']:.2f} ms; table {out / 'study.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
