@@ -10,7 +10,7 @@ STAMPS := .stamps
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
 ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_design $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-.PHONY: all venv ros pkgs run test lint clean
+.PHONY: all venv ros pkgs run test lint clean designs study
 
 all: pkgs
 
@@ -44,6 +44,18 @@ run: pkgs
 	$(VENV)/bin/aps-run --config offline/configs/paper.yaml --scenario scenarios/paper_day.yaml \
 		--policy self-triggered --steps 288 --compare --out runs/latest
 	$(VENV)/bin/aps-bag count runs/latest/bag
+
+# Issue 10: per-patient identification and designs (designs/), then the clinical study, announced
+# and unannounced (results/clinical/*: the committed files the docs quote). STUDY_DAYS=7 default.
+STUDY_DAYS ?= 7
+designs: pkgs
+	$(VENV)/bin/aps-design identify --patient all --out designs
+
+study: pkgs
+	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --out results/clinical/announced
+	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --no-announce --out results/clinical/unannounced
+	$(VENV)/bin/python bench/bench_study.py --from results/clinical/announced/study.json
+	$(VENV)/bin/python tools/clinical_report.py
 
 lint: venv
 	$(VENV)/bin/ruff check offline tests bench ros2_ws/src

@@ -29,7 +29,7 @@ state:
   h:
   - 116.16892690005636
   - 63.83107309994364
-  - 81.74249795777098
+  - 82.66376069599283
   - 94.83107309994364
 input:
   lower:
@@ -40,7 +40,7 @@ disturbance:
   lower:
   - -94.83107309994364
   upper:
-  - 81.74249795777098
+  - 82.66376069599283
 patient:
   name: child#003
   gb_mg_dl: 133.83107309994364
@@ -74,12 +74,12 @@ design:
   band_mg_dl:
   - 70.0
   - 250.0
-  coverage: 0.8
+  coverage: 0.7
   alpha: 6
   alpha_cap: 6
   facets: 6
   vertices: 6
-  status: ok
+  status: ok-below-basal
   state: 'z = (e, r): e insulin effect of temp basal, r = CGM - Gb - e'
 experiments:
   insulin:

@@ -29,7 +29,7 @@ state:
   h:
   - 112.12970809995215
   - 67.87029190004785
-  - 11.08259494473944
+  - 10.1917411198997
   - 98.87029190004785
 input:
   lower:
@@ -40,7 +40,7 @@ disturbance:
   lower:
   - -98.87029190004785
   upper:
-  - 11.08259494473944
+  - 10.1917411198997
 patient:
   name: child#005
   gb_mg_dl: 137.87029190004785
@@ -79,7 +79,7 @@ design:
   alpha_cap: 6
   facets: 6
   vertices: 6
-  status: ok
+  status: ok-below-basal
   state: 'z = (e, r): e insulin effect of temp basal, r = CGM - Gb - e'
 experiments:
   insulin:

@@ -29,7 +29,7 @@ state:
   h:
   - 98.69112609992305
   - 81.30887390007695
-  - 54.10180112148811
+  - 34.920229072314385
   - 112.30887390007695
 input:
   lower:
@@ -40,7 +40,7 @@ disturbance:
   lower:
   - -112.30887390007695
   upper:
-  - 54.10180112148811
+  - 34.920229072314385
 patient:
   name: child#008
   gb_mg_dl: 151.30887390007695
@@ -74,12 +74,12 @@ design:
   band_mg_dl:
   - 70.0
   - 250.0
-  coverage: 0.7
+  coverage: 0.6
   alpha: 6
   alpha_cap: 6
   facets: 6
   vertices: 6
-  status: ok
+  status: ok-below-basal
   state: 'z = (e, r): e insulin effect of temp basal, r = CGM - Gb - e'
 experiments:
   insulin:

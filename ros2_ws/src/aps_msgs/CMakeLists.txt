@@ -14,6 +14,7 @@ set(msg_files
   "msg/SafetyEvent.msg"
   "msg/StepSync.msg"
   "msg/RunInfo.msg"
+  "msg/MealAnnouncement.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

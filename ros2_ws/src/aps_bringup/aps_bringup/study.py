@@ -39,7 +39,7 @@ COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct"
            "above_180_pct", "above_250_pct", "cv_pct", "mean_bg_mg_dl", "transmissions",
            "reduction_pct", "outside_cinf_steps", "residual_exit_steps",
            "outside_unexplained_steps", "plgs_decisions", "insulin_u_per_day",
-           "bolus_u_per_day", "decisions", "decision_p99_ms", "min_bg_mg_dl")
+           "bolus_u_per_day", "decisions", "min_bg_mg_dl")
 OUTCOMES = (("tir_70_180_pct", np.less), ("below_70_pct", np.greater),
             ("below_54_pct", np.greater), ("above_250_pct", np.greater),
             ("transmissions", None))
@@ -125,6 +125,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     boluses: list[float] = []
     statuses: list[str] = []
     dec_times: list[float] = []
+    dec_cpu: list[float] = []
     outside = exits = unexplained = 0
     inside_prev = C.contains_point(zst.z, 1e-6)
     t_ode = t_dec = t_est = 0.0
@@ -138,10 +139,11 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
             if a is not None:
                 bolus = calc.bolus(a.announced_g, cgm)
             if t >= next_tx or a is not None:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 d = ctrl.decide(t, zst.z, pred.x, (12.0 * bolus, carbs_known))
                 t_dec += time.perf_counter() - t0
                 dec_times.append(d.solve_time_s)
+                dec_cpu.append(time.thread_time() - c0)
                 tx.append(t)
                 statuses.append(d.status)
                 buffer, buf_start = [float(v) for v in d.inputs[:, 0]], t
@@ -201,7 +203,6 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         "insulin_u_per_day": float(np.sum(rates) * 5.0 / days),
         "bolus_u_per_day": float(np.sum(boluses) / days),
         "decisions": len(dec_times),
-        "decision_p99_ms": float(np.percentile(dec_times, 99) * 1e3) if dec_times else 0.0,
         "min_bg_mg_dl": float(np.min(bgv)),
     }
     trace = None
@@ -212,7 +213,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                  "announced": [[a.step, a.announced_g] for a in ann.values()]}
     return {"row": row, "trace": trace, "bg": bg,
             "timing": {"setup_s": setup_s, "ode_s": t_ode, "decision_s": t_dec,
-                       "estimator_s": t_est, "decision_times_s": dec_times}}
+                       "estimator_s": t_est, "decision_times_s": dec_times,
+                       "decision_cpu_s": dec_cpu}}
 
 
 # ----- tables ---------------------------------------------------------------------------------
@@ -257,10 +259,11 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
         for r in rows:
             w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in COLUMNS])
     cols = COLUMNS[2:]
-    L = [f"# Study: {meta['n_patients']} patients x {meta['days']:g} days, meals "
-         f"{'announced (carb error ±' + format(meta['carb_error'], '.0%') + ')' if meta['announce'] else 'unannounced'}",
-         "", f"Scenario `{meta['scenario']}`, seed {meta['seed']}, designs `{meta['designs']}`. "
-         "Glucose metrics on simglucose's BG, all samples; medians over patients.", "",
+    meals = (f"announced (carb error ±{meta['carb_error']:.0%})" if meta["announce"]
+             else "unannounced")
+    L = [f"# Study: {meta['n_patients']} patients x {meta['days']:g} days, meals {meals}",
+         "", (f"Scenario `{meta['scenario']}`, seed {meta['seed']}, designs `{meta['designs']}`. "
+              "Glucose metrics on simglucose's BG, all samples; medians over patients."), "",
          "| policy | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
     for p in policies:
         L.append(f"| {p} | " + " | ".join(_f(med[p][c]) for c in cols) + " |")
@@ -268,8 +271,8 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
         if not pr:
             continue
         keys = [c for c, _ in OUTCOMES]
-        L += ["", f"## Paired with {base} (median over patients of policy - {base}; "
-              "patients worse/better)", "", "| policy | " + " | ".join(keys) + " |",
+        L += ["", (f"## Paired with {base} (median over patients of policy - {base}; "
+                   "patients worse/better)"), "", "| policy | " + " | ".join(keys) + " |",
               "|---|" + "---|" * len(keys)]
         for pol, d in pr.items():
             L.append(f"| {pol} | " + " | ".join(
@@ -395,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     announce = sc.announce if args.announce is None else args.announce
     seed = sc.seed if args.seed < 0 else args.seed
-    steps = int(round(args.days * STEPS_PER_DAY))
+    steps = round(args.days * STEPS_PER_DAY)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(p, pol) for p in patients for pol in policies]
@@ -426,6 +429,8 @@ def main(argv: list[str] | None = None) -> int:
            for k in ("setup_s", "ode_s", "decision_s", "estimator_s")}
     dts = np.concatenate([res[j]["timing"]["decision_times_s"] for j in jobs
                           if res[j]["timing"]["decision_times_s"]] or [np.zeros(1)])
+    dcpu = np.concatenate([res[j]["timing"]["decision_cpu_s"] for j in jobs
+                           if res[j]["timing"]["decision_cpu_s"]] or [np.zeros(1)])
     meta = {"command": "aps-study " + " ".join(argv if argv is not None else sys.argv[1:]),
             "scenario": Path(args.scenario).name, "designs": Path(args.designs).name,
             "seed": seed, "days": steps / STEPS_PER_DAY, "announce": announce,
@@ -436,7 +441,10 @@ def main(argv: list[str] | None = None) -> int:
             "patient_days_per_min": len(jobs) * steps / STEPS_PER_DAY / wall * 60.0,
             "worker_time_s": {k: round(v, 2) for k, v in tim.items()},
             "decision_ms": {"median": float(np.median(dts) * 1e3),
-                            "p99": float(np.percentile(dts, 99) * 1e3), "n": int(dts.size)},
+                            "p99": float(np.percentile(dts, 99) * 1e3), "n": int(dts.size),
+                            "cpu_median": float(np.median(dcpu) * 1e3),
+                            "cpu_p99": float(np.percentile(dcpu, 99) * 1e3),
+                            "load_average": os.getloadavg()[0]},
             "cpu_count": os.cpu_count(), "versions": _versions()}
     summ = write_tables(out, rows, policies, meta)
     (out / "study.json").write_text(json.dumps({"meta": meta, "rows": rows, **summ}, indent=1))

@@ -22,6 +22,7 @@ SAFETY_EVENTS = "/safety/events"
 SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
 START = "/sim/start"
 RUN_INFO = "/run/info"
+MEAL_ANNOUNCEMENT = "/meal/announcement"  # aps_msgs/MealAnnouncement (issue 10)
 
 #: Data and lockstep topics: reliable and transient-local with a deep history, so nothing is
 #: lost in a run and a node restarted mid-run still receives the recent messages it needs

@@ -7,9 +7,10 @@ At an announcement of ``carbs`` grams at step t with CGM glucose G [mg/dL]:
    basal (U above basal per step, signed) weighted by the fraction still to act,
    ``IOB = Σ_s dose_s · f((t - s) · 5 min)``, with the exponential insulin-action curve of
    OpenAPS/Loop (duration of action DIA = 6 h, peak 75 min, :func:`iob_fraction`).
-3. **Correction** ``K = (G - target) / CF`` [U] (CF: correction factor, mg/dL per U; target
-   120 mg/dL). Above target the correction is reduced by the positive IOB:
-   ``K = max(0, K - max(IOB, 0))``; below target it stays negative (less meal insulin when low).
+3. **Correction** [U] (CF: correction factor, mg/dL per U), with simglucose's BBController
+   thresholds: above 150 mg/dL ``K = max(0, (G - 140) / CF - max(IOB, 0))`` (the positive IOB
+   reduces it); below 100 mg/dL a reverse correction ``K = (G - 100) / CF < 0`` (less meal
+   insulin when low); otherwise 0.
 4. **Bolus** ``B = max(0, M + K)``, then what the pump can deliver in one 5-min step
    (:meth:`aps_pump.pump_model.PumpModel.bolus_units`: its increments and ``max_bolus``).
 5. The bolus goes to the pump with the step's basal/temp-basal plan; it is recorded in the IOB.
@@ -27,8 +28,10 @@ import numpy as np
 #: Duration of insulin action [min] and peak activity [min] (OpenAPS "rapid-acting" curve).
 DIA_MIN = 360.0
 PEAK_MIN = 75.0
-#: Correction target [mg/dL].
-TARGET_MG_DL = 120.0
+#: Correction target and threshold, reverse-correction level [mg/dL].
+TARGET_MG_DL = 140.0
+CORRECT_ABOVE_MG_DL = 150.0
+REVERSE_BELOW_MG_DL = 100.0
 STEP_MIN = 5.0
 
 
@@ -61,7 +64,7 @@ class BolusCalculator:
             raise ValueError("CR and CF must be > 0")
         self.cr, self.cf, self.target, self.pump = (float(cr_g_per_u), float(cf_mg_dl_per_u),
                                                     float(target_mg_dl), pump)
-        n = int(math.ceil(dia_min / STEP_MIN))
+        n = math.ceil(dia_min / STEP_MIN)
         # weights[k]: fraction on board k+1 steps after a dose given at a step's start.
         self._w = np.array([iob_fraction((k + 1) * STEP_MIN, dia_min, peak_min)
                             for k in range(n)])
@@ -82,9 +85,11 @@ class BolusCalculator:
         if not (np.isfinite(carbs_g) and carbs_g >= 0 and np.isfinite(glucose_mg_dl)):
             raise ValueError("carbs must be >= 0 and glucose finite")
         meal = carbs_g / self.cr
-        corr = (glucose_mg_dl - self.target) / self.cf
-        if corr > 0:
-            corr = max(0.0, corr - max(self.iob(), 0.0))
+        corr = 0.0
+        if glucose_mg_dl > CORRECT_ABOVE_MG_DL:
+            corr = max(0.0, (glucose_mg_dl - self.target) / self.cf - max(self.iob(), 0.0))
+        elif glucose_mg_dl < REVERSE_BELOW_MG_DL:
+            corr = (glucose_mg_dl - REVERSE_BELOW_MG_DL) / self.cf
         units = max(0.0, meal + corr)
         if self.pump is not None:
             units = self.pump.bolus_units(units, STEP_MIN)

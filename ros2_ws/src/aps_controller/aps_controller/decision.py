@@ -331,6 +331,9 @@ class _ClinicalQP:
     Yu: np.ndarray
     nv: int
     rows: int
+    F: np.ndarray
+    G: np.ndarray
+    g: np.ndarray
 
 
 class ClinicalController:
@@ -451,7 +454,8 @@ class ClinicalController:
         if not hard:
             q[nv + 2 * ny:] = SOFT_PENALTY
         return _ClinicalQP(sp.triu(sp.csc_matrix(Pd)).tocsc(), q, A, np.concatenate(b0),
-                           np.vstack(Bx), np.vstack(Bz), T, Yx, Yu, nv, A.shape[0])
+                           np.vstack(Bx), np.vstack(Bz), T, Yx, Yu, nv, A.shape[0], F,
+                           olc.G[:olc.n_state_rows], g)
 
     def plan(self, z: np.ndarray, xhat: np.ndarray, j: int, hard: bool = True,
              known0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray | None:
@@ -486,10 +490,9 @@ class ClinicalController:
         return out
 
     def _robust_ok(self, z: np.ndarray, u: np.ndarray, j: int) -> bool:
-        olc = open_loop_constraints(self.system, self.C, j)
-        ns = olc.n_state_rows
+        c = self._qp[(j, True)]
         tol = self.C.tol(self.rtol) * 10
-        return bool(np.all(olc.F[:ns] @ z + olc.G[:ns] @ u[:j] <= olc.g[:ns] + tol))
+        return bool(np.all(c.F @ z + c.G @ u[:j] <= c.g + tol))
 
     def decide(self, step: int, z: np.ndarray, xhat: np.ndarray,
                known0: tuple[float, float] = (0.0, 0.0)) -> Decision:

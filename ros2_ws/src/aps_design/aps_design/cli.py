@@ -24,7 +24,7 @@ import yaml
 from .design import ALPHA_CAP, BAND_MG_DL, design_sets, identify_patient
 
 COLUMNS = ("patient", "gb_mg_dl", "K", "p1", "p2", "nrmse_insulin_day", "nrmse_validation_day",
-           "w_lo", "w_hi", "coverage", "alpha", "facets", "vertices", "design_ms")
+           "w_lo", "w_hi", "coverage", "alpha", "facets", "vertices", "design_ms", "status")
 
 
 def file_name(patient: str) -> str:
@@ -80,19 +80,20 @@ def table_md(rows: list[dict], meta: dict) -> str:
     import numpy as np
 
     lines = [f"# Per-patient designs ({len(rows)} patients)", "",
-             f"Band {meta['band']} mg/dL, W = central coverage quantile interval of the "
-             f"residual (lowered until C∞ is non-empty), α capped at {ALPHA_CAP} steps, pump "
-             f"Insulet, temp basal <= {meta['max_basal_multiple']:g} x basal. NRMSE = "
-             "||y - ŷ|| / ||y - mean y|| on BG (insulin day: fit; validation day: a different "
-             "day with bolused meals and temp basals).", "",
+             (f"Band {meta['band']} mg/dL, W = central coverage quantile interval of the "
+              f"residual (lowered until C∞ is non-empty and basal admissible), α capped at "
+              f"{ALPHA_CAP} steps, pump Insulet, temp basal <= {meta['max_basal_multiple']:g} x "
+              "basal. NRMSE = ||y - ŷ|| / ||y - mean y|| on BG (insulin day: fit; validation "
+              "day: a different day with bolused meals and temp basals)."), "",
              "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |")
     nv = [r["nrmse_validation_day"] for r in rows]
-    lines += ["", f"Median NRMSE validation day {np.median(nv):.3f} (range {min(nv):.3f}–"
-              f"{max(nv):.3f}); coverage 0.99 for {sum(r['coverage'] >= 0.99 for r in rows)} "
-              f"of {len(rows)} patients; α = {sorted({r['alpha'] for r in rows})}; design time "
-              f"(C∞ + α) total {sum(r['design_ms'] for r in rows) / 1e3:.2f} s.", "",
+    lines += ["", (f"Median NRMSE validation day {np.median(nv):.3f} (range {min(nv):.3f}–"
+                   f"{max(nv):.3f}); coverage 0.99 for "
+                   f"{sum(r['coverage'] >= 0.99 for r in rows)} of {len(rows)} patients; α = "
+                   f"{sorted({r['alpha'] for r in rows})}; design time "
+                   f"(C∞ + α) total {sum(r['design_ms'] for r in rows) / 1e3:.2f} s."), "",
               f"Reproduce: `{meta['command']}`", ""]
     return "\n".join(lines)
 
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             "wall_s": round(time.monotonic() - t0, 2)}
     (out / "summary.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     (out / "summary.md").write_text(table_md(rows, meta))
-    bad = [r["patient"] for r in rows if r["status"] != "ok"]
+    bad = [r["patient"] for r in rows if not r["status"].startswith("ok")]
     print(f"{len(rows)} patients in {meta['wall_s']:.1f} s; design files in {out}/; "
           f"table {out / 'summary.md'}" + (f"; no design for {', '.join(bad)}" if bad else ""))
     return 3 if bad else 0

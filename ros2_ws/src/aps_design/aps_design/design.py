@@ -32,10 +32,11 @@ r in W} (the band is configurable); U = [-basal, min(pump max_basal, m x basal) 
 U/h (no negative insulin; m = 4 by default, the pump's own limit of 30 U/min never binds);
 W = the central ``coverage`` quantile interval of the residual (default 0.99). When C∞ is
 empty at that coverage the design lowers the coverage over :data:`COVERAGES` and records the
-coverage it reached. It also requires basal at rest to be robustly safe, i.e. the origin
-(e, r) = (0, 0) in C∞: otherwise the guarantee could only be kept by running the patient
-permanently below basal (measured: for 14 of 30 patients the 0.99-coverage W has
-w_lo < 70 - Gb, so C∞ demanded e > 0, i.e. less insulin than basal, at every step).
+coverage it reached. It prefers the highest coverage at which basal is robustly admissible,
+i.e. (e, r) = (0, clip(0, w_lo, w_hi)) in C∞: otherwise the guarantee can only be kept by
+running the patient permanently below basal (C∞ demands e > 0 when w_lo < 70 - Gb). When no
+coverage admits basal, the highest coverage with C∞ and α >= 1 is kept, status
+``ok-below-basal``.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from datetime import datetime
 import numpy as np
 
 from .experiment import STEPS_PER_DAY, Plan, run_plan
-from .model import InsulinModel, MealModel, fit_insulin, fit_meal, nrmse
+from .model import InsulinModel, fit_insulin, fit_meal, nrmse
 
 BAND_MG_DL = (70.0, 250.0)
 COVERAGES = (0.99, 0.98, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55, 0.5)
@@ -228,6 +229,7 @@ def design_sets(ident: dict, band: tuple[float, float] = BAND_MG_DL,
 
     t0 = time.perf_counter()
     last = "empty"
+    fallback: DesignResult | None = None
     for cov in coverages:
         doc = robust_doc(ident, cov, band, max_basal_multiple)
         if doc["disturbance"]["upper"][0] - doc["disturbance"]["lower"][0] >= band[1] - band[0]:
@@ -238,13 +240,21 @@ def design_sets(ident: dict, band: tuple[float, float] = BAND_MG_DL,
         if not res.converged:
             last = res.status
             continue
-        if not res.set.contains_point(np.zeros(2)):
-            last = "basal at rest not in C∞"
-            continue
         a = safe_time(s, res.set, j_max=alpha_cap).alpha
-        if a >= 1:
-            C = res.set.minimal()
+        if a < 1:
+            last = "alpha = 0"
+            continue
+        C = res.set.minimal()
+        lo, hi = doc["disturbance"]["lower"][0], doc["disturbance"]["upper"][0]
+        rest = np.array([0.0, min(max(0.0, lo), hi)])
+        if C.contains_point(rest):
             return DesignResult(doc, cov, C.n_constraints, len(C.vertices()), a,
                                 time.perf_counter() - t0, "ok")
+        if fallback is None:
+            fallback = DesignResult(doc, cov, C.n_constraints, len(C.vertices()), a, 0.0,
+                                    "ok-below-basal")
+    if fallback is not None:
+        fallback.design_s = time.perf_counter() - t0
+        return fallback
     return DesignResult(robust_doc(ident, coverages[-1], band, max_basal_multiple),
                         coverages[-1], 0, 0, 0, time.perf_counter() - t0, last)

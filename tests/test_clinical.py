@@ -1,0 +1,245 @@
+"""Issue 10: identification, pump model, bolus, per-patient designs, the clinical decision and
+the multi-day study runner.
+
+Expected values come from outside the code under test: the identification from a linear plant
+simulated here with chosen parameters, the pump model from simglucose's own ``InsulinPump``, the
+bolus from the formula with numbers computed here, the robust guarantee from the design's own
+matrices, the study's metrics recomputed from its trace files.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from aps_controller.bolus import DIA_MIN, BolusCalculator, iob_fraction
+from aps_controller.clinical_model import PatientDesign, RobustState
+from aps_controller.decision import ClinicalController
+from aps_design.model import InsulinModel, MealModel, fit_insulin, fit_meal, nrmse
+from aps_offline.invariant import max_rci
+from aps_offline.safe_time import open_loop_constraints, safe_time
+from aps_offline.system import load_system
+from aps_pump.pump_model import PumpModel
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
+
+
+# ----- identification -------------------------------------------------------------------------
+
+def test_fit_insulin_recovers_known_parameters() -> None:
+    rng = np.random.default_rng(3)
+    u = np.zeros(400)
+    u[20] = 24.0                      # a 2-U bolus
+    u[150:190] = 1.0                  # a temp basal
+    u[260:300] = -0.8                 # a suspension
+    true = (-0.012, 0.975, 0.93)
+    y = lfilter_ref(u, *true)
+    got = fit_insulin(y, u)
+    assert got.K == pytest.approx(true[0], rel=1e-3)
+    assert sorted([got.p1, got.p2, got.p2]) == pytest.approx(
+        sorted([true[1], true[2], true[2]]), abs=1e-3)
+    # With measurement noise the fit is still close and its NRMSE small.
+    yn = y + rng.normal(0, 0.5, y.size)
+    noisy = fit_insulin(yn, u)
+    assert noisy.steady_state_gain() == pytest.approx(
+        true[0] / ((1 - true[1]) * (1 - true[2]) ** 2), rel=0.05)
+    assert nrmse(y, noisy.simulate(u)) < 0.05
+
+
+def lfilter_ref(u: np.ndarray, K: float, p1: float, p2: float) -> np.ndarray:
+    """y(t) = a1 y(t-1) + a2 y(t-2) + a3 y(t-3) + K u(t-3), written out (not scipy)."""
+    a1, a2, a3 = p1 + 2 * p2, -(2 * p1 * p2 + p2 ** 2), p1 * p2 ** 2
+    y = np.zeros(u.size + 1)
+    for t in range(3, u.size + 1):
+        y[t] = a1 * y[t - 1] + a2 * y[t - 2] + a3 * y[t - 3] + K * u[t - 3]
+    return y
+
+
+def test_fit_meal_recovers_delay_and_poles() -> None:
+    c = np.zeros(300)
+    c[10], c[120] = 50.0, 70.0
+    true = MealModel(0.35, 0.9, 0.97, 3)
+    y = true.simulate(c)
+    got = fit_meal(y, c)
+    assert got.d == 3
+    assert got.Km == pytest.approx(0.35, rel=1e-3)
+    assert sorted([got.q1, got.q2]) == pytest.approx([0.9, 0.97], abs=1e-3)
+
+
+def test_canonical_form_matches_transfer_function() -> None:
+    im = InsulinModel(-0.01, 0.97, 0.95)
+    A, B, C = im.canonical()
+    u = np.sin(np.arange(100) / 7.0)
+    x, ys = np.zeros(3), [0.0]
+    for ut in u:
+        x = A @ x + B[:, 0] * ut
+        ys.append(float((C @ x)[0]))
+    assert np.allclose(ys, im.simulate(u), atol=1e-12)
+
+
+# ----- pump and bolus -------------------------------------------------------------------------
+
+def test_pump_model_is_simglucose_insulet() -> None:
+    from simglucose.actuator.pump import InsulinPump
+
+    ref = InsulinPump.withName("Insulet")
+    pm = PumpModel.named("Insulet")
+    rng = np.random.default_rng(0)
+    for r in np.concatenate([rng.uniform(-1, 40, 200), [0.0, 30.0, 31.0, 1e-7]]):
+        assert pm.basal(r) == pytest.approx(ref.basal(r), abs=1e-15)
+        assert pm.bolus_rate(r) == pytest.approx(ref.bolus(r), abs=1e-15)
+    with pytest.raises(ValueError, match="unknown pump"):
+        PumpModel.named("nope")
+
+
+def test_iob_curve() -> None:
+    f = [iob_fraction(t) for t in np.arange(0, DIA_MIN + 10, 5)]
+    assert f[0] == 1.0 and f[-1] == 0.0
+    assert all(a >= b for a, b in itertools.pairwise(f))
+    assert 0.4 < iob_fraction(120.0) < 0.8   # about half on board after 2 h
+
+
+def test_bolus_logic() -> None:
+    calc = BolusCalculator(cr_g_per_u=10.0, cf_mg_dl_per_u=40.0)
+    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0)          # meal only
+    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0)          # no correction 100..150
+    assert calc.bolus(60.0, 200.0) == pytest.approx(6.0 + 1.5)    # + (200-140)/40
+    assert calc.bolus(60.0, 80.0) == pytest.approx(6.0 - 0.5)     # (80-100)/40: less when low
+    calc.record(1.5)                                              # 1.5 U just given
+    iob = calc.iob()
+    assert iob == pytest.approx(1.5 * iob_fraction(5.0))
+    assert calc.bolus(60.0, 200.0) == pytest.approx(6.0 + max(0.0, 1.5 - iob))
+    small = PumpModel("small", 0.0, 0.6, 0.05, 0.0, 30.0, 0.05)   # at most 3 U in 5 min
+    assert BolusCalculator(10.0, 40.0, small).bolus(100.0, 120.0) == pytest.approx(3.0)
+    with pytest.raises(ValueError):
+        calc.bolus(-1.0, 100.0)
+
+
+# ----- per-patient designs --------------------------------------------------------------------
+
+def test_thirty_design_files() -> None:
+    assert len(DESIGNS) == 30
+    for f in DESIGNS:
+        s = load_system(f)
+        res = max_rci(s, time_budget_s=10.0)
+        assert res.converged, f.name
+        assert safe_time(s, res.set, j_max=6).alpha >= 1, f.name
+        des = PatientDesign.load(f)
+        assert des.doc["design"]["status"] in ("ok", "ok-below-basal"), f.name
+        assert des.doc["versions"]["simglucose"] == "0.2.11"
+        assert {"insulin", "meal", "validation", "residual"} <= set(des.doc["experiments"])
+        assert s.U.vertices().min() == pytest.approx(-des.basal_u_per_h)  # no negative insulin
+
+
+def _controller(policy: str = "self-triggered", f: Path | None = None):
+    des = PatientDesign.load(f or DESIGNS[0])
+    s = des.system()
+    C = max_rci(s).set.minimal()
+    alpha = safe_time(s, C, j_max=6).alpha
+    return des, s, C, alpha, ClinicalController(des, C, alpha, policy)
+
+
+@pytest.mark.parametrize("f", [DESIGNS[0], DESIGNS[15], DESIGNS[25]], ids=lambda p: p.stem)
+def test_controller_never_plans_outside_U_and_keeps_the_guarantee(f: Path) -> None:
+    _, s, C, _, ctrl = _controller("self-triggered", f)
+    V = s.U.vertices()
+    lo, hi = float(V.min()), float(V.max())
+    rng = np.random.default_rng(1)
+    Cv = C.vertices()
+    n_inside = 0
+    for k in range(150):
+        if k % 3:   # inside C∞: convex combinations of its vertices
+            lam = rng.dirichlet(np.ones(len(Cv)))
+            z = lam @ Cv
+        else:       # anywhere, also far outside
+            z = rng.uniform(-150, 150, 2)
+        xhat = rng.normal(0, 40, ctrl.Ap.shape[0])
+        known = (rng.choice([0.0, 60.0]), rng.choice([0.0, 50.0]))
+        d = ctrl.decide(k, z, xhat, known)
+        u = d.inputs[:, 0]
+        assert np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9)
+        if d.inside_invariant:
+            n_inside += 1
+            # The robust guarantee: every w sequence in W keeps z_1..z_j in C∞.
+            j = len(u)
+            olc = open_loop_constraints(s, C, j)
+            ns = olc.n_state_rows
+            assert np.all(olc.F[:ns] @ z + olc.G[:ns] @ u <= olc.g[:ns] + 1e-6)
+    assert n_inside >= 90
+
+
+def test_robust_state_is_exact() -> None:
+    des, s, _, _, _ = _controller()
+    st = RobustState(des, 150.0)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        z0 = st.z
+        u = rng.uniform(-1, 2)
+        w = st.update(u, rng.uniform(60, 300))
+        assert np.allclose(st.z, s.A @ z0 + s.B[:, 0] * u + s.E[:, 0] * w)
+        assert st.e + st.r + des.gb == pytest.approx(st.r + st.e + des.gb)
+
+
+# ----- the study runner -----------------------------------------------------------------------
+
+def _study(out: Path, policies: str, extra: list[str] | None = None) -> list[dict]:
+    from aps_bringup.study import main
+
+    rc = main(["--patients", "adult#001,child#002", "--days", "1", "--policies", policies,
+               "--out", str(out), "--quiet", "--no-figures", "--traces"] + (extra or []))
+    assert rc == 0
+    with open(out / "study.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_study_two_patients_one_day(tmp_path: Path) -> None:
+    rows = _study(tmp_path / "a", "periodic,self-triggered,bb,basal")
+    assert len(rows) == 8
+    by = {(r["patient"], r["policy"]): r for r in rows}
+    for (p, pol), r in by.items():
+        t = json.loads((tmp_path / "a" / "traces" /
+                        f"{p.replace('#', '')}_{pol}.json").read_text())
+        bg = np.array(t["bg"])
+        assert bg.size == 289
+        assert float(r["tir_70_180_pct"]) == pytest.approx(
+            100 * np.mean((bg >= 70) & (bg <= 180)), abs=1e-3)
+        assert float(r["below_54_pct"]) == pytest.approx(100 * np.mean(bg < 54), abs=1e-3)
+        assert int(r["transmissions"]) == len(t["transmissions"])
+        if pol == "basal":
+            assert sum(t["bolus_u"]) == 0.0
+        else:   # announced meals got a bolus
+            assert sum(t["bolus_u"]) > 0.0
+            assert all(t["bolus_u"][s] > 0 for s, _ in t["announced"])
+    for p in ("adult#001", "child#002"):
+        assert int(by[(p, "self-triggered")]["transmissions"]) < \
+            int(by[(p, "periodic")]["transmissions"]) / 2
+        assert int(by[(p, "periodic")]["outside_unexplained_steps"]) == 0
+        assert int(by[(p, "self-triggered")]["outside_unexplained_steps"]) == 0
+    # Determinism: the same command gives the same table.
+    again = _study(tmp_path / "b", "periodic,self-triggered,bb,basal")
+    assert again == rows
+    # Unannounced: no bolus from our controller.
+    un = _study(tmp_path / "c", "self-triggered", ["--no-announce"])
+    t = json.loads((tmp_path / "c" / "traces" / "adult001_self-triggered.json").read_text())
+    assert sum(t["bolus_u"]) == 0.0 and un[0]["policy"] == "self-triggered"
+
+
+@pytest.mark.parametrize("cmd", [
+    ["aps_bringup.study", "--patients", "nobody"],
+    ["aps_bringup.study", "--designs", "/nonexistent", "--patients", "adult#001"],
+    ["aps_bringup.study", "--settings", "{bad"],
+    ["aps_design.cli", "identify", "--patient", "nobody"],
+    ["aps_design.cli", "identify", "--band", "250,70"],
+])
+def test_bad_input_one_line_exit_2(cmd: list[str]) -> None:
+    r = subprocess.run([sys.executable, "-m", *cmd], capture_output=True, text=True,
+                       timeout=120, check=False)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1

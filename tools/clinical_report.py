@@ -1,0 +1,140 @@
+"""Write docs/clinical_results.md from the committed result files (no number typed by hand).
+
+Reads ``designs/summary.json`` (aps-design identify), ``results/clinical/announced/study.json``
+and ``results/clinical/unannounced/study.json`` (aps-study) and writes the headline tables and
+the issue's targets with the measured figure and met / not met.
+
+    .venv/bin/python tools/clinical_report.py        # part of `make study`
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+COLS = (("tir_70_180_pct", "TIR 70-180 %"), ("below_70_pct", "< 70 %"),
+        ("below_54_pct", "< 54 %"), ("above_180_pct", "> 180 %"), ("above_250_pct", "> 250 %"),
+        ("cv_pct", "CV %"), ("mean_bg_mg_dl", "mean BG"), ("transmissions", "transmissions"),
+        ("reduction_pct", "fewer tx %"), ("outside_cinf_steps", "outside C∞"),
+        ("residual_exit_steps", "w ∉ W"), ("outside_unexplained_steps", "outside, w ∈ W"),
+        ("insulin_u_per_day", "insulin U/day"))
+
+
+def _load(p: Path) -> dict | None:
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def _table(st: dict) -> list[str]:
+    pols = st["meta"]["policies"]
+    med = st["medians"]
+    out = ["| policy | " + " | ".join(h for _, h in COLS) + " |", "|---|" + "---|" * len(COLS)]
+    for p in pols:
+        out.append(f"| {p} | " + " | ".join(f"{med[p][c]:.2f}" if c.endswith("pct") and
+                                            "below" in c else f"{med[p][c]:.1f}"
+                                            for c, _ in COLS) + " |")
+    for base in ("periodic", "bb"):
+        pr = st["paired"].get(base) or {}
+        if not pr:
+            continue
+        keys = list(next(iter(pr.values())))
+        out += ["", f"Paired with {base} (median over patients of policy − {base}; patients "
+                "worse / better):", "", "| policy | " + " | ".join(keys) + " |",
+                "|---|" + "---|" * len(keys)]
+        for pol, d in pr.items():
+            out.append(f"| {pol} | " + " | ".join(
+                f"{v['median_diff']:+.2f}" + (f" ({v['worse']} / {v['better']})"
+                                              if v["worse"] is not None else "")
+                for v in d.values()) + " |")
+    m = st["meta"]
+    out += ["", f"{m['n_patients']} patients x {m['days']:g} days, seed {m['seed']}, "
+            f"{m['patient_days']:g} patient-days in {m['wall_s']:.0f} s "
+            f"({m['patient_days_per_min']:.1f} patient-days/min, {m['workers']} workers); "
+            f"decision latency median {m['decision_ms']['median']:.3f} ms, p99 "
+            f"{m['decision_ms']['p99']:.3f} ms. Command: `{m['command']}`."]
+    return out
+
+
+def _targets(st: dict) -> list[str]:
+    rows = st["rows"]
+    med = st["medians"]
+    by = {(r["patient"], r["policy"]): r for r in rows}
+    pats = sorted({r["patient"] for r in rows})
+    s, bb, per = med.get("self-triggered"), med.get("bb"), med.get("periodic")
+    out = ["| target | measured | met |", "|---|---|---|"]
+
+    def t(name: str, val: str, ok: bool) -> None:
+        out.append(f"| {name} | {val} | {'met' if ok else 'NOT met'} |")
+
+    if s is None:
+        return out
+    t("self-triggered median TIR >= 85 %", f"{s['tir_70_180_pct']:.1f} %",
+      s["tir_70_180_pct"] >= 85)
+    if bb is not None:
+        d = s["tir_70_180_pct"] - bb["tir_70_180_pct"]
+        t("within 2 points of bb", f"{d:+.1f} points (bb {bb['tir_70_180_pct']:.1f} %)",
+          d >= -2)
+    t("median time < 70 <= 1 %", f"{s['below_70_pct']:.2f} %", s["below_70_pct"] <= 1)
+    t("median time < 54 <= 0.2 %", f"{s['below_54_pct']:.2f} %", s["below_54_pct"] <= 0.2)
+    worst = max(by[(p, "self-triggered")]["below_54_pct"] for p in pats)
+    t("time < 54 <= 1 % for every patient", f"max {worst:.2f} %", worst <= 1)
+    if per is not None:
+        red = 100 * (1 - s["transmissions"] / per["transmissions"])
+        t("transmissions >= 50 % fewer than periodic", f"{red:.1f} % fewer (median counts)",
+          red >= 50)
+        d = float(np.median([by[(p, "self-triggered")]["tir_70_180_pct"]
+                             - by[(p, "periodic")]["tir_70_180_pct"] for p in pats]))
+        t("paired TIR (self-triggered − periodic) >= −1 point", f"{d:+.2f}", d >= -1)
+    unex = sum(by[(p, "self-triggered")]["outside_unexplained_steps"] for p in pats)
+    t("outside C∞ only after w ∉ W", f"{unex} steps outside with w ∈ W (all patients)", unex == 0)
+    m = st["meta"]
+    t("throughput >= 130 patient-days/min", f"{m['patient_days_per_min']:.1f}",
+      m["patient_days_per_min"] >= 130)
+    t("decision p99 <= 2 ms", f"{m['decision_ms']['p99']:.3f} ms", m["decision_ms"]["p99"] <= 2)
+    return out
+
+
+def main() -> int:
+    des = _load(ROOT / "designs" / "summary.json")
+    ann = _load(ROOT / "results" / "clinical" / "announced" / "study.json")
+    una = _load(ROOT / "results" / "clinical" / "unannounced" / "study.json")
+    L = ["# Clinical study: results (generated)", "",
+         "Written by `.venv/bin/python tools/clinical_report.py` (run by `make study`) from the "
+         "committed files `designs/summary.json`, `results/clinical/announced/study.json` and "
+         "`results/clinical/unannounced/study.json`. Method: [clinical.md](clinical.md).", ""]
+    if des is not None:
+        rows = des["rows"]
+        nv = [r["nrmse_validation_day"] for r in rows]
+        L += ["## Per-patient designs", "",
+              f"{len(rows)} patients; command `{des['meta']['command']}`. Full table: "
+              "[designs/summary.md](../designs/summary.md).", "",
+              "| quantity | median | min | max |", "|---|---|---|---|"]
+        for key, name in (("nrmse_insulin_day", "NRMSE insulin day (fit)"),
+                          ("nrmse_validation_day", "NRMSE validation day"),
+                          ("coverage", "coverage of W"), ("w_lo", "w_lo mg/dL"),
+                          ("w_hi", "w_hi mg/dL"), ("alpha", "α (steps)"),
+                          ("facets", "C∞ facets"), ("vertices", "C∞ vertices"),
+                          ("design_ms", "design time ms (C∞ + α)")):
+            v = [r[key] for r in rows]
+            L.append(f"| {name} | {np.median(v):.3g} | {min(v):.3g} | {max(v):.3g} |")
+        st = {}
+        for r in rows:
+            st[r.get("status", "ok")] = st.get(r.get("status", "ok"), 0) + 1
+        L += ["", "Design status: " + ", ".join(f"{k}: {v}" for k, v in sorted(st.items()))
+              + f"; median NRMSE on the validation day {np.median(nv):.3f}.", ""]
+    for name, st in (("Announced meals (±20 % carb error)", ann),
+                     ("Unannounced meals", una)):
+        if st is None:
+            L += [f"## {name}", "", "(no result file)", ""]
+            continue
+        L += [f"## {name}", ""] + _table(st) + ["", "Targets:", ""] + _targets(st) + [""]
+    (ROOT / "docs" / "clinical_results.md").write_text("\n".join(L))
+    print(f"wrote {ROOT / 'docs' / 'clinical_results.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
