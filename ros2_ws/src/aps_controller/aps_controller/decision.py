@@ -506,8 +506,15 @@ class ClinicalController:
         u = self.plan(z, xhat, n_plan, hard=inside, known0=known0)
         status = "optimal" if inside else "outside"
         if u is None:
+            # Numerical trouble (near a vertex of C∞): τ(z)'s LP gives a robust sequence.
             u = np.zeros(self.cfg.horizon_steps)
             status = "solver-failed"
+            if inside:
+                jt, useq = tau(self.system, self.C, z, j_max=n_plan, rtol=self.rtol)
+                if jt >= 1:
+                    u[:jt] = np.clip(useq[:, 0], self.u_min, self.u_max)
+                    j, n_plan = min(j, jt), jt
+                    status = "fallback-lp"
         pred = self.predicted(xhat, u[:self.cfg.plgs_steps], known0)
         if np.min(pred) < self.cfg.plgs_mg_dl and np.any(u[:n_plan] > self.u_min):
             susp = u.copy()

@@ -5,7 +5,7 @@
 system file per patient (``designs/<patient>.yaml``: loadable by ``aps-offline`` and the
 controller; it records the simglucose version, the experiments, the fit quality and the
 coverage of W), then ``designs/summary.md`` and ``summary.json`` (NRMSE, α, facets, vertices,
-W and its coverage, times). ``aps-design table --designs designs/`` prints the table again.
+W and its coverage, times). ``aps-design table --designs designs/`` renders ``summary.md`` again from ``summary.json``.
 Deterministic: the same command writes the same files (up to the recorded timings).
 Exit codes: 0 ok, 2 bad input, 3 a patient without a design.
 """
@@ -114,15 +114,18 @@ def main(argv: list[str] | None = None) -> int:
     ide.add_argument("--max-basal-multiple", type=float, default=4.0)
     ide.add_argument("--workers", type=int, default=2)
     ide.add_argument("--quiet", action="store_true")
-    tab = sub.add_parser("table", help="print the summary table of a designs directory")
+    tab = sub.add_parser("table", help="render and print summary.md from summary.json")
     tab.add_argument("--designs", default="designs")
     args = p.parse_args(argv)
     if args.cmd == "table":
-        f = Path(args.designs) / "summary.md"
+        f = Path(args.designs) / "summary.json"
         if not f.is_file():
             print(f"aps-design: error: no {f} (run aps-design identify first)", file=sys.stderr)
             return 2
-        print(f.read_text())
+        doc = json.loads(f.read_text())
+        text = table_md(doc["rows"], doc["meta"])
+        (Path(args.designs) / "summary.md").write_text(text)
+        print(text)
         return 0
     names = patient_names()
     sel: list[str] = []
