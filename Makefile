@@ -48,12 +48,15 @@ run: pkgs
 # Issue 10: per-patient identification and designs (designs/), then the clinical study, announced
 # and unannounced (results/clinical/*: the committed files the docs quote). STUDY_DAYS=7 default.
 STUDY_DAYS ?= 7
+# Unannounced: 2 days and no bb (without announcements bb is basal) to fit the time budget.
+UNANNOUNCED_DAYS ?= 2
 designs: pkgs
 	$(VENV)/bin/aps-design identify --patient all --out designs
 
 study: pkgs
 	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --out results/clinical/announced
-	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --no-announce --out results/clinical/unannounced
+	$(VENV)/bin/aps-study --days $(UNANNOUNCED_DAYS) --no-announce \
+		--policies periodic,self-triggered,adaptive,basal --out results/clinical/unannounced
 	$(VENV)/bin/python bench/bench_study.py --from results/clinical/announced/study.json
 	$(VENV)/bin/python tools/clinical_report.py
 

@@ -431,6 +431,15 @@ def main(argv: list[str] | None = None) -> int:
                           if res[j]["timing"]["decision_times_s"]] or [np.zeros(1)])
     dcpu = np.concatenate([res[j]["timing"]["decision_cpu_s"] for j in jobs
                            if res[j]["timing"]["decision_cpu_s"]] or [np.zeros(1)])
+    by_policy = {}
+    for pol in policies:
+        ds = [x for j in jobs if j[1] == pol for x in res[j]["timing"]["decision_cpu_s"]]
+        dw = [x for j in jobs if j[1] == pol for x in res[j]["timing"]["decision_times_s"]]
+        if ds:
+            by_policy[pol] = {"n": len(ds), "wall_median_ms": float(np.median(dw) * 1e3),
+                              "wall_p99_ms": float(np.percentile(dw, 99) * 1e3),
+                              "cpu_median_ms": float(np.median(ds) * 1e3),
+                              "cpu_p99_ms": float(np.percentile(ds, 99) * 1e3)}
     meta = {"command": "aps-study " + " ".join(argv if argv is not None else sys.argv[1:]),
             "scenario": Path(args.scenario).name, "designs": Path(args.designs).name,
             "seed": seed, "days": steps / STEPS_PER_DAY, "announce": announce,
@@ -444,7 +453,7 @@ def main(argv: list[str] | None = None) -> int:
                             "p99": float(np.percentile(dts, 99) * 1e3), "n": int(dts.size),
                             "cpu_median": float(np.median(dcpu) * 1e3),
                             "cpu_p99": float(np.percentile(dcpu, 99) * 1e3),
-                            "load_average": os.getloadavg()[0]},
+                            "load_average": os.getloadavg()[0], "by_policy": by_policy},
             "cpu_count": os.cpu_count(), "versions": _versions()}
     summ = write_tables(out, rows, policies, meta)
     (out / "study.json").write_text(json.dumps({"meta": meta, "rows": rows, **summ}, indent=1))
