@@ -41,8 +41,8 @@ def _table(st: dict) -> list[str]:
         if not pr:
             continue
         keys = list(next(iter(pr.values())))
-        out += ["", f"Paired with {base} (median over patients of policy − {base}; patients "
-                "worse / better):", "", "| policy | " + " | ".join(keys) + " |",
+        out += ["", (f"Paired with {base} (median over patients of policy − {base}; patients "
+                "worse / better):"), "", "| policy | " + " | ".join(keys) + " |",
                 "|---|" + "---|" * len(keys)]
         for pol, d in pr.items():
             out.append(f"| {pol} | " + " | ".join(
@@ -50,11 +50,20 @@ def _table(st: dict) -> list[str]:
                                               if v["worse"] is not None else "")
                 for v in d.values()) + " |")
     m = st["meta"]
-    out += ["", f"{m['n_patients']} patients x {m['days']:g} days, seed {m['seed']}, "
+    w = m["worker_time_s"]
+    tot = sum(w.values())
+    dm = m["decision_ms"]
+    out += ["", "Where the worker time goes: " + ", ".join(
+        f"{k.replace('_s', '')} {100 * v / tot:.1f} %" for k, v in w.items())
+        + f" ({tot / m['patient_days']:.2f} worker-s per patient-day); decision CPU time "
+        f"median {dm.get('cpu_median', float('nan')):.3f} ms, p99 "
+        f"{dm.get('cpu_p99', float('nan')):.3f} ms (load average at the end "
+        f"{dm.get('load_average', float('nan')):.1f} on {m['cpu_count']} cores)."]
+    out += ["", (f"{m['n_patients']} patients x {m['days']:g} days, seed {m['seed']}, "
             f"{m['patient_days']:g} patient-days in {m['wall_s']:.0f} s "
             f"({m['patient_days_per_min']:.1f} patient-days/min, {m['workers']} workers); "
             f"decision latency median {m['decision_ms']['median']:.3f} ms, p99 "
-            f"{m['decision_ms']['p99']:.3f} ms. Command: `{m['command']}`."]
+            f"{m['decision_ms']['p99']:.3f} ms. Command: `{m['command']}`.")]
     return out
 
 
@@ -93,7 +102,11 @@ def _targets(st: dict) -> list[str]:
     m = st["meta"]
     t("throughput >= 130 patient-days/min", f"{m['patient_days_per_min']:.1f}",
       m["patient_days_per_min"] >= 130)
-    t("decision p99 <= 2 ms", f"{m['decision_ms']['p99']:.3f} ms", m["decision_ms"]["p99"] <= 2)
+    t("decision p99 <= 2 ms (wall clock, all policies)", f"{m['decision_ms']['p99']:.3f} ms",
+      m["decision_ms"]["p99"] <= 2)
+    if "cpu_p99" in m["decision_ms"]:
+        t("decision p99 <= 2 ms (thread CPU time, all policies)",
+          f"{m['decision_ms']['cpu_p99']:.3f} ms", m["decision_ms"]["cpu_p99"] <= 2)
     return out
 
 
@@ -102,15 +115,15 @@ def main() -> int:
     ann = _load(ROOT / "results" / "clinical" / "announced" / "study.json")
     una = _load(ROOT / "results" / "clinical" / "unannounced" / "study.json")
     L = ["# Clinical study: results (generated)", "",
-         "Written by `.venv/bin/python tools/clinical_report.py` (run by `make study`) from the "
+         ("Written by `.venv/bin/python tools/clinical_report.py` (run by `make study`) from the "
          "committed files `designs/summary.json`, `results/clinical/announced/study.json` and "
-         "`results/clinical/unannounced/study.json`. Method: [clinical.md](clinical.md).", ""]
+         "`results/clinical/unannounced/study.json`. Method: [clinical.md](clinical.md)."), ""]
     if des is not None:
         rows = des["rows"]
         nv = [r["nrmse_validation_day"] for r in rows]
         L += ["## Per-patient designs", "",
-              f"{len(rows)} patients; command `{des['meta']['command']}`. Full table: "
-              "[designs/summary.md](../designs/summary.md).", "",
+              (f"{len(rows)} patients; command `{des['meta']['command']}`. Full table: "
+              "[designs/summary.md](../designs/summary.md)."), "",
               "| quantity | median | min | max |", "|---|---|---|---|"]
         for key, name in (("nrmse_insulin_day", "NRMSE insulin day (fit)"),
                           ("nrmse_validation_day", "NRMSE validation day"),
