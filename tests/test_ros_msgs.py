@@ -109,6 +109,12 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "seed": "int64",
         "steps": "int64",
     },
+    "MealAnnouncement": {
+        "stamp": "builtin_interfaces/Time",
+        "step": "int64",
+        "meal_minute": "int64",
+        "carbs_g": "double",
+    },
 }
 
 EXPECTED_CONSTANTS: dict[str, dict[str, int]] = {
