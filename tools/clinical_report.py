@@ -97,6 +97,10 @@ def _targets(st: dict) -> list[str]:
         d = float(np.median([by[(p, "self-triggered")]["tir_70_180_pct"]
                              - by[(p, "periodic")]["tir_70_180_pct"] for p in pats]))
         t("paired TIR (self-triggered − periodic) >= −1 point", f"{d:+.2f}", d >= -1)
+    steps = st["meta"]["days"] * 288
+    ex = [100 * by[(p, "self-triggered")]["residual_exit_steps"] / steps for p in pats]
+    out.append(f"| (report) residual outside W, self-triggered | median {np.median(ex):.2f} % "
+               f"of steps (range {min(ex):.2f}-{max(ex):.2f} %) | - |")
     unex = sum(by[(p, "self-triggered")]["outside_unexplained_steps"] for p in pats)
     t("outside C∞ only after w ∉ W", f"{unex} steps outside with w ∈ W (all patients)", unex == 0)
     m = st["meta"]
