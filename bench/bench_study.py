@@ -34,6 +34,12 @@ def summarize(meta: dict) -> dict:
         "decision_ms": {k: round(v, 3) if isinstance(v, float) else v
                         for k, v in meta["decision_ms"].items()},
         "workers": meta["workers"],
+        # CPU seconds of the workers per patient-day, and what 2 dedicated cores would give.
+        "cpu_s_per_patient_day": (round(meta["worker_cpu_s"] / meta["patient_days"], 3)
+                                  if "worker_cpu_s" in meta else None),
+        "projected_patient_days_per_min_2_cores": (
+            round(2 * 60 * meta["patient_days"] / meta["worker_cpu_s"], 1)
+            if meta.get("worker_cpu_s") else None),
     }
 
 
@@ -73,6 +79,10 @@ def main() -> int:
               f"{out['median_patient_days_per_min']:.1f} ({r['workers']} workers; target >= 130)")
         print(f"worker seconds per patient-day: {r['worker_s_per_patient_day']:.3f}; shares: "
               + ", ".join(f"{k} {v:.1f} %" for k, v in r["share_pct"].items()))
+        if r["cpu_s_per_patient_day"] is not None:
+            print(f"worker CPU seconds per patient-day: {r['cpu_s_per_patient_day']:.3f} -> "
+                  f"{r['projected_patient_days_per_min_2_cores']:.1f} patient-days/min on 2 "
+                  "dedicated cores")
         print(f"decision latency: median {r['decision_ms']['median']:.3f} ms, p99 "
               f"{r['decision_ms']['p99']:.3f} ms over {r['decision_ms']['n']} decisions "
               "(target p99 <= 2 ms)")

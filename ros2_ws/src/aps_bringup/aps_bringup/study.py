@@ -89,7 +89,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     for name in ("simglucose.patient.t1dpatient", "simglucose.sensor.cgm",
                  "simglucose.controller.basal_bolus_ctrller"):
         logging.getLogger(name).setLevel(logging.WARNING)
-    t_setup = time.perf_counter()
+    t_setup, cpu0 = time.perf_counter(), time.process_time()
     des, C, alpha = _design(design_file)
     sc = load_patient_scenario(scenario_file)
     meals = sc.meals(steps, 5.0, seed)
@@ -212,6 +212,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                  "status": statuses, "meals": meals,
                  "announced": [[a.step, a.announced_g] for a in ann.values()]}
     return {"row": row, "trace": trace, "bg": bg,
+            "cpu_s": time.process_time() - cpu0,
             "timing": {"setup_s": setup_s, "ode_s": t_ode, "decision_s": t_dec,
                        "estimator_s": t_est, "decision_times_s": dec_times,
                        "decision_cpu_s": dec_cpu}}
@@ -449,6 +450,7 @@ def main(argv: list[str] | None = None) -> int:
             "patient_days": len(jobs) * steps / STEPS_PER_DAY,
             "patient_days_per_min": len(jobs) * steps / STEPS_PER_DAY / wall * 60.0,
             "worker_time_s": {k: round(v, 2) for k, v in tim.items()},
+            "worker_cpu_s": round(float(sum(res[j]["cpu_s"] for j in jobs)), 2),
             "decision_ms": {"median": float(np.median(dts) * 1e3),
                             "p99": float(np.percentile(dts, 99) * 1e3), "n": int(dts.size),
                             "cpu_median": float(np.median(dcpu) * 1e3),
