@@ -32,7 +32,7 @@ def summarize(meta: dict) -> dict:
         "worker_s_per_patient_day": round(total / meta["patient_days"], 3),
         "share_pct": {k.replace("_s", ""): round(100 * v / total, 1) for k, v in w.items()},
         "decision_ms": {k: round(v, 3) if isinstance(v, float) else v
-                        for k, v in meta["decision_ms"].items()},
+                        for k, v in meta["decision_ms"].items()},  # by_policy if recorded
         "workers": meta["workers"],
         # CPU seconds of the workers per patient-day, and what 2 dedicated cores would give.
         "cpu_s_per_patient_day": (round(meta["worker_cpu_s"] / meta["patient_days"], 3)
@@ -86,6 +86,10 @@ def main() -> int:
         print(f"decision latency: median {r['decision_ms']['median']:.3f} ms, p99 "
               f"{r['decision_ms']['p99']:.3f} ms over {r['decision_ms']['n']} decisions "
               "(target p99 <= 2 ms)")
+        for pol, d in r["decision_ms"].get("by_policy", {}).items():
+            print(f"  {pol:>15s}: {d['n']} decisions, wall median {d['wall_median_ms']:.3f} ms "
+                  f"p99 {d['wall_p99_ms']:.3f} ms; CPU median {d['cpu_median_ms']:.3f} ms "
+                  f"p99 {d['cpu_p99_ms']:.3f} ms")
         print(f"load average {out['load_average'][0]:.2f} on {out['cpu_count']} cores")
     return 0
 
