@@ -13,6 +13,8 @@ every figure, so compare the shares, not only the absolute times.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import statistics
@@ -61,7 +63,7 @@ def main() -> int:
 
         runs = []
         for _ in range(args.repeat):
-            with tempfile.TemporaryDirectory() as d:
+            with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
                 study_main(["--patients", args.patients, "--policies", args.policies,
                             "--days", str(args.days), "--workers", str(args.workers),
                             "--out", d, "--quiet", "--no-figures"])

@@ -142,6 +142,22 @@ def main() -> int:
             st[r.get("status", "ok")] = st.get(r.get("status", "ok"), 0) + 1
         L += ["", "Design status: " + ", ".join(f"{k}: {v}" for k, v in sorted(st.items()))
               + f"; median NRMSE on the validation day {np.median(nv):.3f}.", ""]
+    bench = _load(ROOT / "results" / "clinical" / "bench_study.json")
+    if bench is not None:
+        r = bench["runs"][-1]
+        L += ["## Benchmark (`bench/bench_study.py --json > results/clinical/bench_study.json`)",
+              "", f"{r['patient_days']:g} patient-days ({r['workers']} workers): "
+              f"{r['patient_days_per_min']:.1f} patient-days per wall minute at load average "
+              f"{bench['load_average'][0]:.1f}; worker CPU {r['cpu_s_per_patient_day']:.3f} s "
+              f"per patient-day, i.e. {r['projected_patient_days_per_min_2_cores']:.1f} "
+              "patient-days/min on 2 dedicated cores; time shares "
+              + ", ".join(f"{k} {v:.1f} %" for k, v in r["share_pct"].items()) + ".", "",
+              "| policy | decisions | wall median ms | wall p99 ms | CPU median ms | CPU p99 ms |",
+              "|---|---|---|---|---|---|"]
+        for pol, d in r["decision_ms"].get("by_policy", {}).items():
+            L.append(f"| {pol} | {d['n']} | {d['wall_median_ms']:.3f} | {d['wall_p99_ms']:.3f} | "
+                     f"{d['cpu_median_ms']:.3f} | {d['cpu_p99_ms']:.3f} |")
+        L.append("")
     for name, st in (("Announced meals (±20 % carb error)", ann),
                      ("Unannounced meals", una)):
         if st is None:
