@@ -129,15 +129,17 @@ class Polytope:
     def support_rows(self, D: np.ndarray) -> np.ndarray:
         """Support function for every row of ``D``: ``max {D_i @ x : x in P}``.
 
-        A box ``{c - r <= x <= c + r}`` uses the closed form ``D_i @ c + |D_i| @ r`` (no LP,
-        any dimension); other bounded polytopes of dimension <= 3 (disturbance sets,
+        A box ``{lo <= x <= up}`` uses the closed form ``Σ_j max(D_ij lo_j, D_ij up_j)`` (no
+        LP, any dimension; evaluated at the box's own bounds, so a support that is a vertex
+        coordinate comes out exactly, as the LP gives it, not one rounding of
+        ``D_i @ c + |D_i| @ r`` away from it); other bounded polytopes of dimension <= 3 (disturbance sets,
         typically) use their vertices, which is exact; others solve one LP per row.
         """
         D = np.atleast_2d(np.asarray(D, dtype=float))
         box = self.box()
         if box is not None:
             lo, up = box
-            return D @ ((lo + up) / 2) + np.abs(D) @ ((up - lo) / 2)
+            return np.maximum(D * lo, D * up).sum(axis=1)
         if self.dim <= 3 and self.is_bounded() and (self.dim == 1 or self.is_full_dim()):
             V = self.vertices()
             if V.shape[0]:
