@@ -181,7 +181,9 @@ def bench_ours_large(path: Path, repeats: int, projection_budget_s: float) -> tu
         "n": None, "m": None, "p": None,
         "rci_s": rci.median_s, "rci_runs_s": rci.runs_s,
         "rci_iterations": res.iterations, "facets": C.n_constraints,
-        "facet_growth": res.facets, "vertices": int(V.shape[0]), "volume": qhull_volume(V),
+        # No volume: a convex hull of ~10^4 vertices in 8 dimensions takes Qhull minutes;
+        # the peer's set, if it has one, is compared with ours by set equality instead.
+        "facet_growth": res.facets, "vertices": int(V.shape[0]), "volume": None,
     }
 
     def st_setup() -> tuple:
