@@ -99,6 +99,43 @@ def _min_slack(olc: OpenLoopConstraints, X0: np.ndarray) -> tuple[np.ndarray, np
     return sol[:, -1], sol[:, :-1]
 
 
+#: Inputs may exceed U's rows by this much in a witness sequence (HiGHS's own feasibility
+#: tolerance, which the LP's sequences satisfy).
+WITNESS_INPUT_TOL = 1e-9
+
+
+def _witness(olc: OpenLoopConstraints, U: Polytope, X0: np.ndarray, prev: np.ndarray,
+             tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices that pass at horizon j without an LP: a candidate sequence already works.
+
+    Candidates for x0: its feasible sequence at horizon j - 1 (``prev``, a row of
+    length (j-1) m) followed by one more input, each vertex of U and its Chebyshev centre.
+    A candidate whose largest state-row violation ``max(F x0 + G û - g) <= tol`` (and input
+    rows ``<= WITNESS_INPUT_TOL``) proves that the least slack is ``<= tol``: the vertex
+    passes, exactly as the LP would decide. Returns ``(ok, sequences)``.
+    """
+    j, m = olc.j, U.dim
+    ns = olc.n_state_rows
+    Un = U.normalized()
+    cands = [c for c in (*U.vertices(), U.chebyshev()[0]) if c is not None]
+    ok = np.zeros(X0.shape[0], dtype=bool)
+    best = np.zeros((X0.shape[0], j * m))
+    Fs, Gs, gs = olc.F[:ns], olc.G[:ns], olc.g[:ns]
+    step = budget.chunk_rows(X0.shape[0], 8 * 2 * ns)
+    for c0 in range(0, X0.shape[0], step):
+        sl = slice(c0, c0 + step)
+        base = X0[sl] @ Fs.T - gs
+        for u in cands:
+            if np.max(Un.H @ u - Un.h) > WITNESS_INPUT_TOL:
+                continue
+            seq = np.hstack([prev[sl], np.tile(u, (base.shape[0], 1))])
+            viol = np.max(base + seq @ Gs.T, axis=1)
+            hit = (viol <= tol) & ~ok[sl]
+            ok[sl] |= hit
+            best[sl][hit] = seq[hit]
+    return ok, best
+
+
 def feasible_set_empty(system: System, C: Polytope, j: int,
                        rtol: float = DEFAULT_RTOL) -> tuple[bool, float]:
     """Is X_j empty? Returns ``(empty, margin)``: margin is the least violation achievable."""
@@ -191,6 +228,7 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
     # failed at j fails at every larger j: the LP of the next horizon covers only the
     # vertices that passed (its least slack is monotone in j, up to HiGHS's 1e-9).
     alive = np.ones(len(V), dtype=bool)
+    seqs = np.zeros((len(V), 0))  # each vertex's feasible sequence at the last horizon
     for j in range(1, j_max + 1):
         budget.check(f"safe time, horizon j = {j}")
         empty, _ = feasible_set_empty(system, C, j, rtol)
@@ -198,8 +236,17 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
             passed = 0
         elif method == "vertex":
             if alive.any():
-                s, _ = _min_slack(open_loop_constraints(system, C, j), V[alive])
-                alive[np.flatnonzero(alive)[s > tol]] = False
+                olc = open_loop_constraints(system, C, j)
+                idx = np.flatnonzero(alive)
+                ok, new = _witness(olc, system.U, V[idx], seqs[idx], tol)
+                need = idx[~ok]
+                nxt = np.zeros((len(V), j * system.m))
+                nxt[idx[ok]] = new[ok]
+                if need.size:
+                    s, sol = _min_slack(olc, V[need])
+                    alive[need[s > tol]] = False
+                    nxt[need] = sol
+                seqs = nxt
             passed = int(alive.sum())
         elif method == "projection":
             Xj = feasible_set(system, C, j)
