@@ -133,8 +133,11 @@ def test_reproduce_figures(paper_run):
 # ----- reproduce on the matrix as printed: no convergence -----------------------------------
 def test_reproduce_printed_model_does_not_converge(tmp_path):
     budget = 5
+    # The facet budget out of the way (the faster iteration now reaches 2000 facets before
+    # 5 s), so that this test is about the time budget.
     proc = run_cli("reproduce", "--config", CONFIGS / "paper_as_printed.yaml",
-                   "--time-budget", budget, "--out", tmp_path, timeout=budget + 120)
+                   "--time-budget", budget, "--facet-budget", 10**6, "--out", tmp_path,
+                   timeout=budget + 120)
     assert "Traceback" not in proc.stderr
     assert proc.returncode == 3, proc.stdout + proc.stderr
     res = json.loads((tmp_path / "results.json").read_text())
