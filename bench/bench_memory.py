@@ -26,11 +26,18 @@ DAY = ROOT / "scenarios/paper_day.yaml"
 
 
 def growth(samples: list[list[float]]) -> dict[str, float]:
-    """RSS at the first sample and at the last, and the growth per 1,000 steps between."""
+    """RSS at the first sample and at the last, the growth per 1,000 steps between, and the
+    same over the second half of the run (bounded buffers, such as the publishers' history
+    of 1,000 messages per topic, fill up in the first half; what still grows is per step)."""
     (s0, r0), (s1, r1) = samples[0], samples[-1]
-    per_k = (r1 - r0) / (s1 - s0) * 1000 if s1 > s0 else 0.0
+    sh, rh = samples[len(samples) // 2]
+
+    def per_k(a: float, b: float, ra: float, rb: float) -> float:
+        return round((rb - ra) / (b - a) * 1000, 3) if b > a else 0.0
+
     return {"first_step": s0, "rss_first_mb": r0, "last_step": s1, "rss_last_mb": r1,
-            "growth_mb_per_1000_steps": round(per_k, 3)}
+            "growth_mb_per_1000_steps": per_k(s0, s1, r0, r1), "half_step": sh,
+            "growth_second_half_mb_per_1000_steps": per_k(sh, s1, rh, r1)}
 
 
 def main() -> int:
@@ -54,10 +61,11 @@ def main() -> int:
     print(f"{args.steps} lockstep steps ({args.steps / 288:g} days), policy {args.policy}, "
           f"run {s['run_s']:.0f} s")
     print(f"{'process':12s} {'peak RSS':>10s} {'RSS @':>8s} {'MiB':>8s} {'RSS @':>8s} "
-          f"{'MiB':>8s} {'MiB/1000 steps':>15s}")
+          f"{'MiB':>8s} {'MiB/1000 steps':>15s} {'2nd half':>9s}")
     for n, m in res["processes"].items():
         print(f"{n:12s} {m['peak_rss_mb']:10.1f} {m['first_step']:8d} {m['rss_first_mb']:8.1f} "
-              f"{m['last_step']:8d} {m['rss_last_mb']:8.1f} {m['growth_mb_per_1000_steps']:15.3f}")
+              f"{m['last_step']:8d} {m['rss_last_mb']:8.1f} {m['growth_mb_per_1000_steps']:15.3f} "
+              f"{m['growth_second_half_mb_per_1000_steps']:9.3f}")
     return 0
 
 

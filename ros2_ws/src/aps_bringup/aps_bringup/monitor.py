@@ -7,6 +7,7 @@ published (the nodes' StepSync counts) and received here.
 from __future__ import annotations
 
 import struct
+from array import array
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
@@ -126,6 +127,23 @@ class StepTable:
         return int(self.have.sum())
 
 
+class PairLog:
+    """An append-only list of integer pairs in two ``array('q')`` columns (16 bytes a pair
+    instead of a tuple of two Python ints)."""
+
+    def __init__(self) -> None:
+        self.a, self.b = array("q"), array("q")
+
+    def append(self, a: int, b: int) -> None:
+        """Add the pair (a, b)."""
+        self.a.append(a)
+        self.b.append(b)
+
+    def pairs(self) -> list[tuple[int, int]]:
+        """All pairs, in order."""
+        return list(zip(self.a, self.b))
+
+
 def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str, int]]:
     """For every node, the matched-endpoint count each of its endpoints must reach.
 
@@ -187,12 +205,12 @@ class Monitor:
         self._n, self._m, self._p = n, m, p
         self.states = StepTable(n + p + 1)
         self.deliveries = StepTable(m + 2)
-        self._tx: list[tuple[int, int]] = []  # (step, sequence) of the CGM's transmissions
+        self._tx = PairLog()  # (step, sequence) of the CGM's transmissions
         self._last_tx_sequence = -1
-        self._schedules: list[tuple[int, int, bool]] = []  # (sequence, step, controller's)
+        self._schedules = PairLog()  # (sequence, step) of the controller's schedules
         self.rogue_schedules = 0
         self.n_schedules = 0
-        self._requests: list[tuple[int, int]] = []  # (step, sequence)
+        self._requests = PairLog()  # (step, sequence)
         self.n_events = 0
         self.event_kinds: Counter = Counter()
         self.rejected: Counter = Counter()
@@ -241,7 +259,7 @@ class Monitor:
                 if msg.kind == SafetyEvent.REJECTED_MESSAGE:
                     self.rejected[reject_category(msg.reason)] += 1
             elif topic == TRANSMISSION_REQUEST:
-                self._requests.append((int(msg.step), int(msg.sequence)))
+                self._requests.append(int(msg.step), int(msg.sequence))
         return cb
 
     def _on_state(self, msg: PlantState) -> None:
@@ -262,11 +280,11 @@ class Monitor:
 
         if msg.sequence > self._last_tx_sequence and check_measurement(
                 list(msg.state), msg.glucose_mg_dl, self.design.system) is None:
-            self._tx.append((int(msg.step), int(msg.sequence)))
+            self._tx.append(int(msg.step), int(msg.sequence))
             self._last_tx_sequence = msg.sequence
 
     def _on_schedule(self, msg: InsulinSchedule) -> None:
-        """Keep (sequence, step, sent by the controller) of every schedule seen: authentic
+        """Count every schedule seen; keep (sequence, step) of the controller's: authentic
         when the run authenticates, else any not from the fault injectors."""
         self.n_schedules += 1
         self.rogue_schedules += msg.policy == "rogue"
@@ -280,7 +298,8 @@ class Monitor:
                 ours = verify(self.key, schedule_data(msg).content(), bytes(msg.auth_tag))
             except (struct.error, ValueError, TypeError, OverflowError):  # malformed
                 ours = False
-        self._schedules.append((int(msg.sequence), int(msg.step), bool(ours)))
+        if ours:
+            self._schedules.append(int(msg.sequence), int(msg.step))
 
     def spin_once(self, timeout_s: float) -> None:
         """Process pending callbacks (waits at most ``timeout_s`` for one)."""
@@ -373,16 +392,16 @@ class Monitor:
             "disturbance": [rows[t, n:n + self._p].tolist() for t in steps],
             "input": [dl[t, :m].tolist() if t in self.deliveries else None for t in steps],
             "fallback": [bool(dl[t, m]) if t in self.deliveries else None for t in steps],
-            "transmissions": [t for t, _ in self._tx],
+            "transmissions": self._tx.a.tolist(),
         }
 
     def cgm_measurements(self) -> list[tuple[int, int]]:
         """(step, sequence) of the CGM's own transmissions (see :meth:`_on_measurement`)."""
-        return list(self._tx)
+        return self._tx.pairs()
 
     def controller_schedules(self) -> list[tuple[int, int]]:
         """(sequence, step) of the schedules the controller sent (see :meth:`_on_schedule`)."""
-        return [(q, t) for q, t, ours in self._schedules if ours]
+        return self._schedules.pairs()
 
     def fault_summary(self, tx: list[tuple[int, int]], sched: list[tuple[int, int]]) -> dict:
         """The fault-related summary fields (issue 5)."""
@@ -393,7 +412,7 @@ class Monitor:
         by_kind: Counter = Counter()
         for link, msgs in (("cgm_to_controller", tx), ("controller_to_pump",
                                                        [(t, q) for q, t in sched]),
-                           ("controller_to_cgm", self._requests)):
+                           ("controller_to_cgm", self._requests.pairs())):
             for step, seq in msgs:
                 act, _ = self.plan.action(link, step, seq)
                 if act != "deliver":
