@@ -203,7 +203,7 @@ class Monitor:
         # schedule it came from.
         n, m, p = self.design.system.n, self.design.system.m, self.design.system.p
         self._n, self._m, self._p = n, m, p
-        self.states = StepTable(n + p + 1)
+        self.states = StepTable(n + p + 1 + m)  # ... and the input the plant applied last
         self.deliveries = StepTable(m + 2)
         self._tx = PairLog()  # (step, sequence) of the CGM's transmissions
         self._last_tx_sequence = -1
@@ -264,7 +264,9 @@ class Monitor:
 
     def _on_state(self, msg: PlantState) -> None:
         if len(msg.state) == self._n and len(msg.disturbance) == self._p:
-            self.states.set(msg.step, [*msg.state, *msg.disturbance, msg.glucose_mg_dl])
+            self.states.set(msg.step, [*msg.state, *msg.disturbance, msg.glucose_mg_dl,
+                                       *(msg.input if len(msg.input) == self._m
+                                         else [np.nan] * self._m)])
 
     def _on_delivery(self, msg: PumpDelivery) -> None:
         if len(msg.input) == self._m:
@@ -424,8 +426,14 @@ class Monitor:
         authentic = dict(sched)
         rows = self.states.rows[self.states.steps()]
         states, dist = rows[:, :n], rows[:, n:n + self._p]
-        dl = self.deliveries.rows[self.deliveries.steps()]
-        from_plan = [None if f else int(q) for f, q in zip(dl[:, m], dl[:, m + 1])]
+        dsteps = self.deliveries.steps()
+        dl = self.deliveries.rows[dsteps]
+        # A delivery counts as from its plan only if the plant applied it (x_{k+1} reports
+        # u_k): in realtime a delivery that misses the plant's tick is not applied (basal).
+        applied = [k + 1 not in self.states or bool(np.array_equal(
+            self.states.rows[k + 1, n + self._p + 1:], row[:m])) for k, row in zip(dsteps, dl)]
+        from_plan = [None if f or not ok else int(q)
+                     for f, q, ok in zip(dl[:, m], dl[:, m + 1], applied)]
         inside = [C.contains_point(x, 1e-6) for x in states]
         guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
         U = s.U
@@ -434,6 +442,7 @@ class Monitor:
             "faults_injected": sum(by_kind.values()),
             "faults_injected_by_kind": {k: v for k, v in by_kind.items() if v},
             "deliveries_outside_U": sum(not U.contains_point(u, 1e-9) for u in dl[:, :m]),
+            "deliveries_not_applied": applied.count(False),
             "rejected_messages": dict(self.rejected),
             "unauthenticated_accepted": sum(
                 1 for q in from_plan if q is not None and q not in authentic and q != 0),
@@ -461,7 +470,7 @@ class Monitor:
         rows = self.states.rows
         violations = [t for t in state_steps if not C.contains_point(rows[t, :n], 1e-6)]
         fallback = int(self.deliveries.rows[self.deliveries.steps(), m].sum())
-        glucose = [float(rows[t, -1]) for t in state_steps]
+        glucose = [float(rows[t, n + self._p]) for t in state_steps]
         faults = self.fault_summary(cgm_tx, self.controller_schedules())
         return {
             "system": self.design.system.name,
