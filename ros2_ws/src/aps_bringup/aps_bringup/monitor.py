@@ -7,6 +7,7 @@ published (the nodes' StepSync counts) and received here.
 from __future__ import annotations
 
 import struct
+from array import array
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
@@ -133,6 +134,23 @@ class StepTable:
         return int(self.have.sum())
 
 
+class PairLog:
+    """An append-only list of integer pairs in two ``array('q')`` columns (16 bytes a pair
+    instead of a tuple of two Python ints)."""
+
+    def __init__(self) -> None:
+        self.a, self.b = array("q"), array("q")
+
+    def append(self, a: int, b: int) -> None:
+        """Add the pair (a, b)."""
+        self.a.append(a)
+        self.b.append(b)
+
+    def pairs(self) -> list[tuple[int, int]]:
+        """All pairs, in order."""
+        return list(zip(self.a, self.b))
+
+
 def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str, int]]:
     """For every node, the matched-endpoint count each of its endpoints must reach.
 
@@ -193,14 +211,15 @@ class Monitor:
         # schedule it came from.
         n, m, p = self.design.system.n, self.design.system.m, self.design.system.p
         self._n, self._m, self._p = n, m, p
-        self.states = StepTable(n + p + 2)
+        # per step: state (n), disturbance (p), glucose, CGM reading, the input applied last (m)
+        self.states = StepTable(n + p + 2 + m)
         self.deliveries = StepTable(m + 2)
-        self._tx: list[tuple[int, int]] = []  # (step, sequence) of the CGM's transmissions
+        self._tx = PairLog()  # (step, sequence) of the CGM's transmissions
         self._last_tx_sequence = -1
-        self._schedules: list[tuple[int, int, bool]] = []  # (sequence, step, controller's)
+        self._schedules = PairLog()  # (sequence, step) of the controller's schedules
         self.rogue_schedules = 0
         self.n_schedules = 0
-        self._requests: list[tuple[int, int]] = []  # (step, sequence)
+        self._requests = PairLog()  # (step, sequence)
         self.n_events = 0
         self.event_kinds: Counter = Counter()
         self.rejected: Counter = Counter()
@@ -254,7 +273,7 @@ class Monitor:
                 from aps_common.auth import request_content
 
                 if self._signed_by("controller", request_content, msg):
-                    self._requests.append((int(msg.step), int(msg.sequence)))
+                    self._requests.append(int(msg.step), int(msg.sequence))
             elif topic == ESTIMATE:
                 self.estimates[int(msg.step)] = (list(msg.state), int(msg.assumed_inputs))
         return cb
@@ -265,7 +284,9 @@ class Monitor:
             [float("nan")] * self._n if len(msg.state) == 0 else None)
         if state is not None and len(msg.disturbance) == self._p:
             self.states.set(msg.step, [*state, *msg.disturbance, msg.glucose_mg_dl,
-                                       msg.cgm_mg_dl])
+                                       msg.cgm_mg_dl,
+                                       *(msg.input if len(msg.input) == self._m
+                                         else [np.nan] * self._m)])
 
     def _signed_by(self, node: str, content, msg: Any) -> bool:
         """Did ``node`` sign ``msg`` (always True in a run without authentication)?"""
@@ -297,12 +318,12 @@ class Monitor:
         if msg.sequence > self._last_tx_sequence and check_samples(
                 [(q.step, q.glucose_mg_dl) for q in msg.samples], msg.step) is None \
                 and self._signed_by("cgm", measurement_content, msg):
-            self._tx.append((int(msg.step), int(msg.sequence)))
+            self._tx.append(int(msg.step), int(msg.sequence))
             self._tx_samples.append(len(msg.samples))
             self._last_tx_sequence = msg.sequence
 
     def _on_schedule(self, msg: InsulinSchedule) -> None:
-        """Keep (sequence, step, sent by the controller) of every schedule seen: authentic
+        """Count every schedule seen; keep (sequence, step) of the controller's: authentic
         when the run authenticates, else any not from the fault injectors."""
         self.n_schedules += 1
         self.rogue_schedules += msg.policy == "rogue"
@@ -316,7 +337,8 @@ class Monitor:
                 ours = verify(self.key, schedule_data(msg).content(), bytes(msg.auth_tag))
             except (struct.error, ValueError, TypeError, OverflowError):  # malformed
                 ours = False
-        self._schedules.append((int(msg.sequence), int(msg.step), bool(ours)))
+        if ours:
+            self._schedules.append(int(msg.sequence), int(msg.step))
 
     def spin_once(self, timeout_s: float) -> None:
         """Process pending callbacks (waits at most ``timeout_s`` for one)."""
@@ -410,7 +432,7 @@ class Monitor:
             "disturbance": [rows[t, n:n + self._p].tolist() for t in steps],
             "input": [dl[t, :m].tolist() if t in self.deliveries else None for t in steps],
             "fallback": [bool(dl[t, m]) if t in self.deliveries else None for t in steps],
-            "transmissions": [t for t, _ in self._tx],
+            "transmissions": self._tx.a.tolist(),
             "glucose": [float(rows[t, n + self._p]) for t in steps],
             "cgm": [float(rows[t, n + self._p + 1]) for t in steps],
             "estimate": {str(t): e for t, (e, _) in sorted(self.estimates.items())},
@@ -418,11 +440,11 @@ class Monitor:
 
     def cgm_measurements(self) -> list[tuple[int, int]]:
         """(step, sequence) of the CGM's own transmissions (see :meth:`_on_measurement`)."""
-        return list(self._tx)
+        return self._tx.pairs()
 
     def controller_schedules(self) -> list[tuple[int, int]]:
         """(sequence, step) of the schedules the controller sent (see :meth:`_on_schedule`)."""
-        return [(q, t) for q, t, ours in self._schedules if ours]
+        return self._schedules.pairs()
 
     def fault_summary(self, tx: list[tuple[int, int]], sched: list[tuple[int, int]]) -> dict:
         """The fault-related summary fields (issue 5)."""
@@ -433,7 +455,7 @@ class Monitor:
         by_kind: Counter = Counter()
         for link, msgs in (("cgm_to_controller", tx), ("controller_to_pump",
                                                        [(t, q) for q, t in sched]),
-                           ("controller_to_cgm", self._requests)):
+                           ("controller_to_cgm", self._requests.pairs())):
             for step, seq in msgs:
                 act, _ = self.plan.action(link, step, seq)
                 if act != "deliver":
@@ -452,8 +474,14 @@ class Monitor:
         authentic = dict(sched)
         rows = self.states.rows[self.states.steps()]
         states, dist = rows[:, :n], rows[:, n:n + self._p]
-        dl = self.deliveries.rows[self.deliveries.steps()]
-        from_plan = [None if f else int(q) for f, q in zip(dl[:, m], dl[:, m + 1])]
+        dsteps = self.deliveries.steps()
+        dl = self.deliveries.rows[dsteps]
+        # A delivery counts as from its plan only if the plant applied it (x_{k+1} reports
+        # u_k): in realtime a delivery that misses the plant's tick is not applied (basal).
+        applied = [k + 1 not in self.states or bool(np.array_equal(
+            self.states.rows[k + 1, n + self._p + 2:], row[:m])) for k, row in zip(dsteps, dl)]
+        from_plan = [None if f or not ok else int(q)
+                     for f, q, ok in zip(dl[:, m], dl[:, m + 1], applied)]
         inside = [bool(np.isnan(x).any()) or C.contains_point(x, 1e-6) for x in states]
         guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
         U = s.U
@@ -462,6 +490,7 @@ class Monitor:
             "faults_injected": sum(by_kind.values()),
             "faults_injected_by_kind": {k: v for k, v in by_kind.items() if v},
             "deliveries_outside_U": sum(not U.contains_point(u, 1e-9) for u in dl[:, :m]),
+            "deliveries_not_applied": applied.count(False),
             "rejected_messages": dict(self.rejected),
             "unauthenticated_accepted": sum(
                 1 for q in from_plan if q is not None and q not in authentic and q != 0),
