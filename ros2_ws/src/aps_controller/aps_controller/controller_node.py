@@ -157,7 +157,9 @@ class ControllerNode(GraphNode):
         # Reports from before a restart are still wanted: the estimate resumes where its
         # saved state left off, which may be steps before this process started.
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery, keep_history=True)
-        self.get_logger().info(f"policy {policy}, alpha {design.alpha}, "
+        capped = (" (alpha_capped: X_j = C∞ still held at the cap, so this is a lower bound "
+                  "on the safe time and is used as such)") if design.alpha_capped else ""
+        self.get_logger().info(f"policy {policy}, alpha {design.alpha}{capped}, "
                                f"C∞ with {design.C.n_constraints} facets")
 
     def _event(self, step: int, kind: int, reason: str) -> None:
