@@ -235,8 +235,8 @@ def write_tables(out: Path, rows: list[dict], med: dict, policies: list[str], me
     (out / "cohort.md").write_text("\n".join(lines))
 
 
-def write_figures(out: Path, traces: list[dict], rows: list[dict], policies: list[str]) -> None:
-    """Per-patient TIR and transmissions, and the cohort's BG over time, per policy."""
+def write_bar_figures(out: Path, rows: list[dict], policies: list[str]) -> None:
+    """fig_tir.png and fig_transmissions.png: one bar per patient and policy."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -259,6 +259,16 @@ def write_figures(out: Path, traces: list[dict], rows: list[dict], policies: lis
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
+
+
+def write_figures(out: Path, traces: list[dict], rows: list[dict], policies: list[str]) -> None:
+    """Per-patient TIR and transmissions, and the cohort's BG over time, per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    write_bar_figures(out, rows, policies)
     fig, axes = plt.subplots(len(policies), 1, figsize=(9, 2.6 * len(policies)), sharex=True,
                              squeeze=False)
     for ax, pol in zip(axes[:, 0], policies):

@@ -294,22 +294,9 @@ def write_figures(out: Path, rows: list[dict], bgs: dict, policies: list[str]) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    pats = sorted({r["patient"] for r in rows})
-    by = {(r["patient"], r["policy"]): r for r in rows}
-    x = np.arange(len(pats))
-    wb = 0.8 / len(policies)
-    for key, name, lab in (("tir_70_180_pct", "fig_tir.png", "time in 70-180 mg/dL [%]"),
-                           ("transmissions", "fig_transmissions.png", "CGM transmissions")):
-        fig, ax = plt.subplots(figsize=(max(8, 0.45 * len(pats)), 4.5))
-        for i, p in enumerate(policies):
-            ax.bar(x + (i - (len(policies) - 1) / 2) * wb, [by[(q, p)][key] for q in pats], wb,
-                   label=p)
-        ax.set_xticks(x, pats, rotation=70, fontsize=8)
-        ax.set_ylabel(lab)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+    from .cohort import write_bar_figures
+
+    write_bar_figures(out, rows, policies)
     fig, ax = plt.subplots(figsize=(9, 4))
     for p in policies:
         arr = np.array([b for (q, pol), b in bgs.items() if pol == p])
