@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from aps_controller.estimator import StateEstimator, deviation
+from aps_controller.estimator import StateEstimator
 from aps_controller.observer import Observer
 from aps_offline.design import load_design
+from aps_offline.system import glucose_deviation as deviation
 from aps_plant.plant import Plant
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -29,6 +29,11 @@ MAX_YAML_NODES = 1_000_000
 GLUCOSE_SETPOINT_MG_DL = 110.0
 
 
+def glucose_deviation(glucose_mg_dl: float) -> float:
+    """Glucose deviation from the set point, y = G - 110 [mg/dL]."""
+    return float(glucose_mg_dl) - GLUCOSE_SETPOINT_MG_DL
+
+
 class ConfigError(ValueError):
     """A system (or scenario) file is malformed; ``str()`` is one line naming the field."""
 
@@ -70,6 +75,16 @@ class System:
     def p(self) -> int:
         """Disturbance dimension."""
         return self.E.shape[1]
+
+    @property
+    def measured_state(self) -> int | None:
+        """i if the single output is the state x_i (``C = e_i``, the canonical form), else
+        None."""
+        C = np.asarray(self.C, dtype=float)
+        if C.shape[0] != 1 or np.count_nonzero(C) != 1:
+            return None
+        i = int(np.flatnonzero(C[0])[0])
+        return i if C[0, i] == 1.0 else None
 
     def glucose(self, x: np.ndarray) -> float:
         """Glucose in mg/dL of state ``x``: set point plus the first output ``C x``."""

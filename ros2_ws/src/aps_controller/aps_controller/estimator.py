@@ -33,7 +33,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from aps_offline.system import GLUCOSE_SETPOINT_MG_DL, System
+from aps_offline.system import System
 from scipy.linalg import solve_discrete_are
 
 KINDS = ("exact", "kalman", "deadbeat")
@@ -41,20 +41,6 @@ KINDS = ("exact", "kalman", "deadbeat")
 SIGMA_V = 11.7
 #: Default process-noise standard deviation [model meal units]: uniform on W = [0, 10].
 SIGMA_W = 10.0 / np.sqrt(12.0)
-
-
-def deviation(glucose_mg_dl: float) -> float:
-    """Glucose deviation from the 110 mg/dL set point, y = G - 110 [mg/dL]."""
-    return float(glucose_mg_dl) - GLUCOSE_SETPOINT_MG_DL
-
-
-def measured_state(C: np.ndarray) -> int | None:
-    """i if the single output is the state x_i (``C = e_i``), else None."""
-    C = np.asarray(C, dtype=float)
-    if C.shape[0] != 1 or np.count_nonzero(C) != 1:
-        return None
-    i = int(np.flatnonzero(C[0])[0])
-    return i if C[0, i] == 1.0 else None
 
 
 class StateEstimator:
@@ -82,7 +68,7 @@ class StateEstimator:
         self.missing_samples = 0
         self.assumed_inputs = 0
         self.samples_used = 0
-        self._i = measured_state(self.C)
+        self._i = system.measured_state
         if kind == "exact" and self._i is None:
             raise ValueError("the exact estimator needs a single output that is one state "
                              "(C = e_i)")

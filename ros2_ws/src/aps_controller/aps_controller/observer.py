@@ -22,8 +22,9 @@ from collections.abc import Sequence
 
 import numpy as np
 from aps_offline.system import System
+from aps_offline.system import glucose_deviation as deviation
 
-from .estimator import StateEstimator, deviation
+from .estimator import StateEstimator
 
 #: How many consumed samples are kept to check resent ones against (the CGM's backfill bound).
 CONSUMED_KEPT = 288

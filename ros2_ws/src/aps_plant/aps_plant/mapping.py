@@ -33,6 +33,7 @@ with the paper's K = -2 per *model unit* of input. Mapping to a patient:
 from __future__ import annotations
 
 import numpy as np
+from aps_offline.system import glucose_deviation
 
 #: van Heusden et al.'s poles (5-min sampling).
 P1, P2 = 0.98, 0.965
@@ -81,8 +82,8 @@ def clip_rate(rate_u_per_min: float, max_rate_u_per_min: float) -> float:
 
 
 def deviation(glucose_mg_dl: float) -> float:
-    """Glucose deviation of the model: ``G - 110`` mg/dL."""
-    return float(glucose_mg_dl) - SETPOINT_MG_DL
+    """Glucose deviation of the model: ``G - 110`` mg/dL (one definition, in aps_offline)."""
+    return glucose_deviation(glucose_mg_dl)
 
 
 def basal_u_per_min(u2ss_pmol_per_kg_min: float, body_weight_kg: float) -> float:

@@ -17,15 +17,6 @@ import numpy as np
 from aps_offline.system import GLUCOSE_SETPOINT_MG_DL, System
 
 
-def measured_index(system: System) -> int | None:
-    """i if the output is one state (``C = e_i``, single output), else None."""
-    C = np.asarray(system.C, dtype=float)
-    if C.shape[0] != 1 or np.count_nonzero(C) != 1:
-        return None
-    i = int(np.flatnonzero(C[0])[0])
-    return i if C[0, i] == 1.0 else None
-
-
 class Plant:
     """Integrates the linear model one step at a time from ``x0`` with a known disturbance."""
 
@@ -36,7 +27,7 @@ class Plant:
         self.x = np.zeros(system.n) if x0 is None else np.asarray(x0, dtype=float).copy()
         self.t = 0
         self.last_u = np.zeros(system.m)
-        self._i = measured_index(system)
+        self._i = system.measured_state
         self.v_max = float(sensor_error_mg_dl)
         if not (np.isfinite(self.v_max) and self.v_max >= 0):
             raise ValueError(f"sensor error bound must be finite and >= 0, got {self.v_max}")
