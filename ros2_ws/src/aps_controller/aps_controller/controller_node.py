@@ -140,7 +140,6 @@ class ControllerNode(GraphNode):
         self.sample_time_min = design.system.sample_time_min
         # Restored after a restart: schedules must keep increasing sequence numbers.
         self.sequence = int(self.persisted.get("sequence", 0))
-        self.last_measurement_seq = int(self.persisted.get("last_measurement_seq", -1))
         self.expected_step = int(self.persisted.get("expected_step", 0))
         self.t = self.resume_step or 0
         self.pending: dict[int, CgmMeasurement] = {}
@@ -168,7 +167,8 @@ class ControllerNode(GraphNode):
             kind=kind, reason=reason))
 
     def persist_extra(self) -> dict:
-        return {"sequence": self.sequence, "last_measurement_seq": self.last_measurement_seq,
+        return {"sequence": self.sequence,
+                "last_measurement_seq": self.measurement_auth.last_sequence,
                 "last_delivery_seq": self.delivery_auth.last_sequence,
                 "expected_step": self.expected_step, "observer": self.observer.snapshot()}
 
@@ -214,7 +214,6 @@ class ControllerNode(GraphNode):
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
             return False
-        self.last_measurement_seq = msg.sequence
         # The newest reading outside what a CGM reports: no decision on it. Readings of an
         # authentic transmission still feed the estimate: it is what the sensor read, and one
         # missing sample would be an error the exact estimator never forgets (its error
