@@ -178,18 +178,13 @@ def patient_limits(cfg: RunConfig, plant: dict) -> str:
     """The ``infusion_limits`` of a virtual patient's pump (model units), as its plant maps
     them (rates 0 .. max_basal_multiple x basal)."""
     from aps_offline.system import load_system
-    from aps_plant import mapping
-    from aps_plant.patient import MAX_BASAL_MULTIPLE, patient_info
+    from aps_plant.patient import MAX_BASAL_MULTIPLE, patient_infusion_limits
 
-    info = patient_info(plant.get("patient", "adolescent#001"))
-    system = load_system(cfg.system_file)
-    k_model = mapping.check_vh_structure(system.A, system.B, system.C)
-    scale = mapping.model_unit(k_model, info["tdi_u_per_day"],
-                               float(plant.get("gain_safety_factor", 1.0)))
-    basal = info["basal_u_per_min"]
-    top = float(plant.get("max_basal_multiple", MAX_BASAL_MULTIPLE)) * basal
-    return (f"{mapping.to_model(0.0, basal, scale)!r},"
-            f"{mapping.to_model(top, basal, scale)!r}")
+    lo, hi = patient_infusion_limits(
+        load_system(cfg.system_file), plant.get("patient", "adolescent#001"),
+        float(plant.get("max_basal_multiple", MAX_BASAL_MULTIPLE)),
+        float(plant.get("gain_safety_factor", 1.0)))
+    return ",".join(repr(float(v)) for v in (*lo, *hi))
 
 
 def injector_roles(plan: FaultPlan) -> list[str]:

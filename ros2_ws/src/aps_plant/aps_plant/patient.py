@@ -183,6 +183,24 @@ def load_patient_scenario(path: str | Path) -> PatientScenario:
                            tuple(items), text, announce, float(err))
 
 
+def infusion_limits(basal_u_per_min: float, scale: float, max_rate_u_per_min: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Rates 0 .. max_rate [U/min] in model units (u = (rate - basal) / scale)."""
+    return (np.array([mapping.to_model(0.0, basal_u_per_min, scale)]),
+            np.array([mapping.to_model(max_rate_u_per_min, basal_u_per_min, scale)]))
+
+
+def patient_infusion_limits(system: System, patient: str,
+                            max_basal_multiple: float = MAX_BASAL_MULTIPLE,
+                            safety_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """:attr:`PatientPlant.limits` of ``patient`` without building the patient."""
+    info = patient_info(patient)
+    k_model = mapping.check_vh_structure(system.A, system.B, system.C)
+    scale = mapping.model_unit(k_model, info["tdi_u_per_day"], safety_factor)
+    basal = info["basal_u_per_min"]
+    return infusion_limits(basal, scale, max_basal_multiple * basal)
+
+
 # ----- the plant ------------------------------------------------------------------------------
 
 class PatientPlant:
@@ -228,9 +246,7 @@ class PatientPlant:
     @property
     def limits(self) -> tuple[np.ndarray, np.ndarray]:
         """What this patient's pump can infuse, in model units: rates 0 .. max_rate."""
-        lo = mapping.to_model(0.0, self.basal, self.scale)
-        hi = mapping.to_model(self.max_rate, self.basal, self.scale)
-        return np.array([lo]), np.array([hi])
+        return infusion_limits(self.basal, self.scale, self.max_rate)
 
     def disturbance(self, t: int) -> np.ndarray:
         """Carbohydrate [g] announced during step t (one entry per disturbance input)."""
