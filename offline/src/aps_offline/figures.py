@@ -17,8 +17,14 @@ from .polytope import Polytope
 AXIS_LABELS = ("$x_1$ (mg/dL)", "$x_2$ (mg/dL)", "$x_3$ = glucose dev. (mg/dL)")
 
 
-def _faces(P: Polytope) -> list[np.ndarray]:
-    """Polygonal facets of a 3-D polytope, vertices ordered around each face."""
+def _faces(P: Polytope) -> np.ndarray:
+    """Polygonal facets of a 3-D polytope, vertices ordered around each face.
+
+    Returned as one (faces, k, 3) array, each face padded to the longest by repeating its
+    last vertex (a zero-length edge, drawn the same). Why: given a ragged list, matplotlib
+    3.11's Poly3DCollection pads with ``np.empty`` and autoscales over the padding, which is
+    uninitialised memory and sometimes NaN ("Axis limits cannot be NaN or Inf").
+    """
     V = P.vertices()
     Pm = P.minimal()
     faces = []
@@ -33,7 +39,11 @@ def _faces(P: Polytope) -> list[np.ndarray]:
         w = np.cross(Hi, u)
         ang = np.arctan2((on - c) @ w, (on - c) @ u)
         faces.append(on[np.argsort(ang)])
-    return faces
+    if not faces:
+        return np.zeros((0, 3, 3))
+    k = max(len(f) for f in faces)
+    return np.array([np.vstack([f, np.repeat(f[-1:], k - len(f), axis=0)]) for f in faces])
+
 
 
 def draw_polytope(ax: plt.Axes, P: Polytope, color: str, alpha: float = 0.25,
@@ -41,7 +51,7 @@ def draw_polytope(ax: plt.Axes, P: Polytope, color: str, alpha: float = 0.25,
     """Shade a 3-D polytope on a 3-D axis."""
     coll = Poly3DCollection(_faces(P), facecolor=color, edgecolor="k", linewidths=0.4,
                             alpha=alpha)
-    ax.add_collection3d(coll)
+    ax.add_collection3d(coll, autolim=False)  # limits come from X (_setup)
     V = P.vertices()
     ax.scatter(V[:, 0], V[:, 1], V[:, 2], color=color, s=6, label=label)
 
@@ -81,7 +91,7 @@ def fig_feasible_sets(C: Polytope, X: Polytope, sets: dict[int, Polytope | None]
         ax = fig.add_subplot(1, len(sets), i + 1, projection="3d")
         coll = Poly3DCollection(_faces(C), facecolor="none", edgecolor="tab:blue",
                                 linewidths=0.5)
-        ax.add_collection3d(coll)
+        ax.add_collection3d(coll, autolim=False)
         if Xj is None:
             ax.text2D(0.5, 0.5, f"$X_{j} = \\emptyset$", transform=ax.transAxes, ha="center",
                       fontsize=16, color="tab:red")
