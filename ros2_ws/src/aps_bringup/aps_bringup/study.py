@@ -56,30 +56,13 @@ def repo_root() -> Path:
     return Path.cwd()
 
 
-def _design(path: str):
-    """(PatientDesign, C∞, α) for a design file (C∞ and α recomputed with aps-offline)."""
-    from aps_controller.clinical_model import PatientDesign
-    from aps_offline.invariant import max_rci
-    from aps_offline.safe_time import safe_time
-
-    des = PatientDesign.load(path)
-    system = des.system()
-    res = max_rci(system, time_budget_s=10.0)
-    if not res.converged:
-        raise ValueError(f"{path}: no invariant set ({res.status})")
-    cap = int(des.doc.get("design", {}).get("alpha_cap", 6))
-    alpha = safe_time(system, res.set, j_max=cap).alpha
-    return des, res.set.minimal(), alpha
-
-
 def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed: int,
             announce: bool, traces: bool = False, settings: dict | None = None) -> dict:
     """One patient under one policy for ``steps`` 5-min steps: ``{"row", "trace", "timing"}``."""
     import logging
 
-    from aps_controller.bolus import BolusCalculator
-    from aps_controller.clinical_model import Predictor, RobustState
-    from aps_controller.decision import ClinicalController, ClinicalSettings
+    from aps_controller.clinical_loop import ClinicalLoop, load_clinical
+    from aps_controller.decision import ClinicalSettings
     from aps_plant.announce import announcements
     from aps_plant.patient import load_patient_scenario, make_patient
     from aps_pump.pump_model import PumpModel
@@ -90,7 +73,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                  "simglucose.controller.basal_bolus_ctrller"):
         logging.getLogger(name).setLevel(logging.WARNING)
     t_setup, cpu0 = time.perf_counter(), time.process_time()
-    des, C, alpha = _design(design_file)
+    des, C, alpha = load_clinical(design_file)
     sc = load_patient_scenario(scenario_file)
     meals = sc.meals(steps, 5.0, seed)
     ann = {a.step: a for a in announcements(meals, sc.carb_error, seed)} if announce else {}
@@ -101,25 +84,23 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     sensor = CGMSensor.withName(sc.sensor, seed=seed)
     pump = PumpModel.named(des.pump)
     basal = des.basal_u_per_h / 60.0  # U/min
-    ctrl = (ClinicalController(des, C, alpha, policy, ClinicalSettings(**(settings or {})))
-            if policy in CONTROLLED else None)
     bb = None
     if policy == "bb":
         from simglucose.controller.basal_bolus_ctrller import BBController
 
         bb = BBController()
-    calc = BolusCalculator(des.cr, des.cf, pump)
     cgm = float(sensor.measure(patient))
     bg = [float(patient.observation.Gsub)]
     cgms = [cgm]
-    zst = RobustState(des, cgm)
-    pred = Predictor(des, cgm)
+    loop = ClinicalLoop(des, C, alpha, policy if policy in CONTROLLED else None, cgm,
+                        ClinicalSettings(**(settings or {})), pump)
+    for a in ann.values():
+        loop.announce(a.step, a.announced_g)
     W = des.system().W.vertices().ravel()
     w_lo, w_hi = float(W.min()), float(W.max())
     tol = C.tol() * 10
     buffer: list[float] = []
     buf_start = 0
-    next_tx = 0
     tx: list[int] = []
     rates: list[float] = []
     boluses: list[float] = []
@@ -127,27 +108,23 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     dec_times: list[float] = []
     dec_cpu: list[float] = []
     outside = exits = unexplained = 0
-    inside_prev = C.contains_point(zst.z, 1e-6)
+    inside_prev = C.contains_point(loop.z, 1e-6)
     t_ode = t_dec = t_est = 0.0
     setup_s = time.perf_counter() - t_setup
     for t in range(steps):
         a = ann.get(t)
         bolus = 0.0
         u = 0.0  # temp basal above basal [U/h]
-        carbs_known = a.announced_g if a is not None else 0.0
-        if ctrl is not None:
-            if a is not None:
-                bolus = calc.bolus(a.announced_g, cgm)
-            if t >= next_tx or a is not None:
+        if loop.ctrl is not None:
+            if loop.due(t):
                 t0, c0 = time.perf_counter(), time.thread_time()
-                d = ctrl.decide(t, zst.z, pred.x, (12.0 * bolus, carbs_known))
+                d = loop.decide(t, cgm)
                 t_dec += time.perf_counter() - t0
                 dec_times.append(d.solve_time_s)
                 dec_cpu.append(time.thread_time() - c0)
                 tx.append(t)
                 statuses.append(d.status)
-                buffer, buf_start = [float(v) for v in d.inputs[:, 0]], t
-                next_tx = d.next_transmission_step
+                buffer, buf_start, bolus = [float(v) for v in d.inputs], t, d.bolus_u
             k = t - buf_start
             u = buffer[k] if 0 <= k < len(buffer) else 0.0
         elif bb is not None:
@@ -168,14 +145,11 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         cgm = float(sensor.measure(patient))
         t_ode += time.perf_counter() - t0
         t0 = time.perf_counter()
-        u_temp = (rate_basal - basal) * 60.0
-        w = zst.update(u_temp, cgm)
-        pred.update((rate - basal) * 60.0, carbs_known, cgm)
-        calc.record((rate - basal) * 5.0)
+        w = loop.advance(rate_basal, rate_bolus, cgm)
         t_est += time.perf_counter() - t0
         exit_w = not (w_lo - tol <= w <= w_hi + tol)
         exits += exit_w
-        inside = C.contains_point(zst.z, 1e-6)
+        inside = C.contains_point(loop.z, 1e-6)
         if not inside:
             outside += 1
             if inside_prev and not exit_w:

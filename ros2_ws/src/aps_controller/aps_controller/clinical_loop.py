@@ -1,0 +1,134 @@
+"""The clinical controller's side of the loop: what it does with each CGM sample, each delivery
+report and each meal announcement. One object, used by the graph's controller node
+(:mod:`aps_controller.controller_node`) and by the in-process study (``aps-study``), so both run
+the same logic.
+
+1. **Advance** over every finished step k: the delivered temp-basal deviation u_k [U/h above
+   basal] and bolus rate b_k [U/min], with the CGM sample y(k+1) [mg/dL], update the robust
+   state z (:class:`~aps_controller.clinical_model.RobustState`, the paper's guarantee), the
+   predictor x̂ (insulin and announced carbohydrate on board) and the bolus calculator's insulin
+   on board. Samples come in transmissions (backfilled), so a transmission first advances over
+   every step up to its newest sample.
+2. **Due**: a transmission is due at the step the last decision asked for, or at a step with an
+   announced meal (the patient's announcement wakes the loop; the carbohydrate itself never
+   passes through the CGM).
+3. **Bolus**: an announced meal gets a bolus from the patient's CR and CF, minus insulin on
+   board, within the pump's bolus limits and increments (:mod:`aps_controller.bolus`).
+4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
+   deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
+   announced carbohydrate of this step; it sets the next transmission.
+5. The plan and the bolus go to the pump, which reports what it delivered (quantized): that,
+   not the plan, is what step 1 advances with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .bolus import BolusCalculator
+from .clinical_model import PatientDesign, Predictor, RobustState
+from .decision import ClinicalController, ClinicalSettings
+
+
+def is_clinical_design(path: str | Path) -> bool:
+    """True when ``path`` is a patient's design file (``aps-design identify``), not a plain
+    system file."""
+    from aps_offline.system import read_yaml_mapping
+
+    doc, _, _ = read_yaml_mapping(path)
+    return isinstance(doc.get("identified"), dict) and isinstance(doc.get("patient"), dict)
+
+
+def load_clinical(path: str | Path):
+    """(PatientDesign, C∞, α) of a design file: C∞ and α recomputed with aps-offline, α capped
+    by the file's ``design.alpha_cap`` (:func:`aps_offline.design.load_design`)."""
+    from aps_offline.design import load_design
+
+    des = PatientDesign.load(path)
+    d = load_design(path)
+    return des, d.C.minimal(), d.alpha
+
+
+@dataclass(frozen=True)
+class ClinicalPlan:
+    """A decision at ``step``: temp-basal deviations [U/h] from ``step`` on, the bolus [U] to
+    give at ``step``, the next transmission, and the controller's status."""
+
+    step: int
+    inputs: np.ndarray
+    bolus_u: float
+    next_transmission_step: int
+    inside_invariant: bool
+    status: str
+    solve_time_s: float
+
+
+class ClinicalLoop:
+    """Steps 1-5 of the module docstring for one patient."""
+
+    def __init__(self, des: PatientDesign, C, alpha: int, policy: str | None, cgm0: float,
+                 settings: ClinicalSettings | None = None, pump=None) -> None:
+        """``policy`` None: no controller (steps 1 and 3 only: the states a reference
+        controller's run is judged on)."""
+        self.des, self.C = des, C
+        self.ctrl = (ClinicalController(des, C, alpha, policy, settings)
+                     if policy is not None else None)
+        self.calc = BolusCalculator(des.cr, des.cf, pump)
+        self.zst = RobustState(des, cgm0)
+        self.pred = Predictor(des, cgm0)
+        self.basal = des.basal_u_per_h / 60.0  # U/min
+        #: Announced carbohydrate [g] by step (the patient's count, not the true amount).
+        self.announced: dict[int, float] = {}
+        self.next_transmission_step = 0
+        #: The step whose CGM sample the states have taken last.
+        self.step = 0
+
+    @property
+    def z(self) -> np.ndarray:
+        """The robust state (e, r) [mg/dL]."""
+        return self.zst.z
+
+    def announce(self, step: int, carbs_g: float) -> None:
+        """A meal announced for ``step`` (several in one step add up)."""
+        if not (np.isfinite(carbs_g) and carbs_g >= 0):
+            raise ValueError(f"announced carbohydrate must be >= 0 g, got {carbs_g}")
+        self.announced[int(step)] = self.announced.get(int(step), 0.0) + float(carbs_g)
+
+    def due(self, step: int) -> bool:
+        """Step 2: is a decision due at ``step``?"""
+        return step >= self.next_transmission_step or step in self.announced
+
+    def advance(self, rate_basal_u_per_min: float, rate_bolus_u_per_min: float,
+                cgm_next: float) -> float:
+        """Step 1 for the step just finished (``self.step``): what the pump delivered in it
+        (absolute basal rate and bolus rate, U/min) and the CGM sample of the next step.
+        Returns the realized disturbance w of the robust system [mg/dL]."""
+        k = self.step
+        rate = rate_basal_u_per_min + rate_bolus_u_per_min
+        w = self.zst.update((rate_basal_u_per_min - self.basal) * 60.0, cgm_next)
+        self.pred.update((rate - self.basal) * 60.0, self.announced.get(k, 0.0), cgm_next)
+        self.calc.record((rate - self.basal) * 5.0)
+        self.step = k + 1
+        return w
+
+    def decide(self, step: int, cgm: float) -> ClinicalPlan:
+        """Steps 3-4 at ``step`` with glucose ``cgm`` (the states must have advanced to it)."""
+        if self.ctrl is None:
+            raise ValueError("this loop has no controller (policy None)")
+        if step != self.step:
+            raise ValueError(f"decision at step {step} but the states are at step {self.step}")
+        carbs = self.announced.get(step, 0.0)
+        bolus = self.calc.bolus(carbs, cgm) if step in self.announced else 0.0
+        d = self.ctrl.decide(step, self.zst.z, self.pred.x, (12.0 * bolus, carbs))
+        self.next_transmission_step = d.next_transmission_step
+        return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),
+                            d.next_transmission_step, d.inside_invariant, d.status,
+                            d.solve_time_s)
+
+    def forget_before(self, step: int) -> None:
+        """Drop announcements of steps before ``step`` (bounded memory on long runs)."""
+        for k in [k for k in self.announced if k < step]:
+            del self.announced[k]
