@@ -28,6 +28,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+from aps_common.glycemia import consensus_metrics
 
 POLICIES = ("periodic", "self-triggered", "loss-tolerant")
 #: Columns of the table, in order (the issue's list first, then the honest-reporting extras).
@@ -90,6 +91,11 @@ def run_one(config: str, scenario_file: str, patient: str, policy: str, steps: i
                         "k_i_mg_dl_per_u_per_min": plant.k_i}}
 
 
+#: The consensus metrics the cohort table reports (aps_common.glycemia).
+COHORT_METRICS = ("tir_70_180_pct", "below_70_pct", "below_54_pct", "above_250_pct",
+                  "mean_bg_mg_dl")
+
+
 def metrics(trace: dict, design) -> dict:
     """The table row of one run, computed from its trace alone."""
     bg = np.asarray(trace["bg"], dtype=float)
@@ -105,11 +111,7 @@ def metrics(trace: dict, design) -> dict:
     status = trace["status"]
     return {
         "patient": trace["patient"], "policy": trace["policy"],
-        "tir_70_180_pct": 100.0 * float(np.mean((bg >= 70) & (bg <= 180))),
-        "below_70_pct": 100.0 * float(np.mean(bg < 70)),
-        "below_54_pct": 100.0 * float(np.mean(bg < 54)),
-        "above_250_pct": 100.0 * float(np.mean(bg > 250)),
-        "mean_bg_mg_dl": float(np.mean(bg)),
+        **{k: v for k, v in consensus_metrics(bg).items() if k in COHORT_METRICS},
         "transmissions": tx,
         "reduction_pct": 100.0 * (1.0 - tx / steps),
         "outside_cinf_steps": int(sum(outside)),

@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import yaml
+from aps_common.design_file import clinical_design_info
 from aps_common.faults import FaultPlan, load_fault_plan
 
 from .monitor import GRAPH, RECORDER, Monitor
@@ -159,6 +160,12 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
     plant, ctrl = params["plant"], params["controller"]
+    clinical = clinical_design_info(cfg.system_file) is not None
+    if clinical and cfg.policy == "adaptive":
+        # The clinical controller's τ(z) cap (ClinicalSettings.adaptive_max).
+        from aps_controller.decision import ClinicalSettings
+
+        params["cgm"].setdefault("max_sleep_steps", ClinicalSettings().adaptive_max)
     if cfg.policy == "adaptive" and "max_sleep_steps" not in params["cgm"]:
         # τ(x) may exceed α (for that state a longer plan is robust): the CGM must accept
         # the controller's cap on it, adaptive_max (default α + 2), not α.
@@ -168,7 +175,7 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         params["cgm"]["max_sleep_steps"] = cap
     if "estimator" in plant:  # the estimator moved to the controller (it was a plant option)
         ctrl.setdefault("estimator", plant.pop("estimator"))
-    if plant.get("backend") == "simglucose":  # a patient: noisy CGM, model error
+    if plant.get("backend") == "simglucose" and not clinical:  # noisy CGM, model error
         ctrl.setdefault("estimator", "kalman")
         params["pump"].setdefault("infusion_limits", patient_limits(cfg, plant))
     return {node: {"ros__parameters": p} for node, p in params.items()}

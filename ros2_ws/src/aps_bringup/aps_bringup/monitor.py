@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from aps_common.design_file import clinical_design_info
+from aps_common.glycemia import consensus_metrics
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP
 from aps_common.stamp import step_time
 from aps_common.topics import (
@@ -22,6 +24,7 @@ from aps_common.topics import (
     DATA_QOS,
     ESTIMATE,
     LATCHED_QOS,
+    MEAL_ANNOUNCEMENT,
     NODES,
     PLANT_STATE,
     PUMP_DELIVERY,
@@ -34,6 +37,7 @@ from aps_common.topics import (
 from aps_msgs.msg import (
     CgmMeasurement,
     InsulinSchedule,
+    MealAnnouncement,
     PlantState,
     PumpDelivery,
     RunInfo,
@@ -49,15 +53,15 @@ from rclpy.executors import SingleThreadedExecutor
 
 #: Which node publishes and subscribes what (counted data topics and the lockstep topics).
 GRAPH: dict[str, dict[str, list[str]]] = {
-    "plant": {"pub": ["/clock", PLANT_STATE, sync_topic("plant")],
+    "plant": {"pub": ["/clock", PLANT_STATE, MEAL_ANNOUNCEMENT, sync_topic("plant")],
               "sub": [PUMP_DELIVERY, sync_topic("pump")]},
     "cgm": {"pub": [CGM_MEASUREMENT, SAFETY_EVENTS, sync_topic("cgm")],
-            "sub": [PLANT_STATE, TRANSMISSION_REQUEST, sync_topic("plant"),
+            "sub": [PLANT_STATE, TRANSMISSION_REQUEST, MEAL_ANNOUNCEMENT, sync_topic("plant"),
                     sync_topic("controller")]},
     "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS, ESTIMATE,
                            sync_topic("controller")],
-                   "sub": [CGM_MEASUREMENT, PUMP_DELIVERY, sync_topic("cgm"),
-                           sync_topic("pump")]},
+                   "sub": [CGM_MEASUREMENT, PUMP_DELIVERY, MEAL_ANNOUNCEMENT, sync_topic("cgm"),
+                           sync_topic("pump"), sync_topic("plant")]},
     "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, sync_topic("pump")],
              "sub": [SCHEDULE, sync_topic("controller"), sync_topic("cgm")]},
 }
@@ -69,6 +73,7 @@ SYNC_TOPICS = {sync_topic(n): StepSync for n in (*NODES, "injector", "rogue")}
 MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
              PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, ESTIMATE: StateEstimate,
+             MEAL_ANNOUNCEMENT: MealAnnouncement,
              **SYNC_TOPICS}
 #: Rejection reasons (SafetyEvent texts of the nodes) by category, first match wins.
 REJECT_CATEGORIES = (
@@ -210,7 +215,18 @@ class Monitor:
         # disturbance and the glucose; the delivered input, whether it was a fallback and the
         # schedule it came from.
         n, m, p = self.design.system.n, self.design.system.m, self.design.system.p
+        #: A patient's design file: deliveries in two channels (temp basal, bolus), judged
+        #: against the pump's input set (aps_pump.pump_model.clinical_input_set).
+        self.clinical = clinical_design_info(cfg.system_file)
+        self.U = self.design.system.U
+        if self.clinical is not None:
+            from aps_pump.pump_model import PumpModel, clinical_input_set
+
+            self.U = clinical_input_set(self.U, PumpModel.named(self.clinical.pump),
+                                        self.design.system.sample_time_min)
+            m = 2
         self._n, self._m, self._p = n, m, p
+        self.announced_carbs: list[float] = []  # [g] per announced meal (a few a day)
         # per step: state (n), disturbance (p), glucose, CGM reading, the input applied last (m)
         self.states = StepTable(n + p + 2 + m)
         self.deliveries = StepTable(m + 2)
@@ -276,6 +292,8 @@ class Monitor:
                     self._requests.append(int(msg.step), int(msg.sequence))
             elif topic == ESTIMATE:
                 self.estimates[int(msg.step)] = (list(msg.state), int(msg.assumed_inputs))
+            elif topic == MEAL_ANNOUNCEMENT:
+                self.announced_carbs.append(float(msg.carbs_g))
         return cb
 
     def _on_state(self, msg: PlantState) -> None:
@@ -484,7 +502,7 @@ class Monitor:
                      for f, q, ok in zip(dl[:, m], dl[:, m + 1], applied)]
         inside = [bool(np.isnan(x).any()) or C.contains_point(x, 1e-6) for x in states]
         guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
-        U = s.U
+        U = self.U
         return {
             "faults": self.plan.name,
             "faults_injected": sum(by_kind.values()),
@@ -563,6 +581,11 @@ class Monitor:
             "deliveries": len(self.deliveries),
             "glucose_min_mg_dl": min(glucose) if glucose else None,
             "glucose_max_mg_dl": max(glucose) if glucose else None,
+            "glucose_metrics": consensus_metrics(glucose) if glucose else None,
+            "meal_announcements": len(self.announced_carbs),
+            "announced_carbs_g": sum(self.announced_carbs),
+            "bolus_u": (float(self.deliveries.rows[self.deliveries.steps(), 1].sum())
+                        if self.clinical is not None else None),
             "published": dict(pub),
             "received_by_monitor": {t: self.received[t] for t in MONITORED},
             **faults,

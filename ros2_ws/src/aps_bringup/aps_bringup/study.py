@@ -61,6 +61,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     """One patient under one policy for ``steps`` 5-min steps: ``{"row", "trace", "timing"}``."""
     import logging
 
+    from aps_common.glycemia import consensus_metrics
     from aps_controller.clinical_loop import ClinicalLoop, load_clinical
     from aps_controller.decision import ClinicalSettings
     from aps_plant.announce import announcements
@@ -162,14 +163,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     bgv = np.asarray(bg)
     days = steps / STEPS_PER_DAY
     row = {
-        "patient": des.patient, "policy": policy,
-        "tir_70_180_pct": 100.0 * float(np.mean((bgv >= 70) & (bgv <= 180))),
-        "below_70_pct": 100.0 * float(np.mean(bgv < 70)),
-        "below_54_pct": 100.0 * float(np.mean(bgv < 54)),
-        "above_180_pct": 100.0 * float(np.mean(bgv > 180)),
-        "above_250_pct": 100.0 * float(np.mean(bgv > 250)),
-        "cv_pct": 100.0 * float(np.std(bgv) / np.mean(bgv)),
-        "mean_bg_mg_dl": float(np.mean(bgv)),
+        "patient": des.patient, "policy": policy, **consensus_metrics(bgv),
         "transmissions": len(tx), "reduction_pct": 100.0 * (1.0 - len(tx) / steps),
         "outside_cinf_steps": outside, "residual_exit_steps": exits,
         "outside_unexplained_steps": unexplained,

@@ -1,7 +1,8 @@
 """CGM node: transmits glucose samples on ``/cgm/measurement`` only when due.
 
 It reads the sensor (the plant's ``cgm_mg_dl``, noise included) every step and sends, at a
-transmission, every sample since the last acknowledged one (:mod:`aps_cgm.sensor`).
+transmission, every sample since the last acknowledged one (:mod:`aps_cgm.sensor`). A meal
+announcement (``/meal/announcement``) wakes it for a transmission at the meal's step.
 
 Parameters: ``system_file`` (sample time, and the design's α), ``steps``, ``mode``
 (``lockstep`` or ``realtime``), ``max_backfill`` (samples kept for backfill, default 288),
@@ -27,8 +28,21 @@ from aps_common.params import (
     require_peer_keys,
 )
 from aps_common.stamp import step_time
-from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, SAFETY_EVENTS, TRANSMISSION_REQUEST
-from aps_msgs.msg import CgmMeasurement, CgmSample, PlantState, SafetyEvent, TransmissionRequest
+from aps_common.topics import (
+    CGM_MEASUREMENT,
+    MEAL_ANNOUNCEMENT,
+    PLANT_STATE,
+    SAFETY_EVENTS,
+    TRANSMISSION_REQUEST,
+)
+from aps_msgs.msg import (
+    CgmMeasurement,
+    CgmSample,
+    MealAnnouncement,
+    PlantState,
+    SafetyEvent,
+    TransmissionRequest,
+)
 from aps_offline.system import ConfigError, load_system
 
 from .sensor import MAX_BACKFILL, CgmLogic, Transmission
@@ -84,6 +98,9 @@ class CgmNode(GraphNode):
         # the sensor's history (transient-local): kept for backfill, not transmitted.
         self.input(PLANT_STATE, PlantState, self._on_state, keep_history=True)
         self.input(TRANSMISSION_REQUEST, TransmissionRequest, self._on_request)
+        # A meal announcement wakes the sensor for a reading at its step (the carbohydrate
+        # goes to the controller only; the CGM uses just the step).
+        self.input(MEAL_ANNOUNCEMENT, MealAnnouncement, self._on_announcement)
 
     def persist_extra(self) -> dict:
         return {"logic": self.logic.snapshot(), "last_request_seq": self.requests.last_sequence}
@@ -94,6 +111,9 @@ class CgmNode(GraphNode):
                 self.logic.record(int(msg.step), float(msg.cgm_mg_dl))
             return
         self.samples[msg.step] = float(msg.cgm_mg_dl)
+
+    def _on_announcement(self, msg: MealAnnouncement) -> None:
+        self.logic.wake(int(msg.step))
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(

@@ -122,6 +122,15 @@ class CgmLogic:
         self.last_step = int(step)
         return tx
 
+    def wake(self, step: int) -> bool:
+        """The patient asked for a reading at ``step`` (a meal announced on the phone, which
+        then reads the sensor, as a phone scans a CGM): transmit at ``step`` even if the
+        controller let the CGM sleep longer. False if that changes nothing."""
+        if step >= self.next_step or step <= self.last_step:
+            return False
+        self.next_step = int(step)
+        return True
+
     _STATE = ("next_step", "transmissions", "samples_sent", "retries", "sequence",
               "awaiting_ack", "last_step", "dropped", "sleeps_refused")
 

@@ -5,6 +5,9 @@ Modeled network links (what a real AP would send over the air):
   controller -> CGM       ``/controller/transmission_request`` (TransmissionRequest)
   controller -> pump      ``/controller/schedule``             (InsulinSchedule)
   pump -> controller       ``/pump/delivery``                   (PumpDelivery: delivery reports)
+  patient -> controller    ``/meal/announcement``               (MealAnnouncement: the carbs the
+                                                                 patient counted; it also wakes
+                                                                 the CGM for a sample)
 Emulation-only topics: the plant's truth, the controller's state estimate, safety events, the
 lockstep barrier, ``/clock`` and the latched run description.
 """
@@ -24,7 +27,7 @@ SAFETY_EVENTS = "/safety/events"
 SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
 START = "/sim/start"
 RUN_INFO = "/run/info"
-MEAL_ANNOUNCEMENT = "/meal/announcement"  # aps_msgs/MealAnnouncement (issue 10)
+MEAL_ANNOUNCEMENT = "/meal/announcement"  # published by the plant (the patient's phone)
 
 #: Data and lockstep topics: reliable and transient-local with a deep history, so nothing is
 #: lost in a run and a node restarted mid-run still receives the recent messages it needs
@@ -55,6 +58,7 @@ GRAPH_TOPICS: list[tuple[str, str, bool]] = [
     (SCHEDULE, "aps_msgs/msg/InsulinSchedule", False),
     (PUMP_DELIVERY, "aps_msgs/msg/PumpDelivery", False),
     (ESTIMATE, "aps_msgs/msg/StateEstimate", False),
+    (MEAL_ANNOUNCEMENT, "aps_msgs/msg/MealAnnouncement", False),
     (SAFETY_EVENTS, "aps_msgs/msg/SafetyEvent", False),
     *((sync_topic(n), "aps_msgs/msg/StepSync", False) for n in NODES),
     (RUN_INFO, "aps_msgs/msg/RunInfo", True),

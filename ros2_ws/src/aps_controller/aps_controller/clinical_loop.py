@@ -33,15 +33,6 @@ from .clinical_model import PatientDesign, Predictor, RobustState
 from .decision import ClinicalController, ClinicalSettings
 
 
-def is_clinical_design(path: str | Path) -> bool:
-    """True when ``path`` is a patient's design file (``aps-design identify``), not a plain
-    system file."""
-    from aps_offline.system import read_yaml_mapping
-
-    doc, _, _ = read_yaml_mapping(path)
-    return isinstance(doc.get("identified"), dict) and isinstance(doc.get("patient"), dict)
-
-
 def load_clinical(path: str | Path):
     """(PatientDesign, C∞, α) of a design file: C∞ and α recomputed with aps-offline, α capped
     by the file's ``design.alpha_cap`` (:func:`aps_offline.design.load_design`)."""
@@ -69,22 +60,31 @@ class ClinicalPlan:
 class ClinicalLoop:
     """Steps 1-5 of the module docstring for one patient."""
 
-    def __init__(self, des: PatientDesign, C, alpha: int, policy: str | None, cgm0: float,
-                 settings: ClinicalSettings | None = None, pump=None) -> None:
+    def __init__(self, des: PatientDesign, C, alpha: int, policy: str | None,
+                 cgm0: float | None = None, settings: ClinicalSettings | None = None,
+                 pump=None) -> None:
         """``policy`` None: no controller (steps 1 and 3 only: the states a reference
-        controller's run is judged on)."""
+        controller's run is judged on). ``cgm0``: the first sample (else :meth:`start`
+        with it before anything else)."""
         self.des, self.C = des, C
         self.ctrl = (ClinicalController(des, C, alpha, policy, settings)
                      if policy is not None else None)
         self.calc = BolusCalculator(des.cr, des.cf, pump)
-        self.zst = RobustState(des, cgm0)
-        self.pred = Predictor(des, cgm0)
+        self.zst: RobustState | None = None
+        self.pred: Predictor | None = None
+        if cgm0 is not None:
+            self.start(cgm0)
         self.basal = des.basal_u_per_h / 60.0  # U/min
         #: Announced carbohydrate [g] by step (the patient's count, not the true amount).
         self.announced: dict[int, float] = {}
         self.next_transmission_step = 0
         #: The step whose CGM sample the states have taken last.
         self.step = 0
+
+    def start(self, cgm0: float) -> None:
+        """The states from the first CGM sample (step 0): steady state on basal assumed."""
+        self.zst = RobustState(self.des, cgm0)
+        self.pred = Predictor(self.des, cgm0)
 
     @property
     def z(self) -> np.ndarray:

@@ -18,6 +18,13 @@ guarantee must hold for: the controller refuses to start when α(v_max) = 0,
 ``peer_key_files`` (``cgm=PATH,pump=PATH``: verify measurements and delivery reports),
 ``freshness_steps`` (largest |message step - own step| accepted).
 The decision itself is :meth:`aps_controller.decision.Controller.decide`.
+
+With a patient's design file (``aps-design identify``) as ``system_file``, the controller is
+the clinical one (:mod:`aps_controller.clinical_loop`; policies periodic, self-triggered,
+adaptive): it keeps the robust state z and the predictor from the backfilled samples and the
+delivery reports, takes meal announcements from ``/meal/announcement`` (waiting in lockstep for
+the plant's step, which publishes them), and sends two-channel schedules (temp basal [U/h
+above basal], bolus [U] at the first step) to the pump.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import math
 
 import numpy as np
 from aps_common import auth
+from aps_common.design_file import clinical_design_info
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -42,6 +50,7 @@ from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
     ESTIMATE,
+    MEAL_ANNOUNCEMENT,
     PUMP_DELIVERY,
     SAFETY_EVENTS,
     SCHEDULE,
@@ -50,6 +59,7 @@ from aps_common.topics import (
 from aps_msgs.msg import (
     CgmMeasurement,
     InsulinSchedule,
+    MealAnnouncement,
     PumpDelivery,
     SafetyEvent,
     StateEstimate,
@@ -59,6 +69,7 @@ from aps_offline.design import load_design
 from aps_offline.schedule import ScheduleError
 from aps_offline.system import ConfigError
 
+from .clinical_loop import ClinicalLoop
 from .decision import POLICIES, Controller, Decision
 from .estimator import KINDS as ESTIMATORS
 from .estimator import StateEstimator
@@ -86,17 +97,25 @@ def parse_initial_state(value: object, n: int) -> list[float]:
     return x0
 
 
+CLINICAL_POLICIES = ("periodic", "self-triggered", "adaptive")
+
+
 class ControllerNode(GraphNode):
     """The controller of the artificial pancreas."""
 
     def __init__(self) -> None:
-        super().__init__("controller", upstream=("cgm", "pump"))
+        super().__init__("controller", upstream=("cgm", "pump", "plant"))
         p = declare(self, DEFAULTS)
         policy = require_choice(p, "policy", POLICIES)
         try:
-            design = load_design(require_file(p, "system_file"))
+            info = clinical_design_info(require_file(p, "system_file"))
+            design = load_design(p["system_file"])
         except ConfigError as exc:
             raise ParamError("system_file", str(exc)) from None
+        self.clinical: ClinicalLoop | None = None
+        if info is not None:
+            self._init_clinical(p, policy, design)
+            return
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         v_max = require_float(p, "sensor_error_mg_dl", minimum=0.0)
@@ -156,10 +175,109 @@ class ControllerNode(GraphNode):
         # Reports from before a restart are still wanted: the estimate resumes where its
         # saved state left off, which may be steps before this process started.
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery, keep_history=True)
+        self.input(MEAL_ANNOUNCEMENT, MealAnnouncement, self._on_announcement)  # ignored here
         capped = (" (alpha_capped: X_j = C∞ still held at the cap, so this is a lower bound "
                   "on the safe time and is used as such)") if design.alpha_capped else ""
         self.get_logger().info(f"policy {policy}, alpha {design.alpha}{capped}, "
                                f"C∞ with {design.C.n_constraints} facets")
+
+    def _init_clinical(self, p: dict, policy: str, design) -> None:
+        """The clinical controller (see the module docstring)."""
+        from aps_pump.pump_model import PumpModel
+
+        from .clinical_model import PatientDesign
+
+        if policy not in CLINICAL_POLICIES:
+            raise ParamError("policy", f"{policy!r} with a design file; expected one of "
+                             f"{', '.join(CLINICAL_POLICIES)}")
+        if self.state_file is not None:
+            raise ParamError("state_file", "a restarted clinical controller cannot resume yet "
+                             "(its predictor state is not persisted); no controller kills with "
+                             "a design file")
+        self.steps = require_int(p, "steps", 1)
+        self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
+        des = PatientDesign.load(p["system_file"])
+        try:
+            self.clinical = ClinicalLoop(des, design.C.minimal(), design.alpha, policy,
+                                         pump=PumpModel.named(des.pump))
+        except ValueError as exc:
+            raise ParamError("system_file", str(exc)) from None
+        self.ctrl = self.clinical.ctrl  # its policy and robust system, as in the paper's mode
+        self.key = require_key_file(p, "auth_key_file")
+        peers = require_peer_keys(p, "peer_key_files", ("cgm", "pump"), self.key is not None)
+        window = require_int(p, "freshness_steps", 1)
+        self.measurement_auth = auth.Verifier(peers["cgm"], window)
+        self.delivery_auth = auth.Verifier(peers["pump"], window)
+        self.sample_time_min = design.system.sample_time_min
+        self.sequence = 0
+        self.expected_step = 0
+        self.t = 0
+        self.pending: dict[int, CgmMeasurement] = {}
+        self.last_decision = None
+        self.samples: dict[int, float] = {}
+        self.deliveries: dict[int, tuple[float, float]] = {}
+        self.planned: dict[int, tuple[float, float]] = {}
+        #: Steps advanced with an assumed input (report lost) or a held sample (none sent).
+        self.assumed_inputs = 0
+        self.held_samples = 0
+        self.output(SCHEDULE, InsulinSchedule)
+        self.output(TRANSMISSION_REQUEST, TransmissionRequest)
+        self.output(SAFETY_EVENTS, SafetyEvent)
+        self.output(ESTIMATE, StateEstimate)
+        self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement)
+        self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
+        self.input(MEAL_ANNOUNCEMENT, MealAnnouncement, self._on_announcement)
+        self.get_logger().info(f"clinical controller for {des.patient}: policy {policy}, "
+                               f"alpha {design.alpha}, C∞ with {design.C.n_constraints} facets")
+
+    def _on_announcement(self, msg: MealAnnouncement) -> None:
+        if self.clinical is None:
+            return  # the paper's controller has no meal input
+        try:
+            self.clinical.announce(int(msg.step), float(msg.carbs_g))
+        except ValueError as exc:
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"announcement rejected: {exc}")
+
+    def _advance_clinical(self, t: int) -> None:
+        """Advance the clinical states to step t (step 1 of :mod:`.clinical_loop`)."""
+        loop = self.clinical
+        if loop.zst is None:
+            loop.start(self.samples[0])
+        basal = loop.basal
+        while loop.step < t:
+            k = loop.step
+            d = self.deliveries.pop(k, None)
+            if d is None:  # report lost: the plan is what the pump was given
+                d = self.planned.get(k, (0.0, 0.0))
+                self.assumed_inputs += 1
+            y = self.samples.get(k + 1)
+            if y is None:  # never sent (backfill overflow): hold the last one
+                y = self.samples[max(s for s in self.samples if s <= k)]
+                self.held_samples += 1
+            loop.advance(basal + d[0] / 60.0, d[1] / self.sample_time_min, y)
+            self.planned.pop(k, None)
+        for old in [s for s in self.samples if s < t]:
+            del self.samples[old]
+        loop.forget_before(t)
+
+    def _handle_clinical(self, msg: CgmMeasurement) -> None:
+        loop = self.clinical
+        self._advance_clinical(msg.step)
+        plan = loop.decide(msg.step, self.samples[msg.step])
+        self.expected_step = plan.next_transmission_step
+        self.last_decision = plan
+        u = [float(v) for v in plan.inputs]
+        for i, v in enumerate(u):
+            self.planned[msg.step + i] = (v, plan.bolus_u if i == 0 else 0.0)
+        inputs = [x for i, v in enumerate(u) for x in (v, plan.bolus_u if i == 0 else 0.0)]
+        self.publish(ESTIMATE, StateEstimate(
+            stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
+            state=loop.z.tolist(), estimator="clinical", assumed_inputs=self.assumed_inputs,
+            samples_used=msg.step + 1, inside_invariant=plan.inside_invariant))
+        if not plan.inside_invariant:
+            self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
+                        "robust state outside C∞: transmitting every step until back inside")
+        self._send(msg, inputs, 2, plan.next_transmission_step, 1)
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(
@@ -184,14 +302,18 @@ class ControllerNode(GraphNode):
                                               msg.step, self._now(msg.step))
         except (OverflowError, ValueError, TypeError) as exc:
             reason = f"malformed delivery report: {exc}"
-        if reason is None and len(msg.input) != self.ctrl.system.m:
+        dim = 2 if self.clinical is not None else self.ctrl.system.m
+        if reason is None and len(msg.input) != dim:
             reason = f"malformed delivery report: {len(msg.input)} inputs"
         if reason is not None:
             self.get_logger().warning(f"rejected delivery report of step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
                         f"delivery report rejected: {reason}")
             return False
-        self.observer.add_delivery(msg.step, list(msg.input))
+        if self.clinical is not None:
+            self.deliveries[int(msg.step)] = (float(msg.input[0]), float(msg.input[1]))
+        else:
+            self.observer.add_delivery(msg.step, list(msg.input))
         return True
 
     def _on_measurement(self, msg: CgmMeasurement) -> bool:
@@ -220,7 +342,13 @@ class ControllerNode(GraphNode):
         # dynamics are unstable).
         if msg.step in set(implausible(samples)):
             reason = range_reason(samples[-1][1])
-        merge = self.observer.add_samples(samples)
+        if self.clinical is not None:
+            merge = None
+            for k, y in samples:
+                if k >= self.clinical.step:
+                    self.samples.setdefault(k, y)
+        else:
+            merge = self.observer.add_samples(samples)
         reason = reason or merge
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
@@ -233,6 +361,9 @@ class ControllerNode(GraphNode):
         return True
 
     def _handle(self, msg: CgmMeasurement) -> None:
+        if self.clinical is not None:
+            self._handle_clinical(msg)
+            return
         x = self.observer.estimate(msg.step)
         d = self.ctrl.decide(msg.step, x)
         self.observer.add_plan(msg.step, d.inputs)
@@ -246,23 +377,26 @@ class ControllerNode(GraphNode):
         if not d.inside_invariant:
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
                         "estimated state outside C∞: transmitting every step until back inside")
-        inputs = d.inputs.reshape(-1).tolist()
+        self._send(msg, d.inputs.reshape(-1).tolist(), self.ctrl.system.m,
+                   d.next_transmission_step, d.copies)
+
+    def _send(self, msg: CgmMeasurement, inputs: list[float], input_dim: int,
+              next_step: int, copies: int) -> None:
+        """The schedule (``copies`` messages) to the pump and the request to the CGM."""
         policy = self.ctrl.policy
-        for _ in range(d.copies):  # copies: one plan, each with its own sequence and tag
+        for _ in range(copies):  # copies: one plan, each with its own sequence and tag
             self.sequence += 1
             sched = InsulinSchedule(
                 stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
-                start_step=msg.step, input_dim=self.ctrl.system.m, inputs=inputs,
-                next_transmission_step=d.next_transmission_step, sequence=self.sequence,
-                policy=policy)
+                start_step=msg.step, input_dim=input_dim, inputs=inputs,
+                next_transmission_step=next_step, sequence=self.sequence, policy=policy)
             if self.key is not None:
                 sched.auth_tag = list(auth.sign(self.key, auth.schedule_bytes(
-                    msg.step, msg.step, self.ctrl.system.m, inputs, d.next_transmission_step,
-                    self.sequence, policy)))
+                    msg.step, msg.step, input_dim, inputs, next_step, self.sequence, policy)))
             self.publish(SCHEDULE, sched)
         req = TransmissionRequest(
             stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
-            next_transmission_step=d.next_transmission_step, sequence=self.sequence,
+            next_transmission_step=next_step, sequence=self.sequence,
             acknowledged_sequence=msg.sequence)
         if self.key is not None:
             req.auth_tag = list(auth.sign(self.key, auth.request_bytes(
@@ -273,11 +407,16 @@ class ControllerNode(GraphNode):
         if self.mode != "lockstep":
             return
         # Step t needs the CGM's step t and the pump's step t-1 (the input delivered then).
+        # Clinical: and the plant's step t (its meal announcements).
         while self.t < self.steps and self.barrier.ready(self.t, ("cgm",)) and (
-                self.t == 0 or self.barrier.ready(self.t - 1, ("pump",))):
+                self.t == 0 or self.barrier.ready(self.t - 1, ("pump",))) and (
+                self.clinical is None or self.barrier.ready(self.t, ("plant",))):
             t = self.t
             if t > 0 and self._pump_silent(t - 1):
-                self.observer.mark_not_delivered(t - 1)
+                if self.clinical is not None:
+                    self.deliveries[t - 1] = (0.0, 0.0)  # nothing but basal
+                else:
+                    self.observer.mark_not_delivered(t - 1)
             self.barrier.forget_before(t - 2)
             self.release_delayed(t)
             msg = self.pending.pop(t, None)

@@ -33,6 +33,7 @@ import numpy as np
 from aps_offline.system import ConfigError, System, read_yaml_mapping
 
 from . import mapping
+from .announce import announcements
 
 #: OpenAPS's "current basal safety multiplier": the highest temporary basal rate is 4x basal.
 MAX_BASAL_MULTIPLE = 4.0
@@ -210,20 +211,26 @@ class PatientPlant:
                  seed: int = -1,
                  max_basal_multiple: float = MAX_BASAL_MULTIPLE,
                  safety_factor: float = 1.0) -> None:
+        if not max_basal_multiple >= 1.0:
+            raise ValueError("max_basal_multiple must be >= 1")
+        k_model = mapping.check_vh_structure(system.A, system.B, system.C)
+        self._start(system, patient, scenario, steps, seed)
+        self.scale = mapping.model_unit(k_model, self.info["tdi_u_per_day"], safety_factor)
+        self.max_rate = max_basal_multiple * self.basal
+        self.k_i = mapping.vh_gain(self.info["tdi_u_per_day"], safety_factor)
+        self.last_u = np.zeros(system.m)
+
+    def _start(self, system: System, patient: str, scenario: PatientScenario, steps: int,
+               seed: int) -> None:
+        """The patient at its basal steady state, its sensor, its meals, the first sample."""
         from simglucose.sensor.cgm import CGMSensor
 
         for name in ("simglucose.patient.t1dpatient", "simglucose.sensor.cgm"):
             logging.getLogger(name).setLevel(logging.WARNING)
-        if not max_basal_multiple >= 1.0:
-            raise ValueError("max_basal_multiple must be >= 1")
         self.system = system
-        k_model = mapping.check_vh_structure(system.A, system.B, system.C)
         self.info = patient_info(patient)
         self.seed = scenario.seed if seed < 0 else seed
         self.basal = self.info["basal_u_per_min"]
-        self.scale = mapping.model_unit(k_model, self.info["tdi_u_per_day"], safety_factor)
-        self.max_rate = max_basal_multiple * self.basal
-        self.k_i = mapping.vh_gain(self.info["tdi_u_per_day"], safety_factor)
         self.patient = make_patient(patient)
         self.sensor = CGMSensor.withName(scenario.sensor, seed=self.seed)
         if float(self.sensor.sample_time) != float(system.sample_time_min):
@@ -235,11 +242,12 @@ class PatientPlant:
         self._meal_at: dict[int, float] = {}
         for minute, grams in self.meals:  # meals in the same minute add up
             self._meal_at[minute] = self._meal_at.get(minute, 0.0) + grams
+        self.announcements = (announcements(self.meals, scenario.carb_error, self.seed)
+                              if scenario.announce else [])
         self.t = 0
         self.reading = float(self.sensor.measure(self.patient))
         self.bg = float(self.patient.observation.Gsub)
         self.x = np.zeros(0)
-        self.last_u = np.zeros(system.m)
         self.last_rate = self.basal
         self.saturated = False  # the last command was outside what the pump can deliver
 
@@ -264,12 +272,18 @@ class PatientPlant:
 
     def advance(self, u: np.ndarray) -> np.ndarray:
         """Deliver u(t) (model units) for one step; returns ``x`` (empty)."""
-        from simglucose.patient.t1dpatient import Action
-
         u = np.asarray(u, dtype=float).reshape(self.system.m)
         wanted = mapping.to_rate(u[0], self.basal, self.scale)
         rate = mapping.clip_rate(wanted, self.max_rate)
         self.saturated = not np.isclose(rate, wanted, rtol=1e-9, atol=1e-12)
+        self._infuse(rate)
+        self.last_u = np.array([mapping.to_model(rate, self.basal, self.scale)])
+        return self.x
+
+    def _infuse(self, rate: float) -> None:
+        """``rate`` U/min for one step (meals eaten as scheduled), then one CGM sample."""
+        from simglucose.patient.t1dpatient import Action
+
         start = self.t * self.minutes
         for k in range(self.minutes):
             self.patient.step(Action(CHO=self._meal_at.get(start + k, 0.0), insulin=rate))
@@ -277,5 +291,28 @@ class PatientPlant:
         self.reading = float(self.sensor.measure(self.patient))
         self.bg = float(self.patient.observation.Gsub)
         self.last_rate = rate
-        self.last_u = np.array([mapping.to_model(rate, self.basal, self.scale)])
+
+
+class ClinicalPatientPlant(PatientPlant):
+    """A virtual patient whose pump delivers in the clinical units of a design file
+    (``aps-design identify``): each step's input is ``(temp-basal deviation [U/h above the
+    design's basal], bolus [U])``, already quantized and limited by the pump (the pump node's
+    :class:`aps_pump.pump_model.PumpModel`). The patient receives the rate
+    ``basal + u/60 + bolus/5`` U/min for the step; the meals of the scenario are announced
+    (``announce: true``) with the seeded carb-counting error of :mod:`aps_plant.announce`."""
+
+    input_dim = 2
+
+    def __init__(self, system: System, patient: str, scenario: PatientScenario, steps: int,
+                 seed: int, basal_u_per_min: float) -> None:
+        self._start(system, patient, scenario, steps, seed)
+        self.basal = float(basal_u_per_min)  # the design's basal: the pump's reference
+        self.last_rate = self.basal
+        self.last_u = np.zeros(2)
+
+    def advance(self, u: np.ndarray) -> np.ndarray:
+        """Deliver ``(u [U/h], bolus [U])`` for one step; returns ``x`` (empty)."""
+        u = np.asarray(u, dtype=float).reshape(2)
+        self._infuse(max(0.0, self.basal + u[0] / 60.0 + u[1] / self.minutes))
+        self.last_u = u
         return self.x

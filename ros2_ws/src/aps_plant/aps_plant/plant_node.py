@@ -14,7 +14,13 @@ uniform and seeded; 0 = noise-free).
 Virtual patients: ``backend`` (``linear``: the system file's model; ``simglucose``: a UVa/Padova
 patient, :mod:`aps_plant.patient`, with ``scenario_file`` a patient scenario), ``patient``
 (``adolescent#001`` .. ``child#010``), ``max_basal_multiple`` (pump limit, x basal),
-``gain_safety_factor`` (F of the van Heusden gain).
+``gain_safety_factor`` (F of the van Heusden gain). With a patient's design file
+(``aps-design identify``) as ``system_file``, the patient is the design's and the pump delivers
+in clinical units (:class:`aps_plant.patient.ClinicalPatientPlant`: temp basal and bolus).
+
+Meals the scenario announces (``announce: true``) are published on ``/meal/announcement`` at
+their step, before that step's state: the patient telling the controller (on its phone) what
+it counted, never through the CGM.
 """
 
 from __future__ import annotations
@@ -33,8 +39,8 @@ from aps_common.params import (
     require_peer_keys,
 )
 from aps_common.stamp import step_time
-from aps_common.topics import CLOCK, PLANT_STATE, PUMP_DELIVERY
-from aps_msgs.msg import PlantState, PumpDelivery
+from aps_common.topics import CLOCK, MEAL_ANNOUNCEMENT, PLANT_STATE, PUMP_DELIVERY
+from aps_msgs.msg import MealAnnouncement, PlantState, PumpDelivery
 from aps_offline.system import ConfigError, load_system
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -83,6 +89,10 @@ class PlantNode(GraphNode):
             v_max = require_float(p, "sensor_error_mg_dl", minimum=0.0)
             self.plant = Plant(system, w, x0, v_max, seed)
         self.sample_time_min = system.sample_time_min
+        self.input_dim = getattr(self.plant, "input_dim", system.m)
+        self.announced: dict[int, list] = {}
+        for a in getattr(self.plant, "announcements", []):
+            self.announced.setdefault(a.step, []).append(a)
         self.delivered: dict[int, np.ndarray] = {}
         text = p["peer_key_files"]
         peers = require_peer_keys(p, "peer_key_files", ("pump",), bool(text))
@@ -90,12 +100,20 @@ class PlantNode(GraphNode):
                                        int(self.persisted.get("last_delivery_seq", -1)))
         self.output(CLOCK, ClockMsg)
         self.output(PLANT_STATE, PlantState)
+        self.output(MEAL_ANNOUNCEMENT, MealAnnouncement)
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
         self._timer = None
 
     def _patient_plant(self, system, p: dict, q: dict, seed: int):
         """The simglucose backend (imported only when selected)."""
-        from .patient import PatientPlant, load_patient_scenario, patient_names
+        from aps_common.design_file import clinical_design_info
+
+        from .patient import (
+            ClinicalPatientPlant,
+            PatientPlant,
+            load_patient_scenario,
+            patient_names,
+        )
 
         patient = q["patient"]
         if patient not in patient_names():
@@ -106,6 +124,11 @@ class PlantNode(GraphNode):
             raise ParamError("faults_file", "disturbance faults need the linear backend")
         try:
             scenario = load_patient_scenario(require_file(p, "scenario_file"))
+            info = clinical_design_info(p["system_file"])
+            if info is not None:
+                self.get_logger().info(f"patient {info.patient} (the design file's)")
+                return ClinicalPatientPlant(system, info.patient, scenario, self.steps, seed,
+                                            info.basal_u_per_h / 60.0)
             return PatientPlant(system, patient, scenario, self.steps, seed, mult, factor)
         except ConfigError as exc:
             raise ParamError("scenario_file", str(exc)) from None
@@ -121,7 +144,7 @@ class PlantNode(GraphNode):
                                           msg.sequence, msg.step, self.plant.t)
         except (OverflowError, ValueError, TypeError):
             reason = "malformed"
-        if reason is not None or len(msg.input) != self.plant.system.m:
+        if reason is not None or len(msg.input) != self.input_dim:
             return False
         self.delivered[msg.step] = np.asarray(msg.input, dtype=float)
         return True
@@ -130,6 +153,9 @@ class PlantNode(GraphNode):
         t = self.plant.t
         stamp = step_time(t, self.sample_time_min)
         self.publish(CLOCK, ClockMsg(clock=stamp))
+        for a in self.announced.pop(t, []) if t < self.steps else []:
+            self.publish(MEAL_ANNOUNCEMENT, MealAnnouncement(
+                stamp=stamp, step=t, meal_minute=a.minute, carbs_g=a.announced_g))
         w = self.plant.disturbance(t) if t < self.steps else np.zeros(self.plant.system.p)
         self.publish(PLANT_STATE, PlantState(
             stamp=stamp, step=t, state=self.plant.x.tolist(), disturbance=w.tolist(),
@@ -156,14 +182,14 @@ class PlantNode(GraphNode):
             t = self.plant.t
             self.barrier.forget_before(t)
             # The pump->plant link is the infusion itself; a missing record means basal.
-            self._advance(self.delivered.get(t, np.zeros(self.plant.system.m)))
+            self._advance(self.delivered.get(t, np.zeros(self.input_dim)))
 
     def _tick(self) -> None:
         if self.plant.t >= self.steps:
             self._timer.cancel()
             return
         t = self.plant.t
-        self._advance(self.delivered.get(t, np.zeros(self.plant.system.m)))
+        self._advance(self.delivered.get(t, np.zeros(self.input_dim)))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -83,3 +83,25 @@ class PumpModel:
     def max_bolus_units(self, minutes: float = 5.0) -> float:
         """The largest bolus [U] deliverable in ``minutes``: ``max_bolus · minutes``."""
         return self.max_bolus * minutes
+
+    def deliver(self, basal_u_per_min: float, temp_u_per_h: float, bolus_u: float,
+                minutes: float = 5.0) -> tuple[float, float]:
+        """What the pump delivers in one step for a temp-basal deviation ``temp_u_per_h``
+        [U/h above ``basal_u_per_min``] and a bolus ``bolus_u`` [U]: the same pair, quantized
+        and limited (basal channel: the rate ``basal + temp/60``; bolus channel: ``bolus``
+        over ``minutes``)."""
+        rate = self.basal(basal_u_per_min + temp_u_per_h / 60.0)
+        return (rate - basal_u_per_min) * 60.0, self.bolus_units(bolus_u, minutes)
+
+
+def clinical_input_set(U, pump: PumpModel, minutes: float = 5.0):
+    """The two-channel input set of a clinical schedule step: temp-basal deviation in the
+    design's U [U/h] times bolus in ``[0, pump.max_bolus_units(minutes)]`` [U] (a Polytope)."""
+    import numpy as np
+    from aps_offline.polytope import Polytope
+
+    box = U.box()
+    if box is None or box[0].size != 1:
+        raise ValueError("a clinical design needs a one-input box U")
+    return Polytope.from_box(np.array([box[0][0], 0.0]),
+                             np.array([box[1][0], pump.max_bolus_units(minutes)]))

@@ -5,12 +5,19 @@ controller has finished step t; ``realtime``: deliver half a step after the plan
 ``rate`` (realtime speed factor), ``auth_key_file`` (the pump's key: signs delivery reports;
 empty: an unauthenticated run), ``peer_key_files`` (``controller=PATH``: verifies schedules), ``infusion_limits`` (what the
 hardware can infuse, model units, ``lo,...,hi,...``; empty: all of U — a patient's pump).
+
+With a patient's design file (``aps-design identify``) as ``system_file`` the pump is that
+design's simglucose pump (:class:`aps_pump.pump_model.PumpModel`, default Insulet) and each
+step's input has two channels: temp-basal deviation [U/h above the design's basal] (within U)
+and bolus [U] (0 .. the pump's largest 5-min bolus); it delivers both quantized by the pump's
+increments and reports what it delivered.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from aps_common import auth
+from aps_common.design_file import clinical_design_info
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -30,6 +37,7 @@ from aps_offline.system import ConfigError, load_system
 from rclpy.clock import Clock, ClockType
 
 from .buffer import PumpLogic, ScheduleData
+from .pump_model import PumpModel, clinical_input_set
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
             "auth_key_file": "", "peer_key_files": "", "infusion_limits": ""}
@@ -75,7 +83,19 @@ class PumpNode(GraphNode):
         peers = require_peer_keys(p, "peer_key_files", ("controller",), self.key is not None)
         limits = parse_limits(p["infusion_limits"], system.m)
         try:
-            self.logic = PumpLogic(system.U, system.m, peers["controller"], limits=limits)
+            info = clinical_design_info(p["system_file"])
+        except ConfigError as exc:
+            raise ParamError("system_file", str(exc)) from None
+        self.clinical = None if info is None else (PumpModel.named(info.pump),
+                                                   info.basal_u_per_h / 60.0)
+        U, m = system.U, system.m
+        if self.clinical is not None:
+            if limits is not None:
+                raise ParamError("infusion_limits", "not with a design file: the limits are "
+                                 "the design's pump's")
+            U, m = clinical_input_set(system.U, self.clinical[0], system.sample_time_min), 2
+        try:
+            self.logic = PumpLogic(U, m, peers["controller"], limits=limits)
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.sample_time_min = system.sample_time_min
@@ -119,9 +139,13 @@ class PumpNode(GraphNode):
 
     def _deliver(self, t: int) -> None:
         d = self.logic.deliver(t)
+        u = d.u.tolist()
+        if self.clinical is not None:
+            pump, basal = self.clinical
+            u = list(pump.deliver(basal, u[0], u[1], self.sample_time_min))
         self.report_sequence += 1
         msg = PumpDelivery(
-            stamp=step_time(t, self.sample_time_min), step=t, input=d.u.tolist(),
+            stamp=step_time(t, self.sample_time_min), step=t, input=u,
             source=PumpDelivery.SOURCE_FALLBACK if d.fallback else PumpDelivery.SOURCE_SCHEDULE,
             schedule_sequence=d.schedule_sequence, sequence=self.report_sequence)
         if self.key is not None:

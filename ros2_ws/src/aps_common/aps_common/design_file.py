@@ -1,0 +1,34 @@
+"""Which kind of design a node's ``system_file`` is: the paper's system file, or a patient's
+design file (``aps-design identify``: identified model, robust system z = (e, r), pump, basal),
+which switches the graph to clinical units (temp basal [U/h above basal] and bolus [U]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class ClinicalDesignInfo:
+    """What the plant and the pump need from a patient's design file."""
+
+    patient: str
+    basal_u_per_h: float
+    pump: str
+
+
+def clinical_design_info(path: str | Path) -> ClinicalDesignInfo | None:
+    """The patient, basal and pump of a design file; None for a plain system file. A design
+    file with those entries missing or malformed is a ConfigError (one line)."""
+    from aps_offline.system import ConfigError, read_yaml_mapping
+
+    doc, _, src = read_yaml_mapping(path)
+    if not isinstance(doc.get("identified"), dict):
+        return None
+    pat = doc.get("patient")
+    try:
+        return ClinicalDesignInfo(str(pat["name"]), float(pat["basal_u_per_h"]),
+                                  str(pat.get("pump", "Insulet")))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError("patient", f"not a design file ({exc})", src) from None
