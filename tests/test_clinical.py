@@ -99,6 +99,20 @@ def test_pump_model_is_simglucose_insulet() -> None:
         PumpModel.named("nope")
 
 
+def test_pump_delivers_both_channels_as_simglucose() -> None:
+    from simglucose.actuator.pump import InsulinPump
+
+    ref = InsulinPump.withName("Insulet")
+    pm = PumpModel.named("Insulet")
+    basal = 0.0183  # U/min
+    for temp, bolus in [(0.0, 0.0), (0.9, 0.0), (-5.0, 0.0), (2.0, 4.33), (600.0, 99.0)]:
+        got_temp, got_bolus = pm.deliver(basal, temp, bolus)
+        assert basal + got_temp / 60.0 == pytest.approx(ref.basal(basal + temp / 60.0),
+                                                        abs=1e-15)
+        assert got_bolus == pytest.approx(ref.bolus(bolus / 5.0) * 5.0, abs=1e-15)
+    assert pm.deliver(basal, -5.0, 0.0)[0] == pytest.approx(-60.0 * basal)  # suspend, not < 0
+
+
 def test_iob_curve() -> None:
     f = [iob_fraction(t) for t in np.arange(0, DIA_MIN + 10, 5)]
     assert f[0] == 1.0 and f[-1] == 0.0
@@ -243,3 +257,72 @@ def test_bad_input_one_line_exit_2(cmd: list[str]) -> None:
                        timeout=120, check=False)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+# ----- the clinical loop (controller side, graph and study alike) -----------------------------
+
+def test_design_file_alpha_is_capped_by_the_file() -> None:
+    from aps_offline.design import load_design
+
+    f = DESIGNS[0]
+    cap = PatientDesign.load(f).doc["design"]["alpha_cap"]
+    d = load_design(f)
+    C = max_rci(load_system(f)).set
+    assert d.alpha == min(cap, safe_time(load_system(f), C, j_max=cap).alpha)
+    assert d.alpha <= cap
+
+
+def test_clinical_loop_due_announce_and_bolus() -> None:
+    from aps_controller.clinical_loop import ClinicalLoop, load_clinical
+
+    des, C, alpha = load_clinical(DESIGNS[0])
+    loop = ClinicalLoop(des, C, alpha, "self-triggered", cgm0=des.gb,
+                        pump=PumpModel.named(des.pump))
+    assert loop.due(0)
+    plan = loop.decide(0, des.gb)
+    assert plan.bolus_u == 0.0 and plan.next_transmission_step == alpha
+    basal = des.basal_u_per_h / 60.0
+    for k in range(2):
+        loop.advance(basal, 0.0, des.gb)
+    assert not loop.due(2)
+    loop.announce(2, 60.0)
+    assert loop.due(2), "an announced meal is a decision"
+    plan = loop.decide(2, des.gb)
+    calc = BolusCalculator(des.cr, des.cf, PumpModel.named(des.pump))
+    assert plan.bolus_u == pytest.approx(calc.bolus(60.0, des.gb)) and plan.bolus_u > 0
+    with pytest.raises(ValueError, match="states are at step 2"):
+        loop.decide(5, des.gb)
+    with pytest.raises(ValueError, match=">= 0 g"):
+        loop.announce(3, -1.0)
+    with pytest.raises(ValueError, match="no controller"):
+        ClinicalLoop(des, C, alpha, None, des.gb).decide(0, des.gb)
+
+
+def test_cgm_wakes_for_an_announced_meal() -> None:
+    from aps_cgm.sensor import CgmLogic
+
+    cgm = CgmLogic(max_sleep=6)
+    assert cgm.on_sample(0, 120.0) is not None
+    assert cgm.on_request(0, 6) is None  # sleep until step 6
+    assert cgm.on_sample(1, 121.0) is None
+    assert cgm.wake(3) and not cgm.wake(9) and not cgm.wake(1)
+    assert cgm.on_sample(2, 122.0) is None
+    tx = cgm.on_sample(3, 123.0)
+    assert tx is not None and [s.step for s in tx.samples] == [1, 2, 3]
+
+
+def test_consensus_metrics_by_hand() -> None:
+    from aps_common.glycemia import consensus_metrics
+
+    bg = [50.0, 60.0, 70.0, 180.0, 181.0, 260.0, 100.0, 100.0]
+    m = consensus_metrics(bg)
+    assert m["tir_70_180_pct"] == pytest.approx(100 * 4 / 8)
+    assert m["below_70_pct"] == pytest.approx(100 * 2 / 8)
+    assert m["below_54_pct"] == pytest.approx(100 * 1 / 8)
+    assert m["above_180_pct"] == pytest.approx(100 * 2 / 8)
+    assert m["above_250_pct"] == pytest.approx(100 * 1 / 8)
+    mean = sum(bg) / 8
+    sd = (sum((b - mean) ** 2 for b in bg) / 8) ** 0.5
+    assert m["cv_pct"] == pytest.approx(100 * sd / mean) and m["mean_bg_mg_dl"] == mean
+    with pytest.raises(ValueError):
+        consensus_metrics([])

@@ -4,6 +4,11 @@
 --mode lockstep|realtime --out DIR`` writes ``DIR/summary.json`` (and ``DIR/trace.json``) and
 records the run's bag in ``DIR/bag/`` (rosbag2, MCAP; ``--no-bag`` to skip).
 ``--compare`` runs ``periodic`` and then the chosen policy and prints them side by side.
+
+A virtual patient, hybrid closed loop: ``--config designs/<patient>.yaml`` (a design file from
+``aps-design identify``) with a patient scenario, e.g. ``--scenario scenarios/patient_week.yaml``
+(meals announced on ``/meal/announcement``): the simglucose patient as the plant, the clinical
+controller, the design's pump; the summary adds the consensus glucose metrics and the boluses.
 Exit codes: 0 ok, 2 bad input, 1 the run failed.
 """
 
@@ -22,9 +27,12 @@ from aps_offline.system import ConfigError, load_system
 from .harness import HarnessError, RunConfig, run
 
 POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
+#: Policies of the clinical controller (a design file as --config).
+CLINICAL_POLICIES = ("periodic", "self-triggered", "adaptive")
 TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
               "min_gap", "max_gap", "state_violations_total", "fallback_steps", "safety_events",
               "unguaranteed_steps", "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
+CLINICAL_KEYS = ("tir_70_180_pct", "below_70_pct", "below_54_pct", "above_250_pct", "cv_pct")
 FAULT_KEYS = ("faults_injected", "deliveries_outside_U", "rejected_messages",
               "unauthenticated_accepted", "node_restarts", "state_violations",
               "bag_messages_lost")
@@ -58,6 +66,12 @@ def print_table(runs: dict[str, dict]) -> None:
     print(f"{'':24s}" + "".join(f"{n:>{w}s}" for n in names))
     for k in TABLE_KEYS:
         print(f"{k:24s}" + "".join(f"{_fmt(runs[n].get(k)):>{w}s}" for n in names))
+    if all(runs[n].get("glucose_metrics") for n in names):  # a virtual patient
+        for k in CLINICAL_KEYS:
+            print(f"{k:24s}" + "".join(f"{_fmt(runs[n]['glucose_metrics'][k]):>{w}s}"
+                                       for n in names))
+        for k in ("meal_announcements", "bolus_u"):
+            print(f"{k:24s}" + "".join(f"{_fmt(runs[n].get(k)):>{w}s}" for n in names))
     for n in names:
         if runs[n].get("faults") not in (None, "none"):
             print(f"faults ({runs[n]['faults']}) in {n}:")
@@ -109,17 +123,38 @@ def validate_args(args: argparse.Namespace) -> list[int]:
         raise ConfigError("--seed", f"must be -1 (the scenario's) or in 0..2**63-1, got "
                           f"{args.seed}")
     system = load_system(args.config)
-    from aps_plant.scenario import check_scenario_for_system, load_scenario
+    from aps_common.design_file import clinical_design_info
 
-    check_scenario_for_system(load_scenario(args.scenario), system)
+    args.clinical = clinical_design_info(args.config) is not None
+    if args.clinical:
+        from aps_plant.patient import load_patient_scenario
+
+        try:
+            load_patient_scenario(args.scenario)
+        except ConfigError as exc:
+            raise ConfigError("--scenario", f"a design file runs a virtual patient, which "
+                              f"needs a patient scenario (e.g. scenarios/patient_week.yaml): "
+                              f"{exc}") from None
+        if args.sensor_error > 0:
+            raise ConfigError("--sensor-error", "not with a design file: the patient's CGM "
+                              "has simglucose's own noise model")
+    else:
+        from aps_plant.scenario import check_scenario_for_system, load_scenario
+
+        check_scenario_for_system(load_scenario(args.scenario), system)
     from aps_common.faults import check_plan_for_run, load_fault_plan
 
     plan = load_fault_plan(args.faults)
     check_plan_for_run(plan, args.steps, system.p)
     args.policy = args.policy or plan.policy or "self-triggered"
-    if args.policy not in POLICIES:
-        raise ConfigError("policy", f"unknown policy {args.policy!r} (must be one of "
-                          f"{', '.join(POLICIES)})", args.faults)
+    allowed = CLINICAL_POLICIES if args.clinical else POLICIES
+    if args.policy not in allowed:
+        raise ConfigError("policy", f"policy {args.policy!r} is not one of "
+                          f"{', '.join(allowed)}" + (" (a design file)" if args.clinical else ""),
+                          args.faults)
+    if args.clinical and any(k["node"] == "controller" for k in plan.kills):
+        raise ConfigError("--faults", "controller kills need the paper's controller: the "
+                          "clinical controller cannot resume after a restart yet", args.faults)
     try:
         schedule = [int(s) for s in args.schedule.split(",") if s.strip()]
     except ValueError:
@@ -177,7 +212,9 @@ def main(argv: list[str] | None = None) -> int:
                         schedule=schedule, out_dir=str(run_out),
                         authenticate=not args.no_auth, record=not args.no_bag,
                         faults_file=args.faults if pol == args.policy else None,
-                        sensor_error_mg_dl=args.sensor_error)
+                        sensor_error_mg_dl=args.sensor_error,
+                        extra_params={"plant": {"backend": "simglucose"}} if args.clinical
+                        else {})
         try:
             results[pol] = run(cfg, on_step=_progress(pol))
         except HarnessError as exc:

@@ -76,6 +76,7 @@ class CgmLogic:
         self.sequence = 0
         self.awaiting_ack: int | None = None  # sequence of the unacknowledged transmission
         self.last_step = -1
+        self.last_sample_step = -1  # the newest step sampled (transmitted or not)
         self.buffer: list[Sample] = []  # samples not yet acknowledged, oldest first
         self.sent_steps: set[int] = set()  # of those, the ones sent at least once
         self.dropped = 0
@@ -96,6 +97,7 @@ class CgmLogic:
                   quality: int | None = None) -> Transmission | None:
         """A sample at ``step``: the transmission to send, or None (sleeping)."""
         g = float(glucose_mg_dl)
+        self.last_sample_step = max(self.last_sample_step, int(step))
         self.buffer.append(Sample(int(step), g, sample_quality(g) if quality is None
                                   else int(quality)))
         if len(self.buffer) > self.max_backfill:
@@ -126,13 +128,13 @@ class CgmLogic:
         """The patient asked for a reading at ``step`` (a meal announced on the phone, which
         then reads the sensor, as a phone scans a CGM): transmit at ``step`` even if the
         controller let the CGM sleep longer. False if that changes nothing."""
-        if step >= self.next_step or step <= self.last_step:
-            return False
+        if step >= self.next_step or step <= self.last_sample_step:
+            return False  # already due then, or a step already sampled
         self.next_step = int(step)
         return True
 
     _STATE = ("next_step", "transmissions", "samples_sent", "retries", "sequence",
-              "awaiting_ack", "last_step", "dropped", "sleeps_refused")
+              "awaiting_ack", "last_step", "dropped", "sleeps_refused", "last_sample_step")
 
     def snapshot(self) -> dict:
         """What to keep across a restart (the counters and the unacknowledged samples: a

@@ -1,0 +1,114 @@
+"""Issue 10 through the node graph: a virtual patient, its design file, announced meals.
+
+One day of adolescent#001 runs through ``aps-run`` (separate processes, the harness's own
+ROS_DOMAIN_ID, LOCALHOST discovery) with the meals of ``scenarios/patient_week.yaml`` announced
+on ``/meal/announcement``. Expectations come from outside the graph: the announcements from the
+scenario's meals and its seeded counting error, the pump's quantization from simglucose's own
+``InsulinPump``, and the glucose from the in-process loop (``aps-study``'s run, no ROS): the graph
+must carry the same decisions between processes, so the patient lives the same day.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from aps_bag.bagfile import BagReader
+from aps_plant.announce import announcements
+from aps_plant.patient import load_patient_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN = ROOT / "designs" / "adolescent001.yaml"
+SCENARIO = ROOT / "scenarios" / "patient_week.yaml"
+STEPS = 288
+
+
+@pytest.fixture(scope="module")
+def graph_day(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("clinical_graph")
+    proc = subprocess.run(
+        [sys.executable, "-m", "aps_bringup.run", "--config", str(DESIGN), "--scenario",
+         str(SCENARIO), "--policy", "self-triggered", "--steps", str(STEPS), "--out", str(out)],
+        capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    trace = json.loads((out / "trace.json").read_text())
+    bag = BagReader(out / "bag")
+    msgs: dict[str, list] = {}
+    for m, d in bag.decoded(["/meal/announcement", "/controller/schedule", "/pump/delivery",
+                             "/cgm/measurement"]):
+        msgs.setdefault(m.topic, []).append(d)
+    return {"summary": summary, "trace": trace, "msgs": msgs}
+
+
+def test_announcements_reach_the_bag(graph_day: dict) -> None:
+    sc = load_patient_scenario(SCENARIO)
+    meals = sc.meals(STEPS, 5.0, sc.seed)
+    want = announcements(meals, sc.carb_error, sc.seed)
+    got = graph_day["msgs"]["/meal/announcement"]
+    assert len(want) >= 2
+    assert [(a.step, a.minute) for a in want] == [(g.step, g.meal_minute) for g in got]
+    assert np.allclose([a.announced_g for a in want], [g.carbs_g for g in got], rtol=0,
+                       atol=1e-12)
+    assert graph_day["summary"]["meal_announcements"] == len(want)
+
+
+def test_each_announced_meal_gets_a_sample_and_a_bolus(graph_day: dict) -> None:
+    from aps_pump.pump_model import PumpModel
+
+    steps = [g.step for g in graph_day["msgs"]["/meal/announcement"]]
+    tx = {m.step for m in graph_day["msgs"]["/cgm/measurement"]}
+    assert set(steps) <= tx, "an announcement must wake the CGM for a sample at its step"
+    sched = {s.step: s for s in graph_day["msgs"]["/controller/schedule"]}
+    pump = PumpModel.named("Insulet")
+    delivered = {d.step: list(d.input) for d in graph_day["msgs"]["/pump/delivery"]}
+    assert len(delivered) == STEPS
+    for k in steps:
+        s = sched[k]
+        assert s.input_dim == 2
+        bolus = s.inputs[1]
+        assert bolus > 0.5, f"no meal bolus at step {k}"
+        # The pump delivers the bolus quantized by the Insulet's increments, that step only.
+        assert delivered[k][1] == pytest.approx(pump.bolus_units(bolus), abs=1e-12)
+        assert delivered[k][1] > 0
+    others = [v[1] for k, v in delivered.items() if k not in steps]
+    assert max(others) == 0.0, "a bolus outside an announced meal"
+    assert graph_day["summary"]["bolus_u"] == pytest.approx(
+        sum(v[1] for v in delivered.values()), rel=1e-12)
+
+
+def test_graph_lives_the_same_day_as_the_in_process_loop(graph_day: dict) -> None:
+    from aps_bringup.study import run_one
+
+    r = run_one(str(DESIGN), str(SCENARIO), "self-triggered", STEPS, 1, True, traces=True)
+    tr = graph_day["trace"]
+    g = np.asarray(tr["glucose"])
+    assert g.shape == (STEPS + 1,)
+    # Tolerance: the graph passes the delivered temp basal as U/h and the plant converts it
+    # back to U/min, which changes the rate by an ulp or so; 1e-6 mg/dL is far above that
+    # and far below any clinically visible difference.
+    assert np.max(np.abs(g - np.asarray(r["bg"]))) < 1e-6
+    assert tr["transmissions"] == r["trace"]["transmissions"]
+    s = graph_day["summary"]
+    assert s["glucose_metrics"]["tir_70_180_pct"] == pytest.approx(r["row"]["tir_70_180_pct"])
+    assert s["transmissions"] == r["row"]["transmissions"] < STEPS / 2
+    assert s["deliveries_outside_U"] == 0 and s["fallback_steps"] == 0
+    assert s["bag_messages_lost"] == 0
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--scenario", str(ROOT / "scenarios/paper_day.yaml")], "needs a patient scenario"),
+    (["--scenario", str(SCENARIO), "--policy", "loss-tolerant"], "is not one of"),
+    (["--scenario", str(SCENARIO), "--sensor-error", "2"], "--sensor-error"),
+])
+def test_design_file_runs_refuse_bad_input(args: list[str], needle: str, tmp_path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "aps_bringup.run", "--config", str(DESIGN),
+                           "--out", str(tmp_path), *args], capture_output=True, text=True, check=False,
+                          timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
