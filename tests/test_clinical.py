@@ -326,3 +326,19 @@ def test_consensus_metrics_by_hand() -> None:
     assert m["cv_pct"] == pytest.approx(100 * sd / mean) and m["mean_bg_mg_dl"] == mean
     with pytest.raises(ValueError):
         consensus_metrics([])
+
+
+def test_adaptive_horizon_without_lps_equals_tau() -> None:
+    """τ(z) from the vertex test (X_j = C∞ up to the cap, computed once) is τ(z) by LPs."""
+    from aps_controller.clinical_loop import load_clinical
+    from aps_controller.decision import ClinicalController
+    from aps_offline.safe_time import tau
+
+    des, C, alpha = load_clinical(DESIGNS[7])
+    ctrl = ClinicalController(des, C, alpha, "adaptive")
+    rng = np.random.default_rng(5)
+    V = C.vertices()
+    pts = [w @ V for w in rng.dirichlet(np.ones(len(V)), 40)]  # convex combinations: in C∞
+    for z in [*pts, *V]:
+        j, _ = tau(des.system(), C, z, j_max=ctrl.cfg.adaptive_max)
+        assert ctrl.planned_horizon(z) == max(j, 1)

@@ -57,7 +57,7 @@ import numpy as np
 import scipy.sparse as sp
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.prediction import prediction_matrices
-from aps_offline.safe_time import open_loop_constraints, tau
+from aps_offline.safe_time import open_loop_constraints, safe_time, tau
 from aps_offline.schedule import ScheduleError, extend_schedule, validate_schedule
 from aps_offline.system import System
 
@@ -355,6 +355,14 @@ class ClinicalController:
 
         self._settings = clarabel.DefaultSettings()
         self._settings.verbose = False
+        #: The largest j <= adaptive_max with X_j = C∞ (vertex test, aps_offline.safe_time):
+        #: τ(z) is at least that for every z in C∞, so no LP is needed up to it — for the
+        #: identified designs X_12 = C∞ and τ(z) costs one containment test.
+        self.alpha_all = self.alpha
+        if policy == "adaptive":
+            st = safe_time(self.system, self.C, j_max=max(self.alpha, self.cfg.adaptive_max),
+                           rtol=rtol)
+            self.alpha_all = max(self.alpha, st.alpha)
         # Build every QP this policy can need once, before the first decision.
         js = range(self.alpha, max(self.alpha, self.cfg.adaptive_max) + 1) \
             if policy == "adaptive" else [self.alpha]
@@ -373,6 +381,8 @@ class ClinicalController:
             return 1
         if self.policy == "self-triggered":
             return self.alpha
+        if self.alpha_all >= self.cfg.adaptive_max:
+            return self.cfg.adaptive_max  # X_j = C∞ up to the cap: τ(z) is the cap
         j, _ = tau(self.system, self.C, z, j_max=self.cfg.adaptive_max, rtol=self.rtol)
         return max(j, 1)
 
