@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from aps_bringup.cohort import main as cohort_main
+from aps_study.cohort import main as cohort_main
 
 ROOT = Path(__file__).resolve().parents[1]
 

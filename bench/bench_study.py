@@ -59,7 +59,7 @@ def main() -> int:
     if args.from_file:
         runs = [summarize(json.loads(Path(args.from_file).read_text())["meta"])]
     else:
-        from aps_bringup.study import main as study_main
+        from aps_study.clinical import main as study_main
 
         runs = []
         for _ in range(args.repeat):

@@ -190,7 +190,7 @@ def test_robust_state_is_exact() -> None:
 # ----- the study runner -----------------------------------------------------------------------
 
 def _study(out: Path, policies: str, extra: list[str] | None = None) -> list[dict]:
-    from aps_bringup.study import main
+    from aps_study.clinical import main
 
     rc = main(["--patients", "adult#001,child#002", "--days", "1", "--policies", policies,
                "--out", str(out), "--quiet", "--no-figures", "--traces"] + (extra or []))
@@ -232,9 +232,9 @@ def test_study_two_patients_one_day(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("cmd", [
-    ["aps_bringup.study", "--patients", "nobody"],
-    ["aps_bringup.study", "--designs", "/nonexistent", "--patients", "adult#001"],
-    ["aps_bringup.study", "--settings", "{bad"],
+    ["aps_study.clinical", "--patients", "nobody"],
+    ["aps_study.clinical", "--designs", "/nonexistent", "--patients", "adult#001"],
+    ["aps_study.clinical", "--settings", "{bad"],
     ["aps_design.cli", "identify", "--patient", "nobody"],
     ["aps_design.cli", "identify", "--band", "250,70"],
 ])

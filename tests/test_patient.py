@@ -21,12 +21,12 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from aps_bringup.cohort import main as cohort_main
-from aps_bringup.cohort import run_one
 from aps_bringup.harness import RunConfig, ros_env, run
 from aps_offline.design import load_design
 from aps_plant import mapping
 from aps_plant.patient import PatientPlant, load_patient_scenario, patient_names
+from aps_study.cohort import main as cohort_main
+from aps_study.cohort import run_one
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")

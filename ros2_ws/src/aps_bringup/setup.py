@@ -23,8 +23,6 @@ setup(
     entry_points={
         "console_scripts": [
             "aps-run = aps_bringup.run:main",
-            "aps-cohort = aps_bringup.cohort:main",
-            "aps-study = aps_bringup.study:main",
         ],
     },
 )

@@ -55,9 +55,8 @@ def run_one(config: str, scenario_file: str, patient: str, policy: str, steps: i
             seed: int = -1, estimator: str = "kalman", max_basal_multiple: float = 4.0,
             gain_safety_factor: float = 1.0) -> dict:
     """One patient under one policy: ``{"row": metrics, "trace": per-step record}``."""
+    from aps_bringup.loop import simulate
     from aps_plant.patient import PatientPlant, load_patient_scenario
-
-    from .loop import simulate
 
     design = _design(config)
     sc = load_patient_scenario(scenario_file)

@@ -1,0 +1,1 @@
+"""Studies of the APS controller (aps-study, aps-cohort)."""

@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>aps_study</name>
+  <version>0.1.0</version>
+  <description>Studies of the APS controller: study files, the Dask engine, the Parquet results dataset, reports (aps-study, aps-cohort)</description>
+  <maintainer email="maintainers@example.org">APS maintainers</maintainer>
+  <license>MIT</license>
+  <exec_depend>aps_common</exec_depend>
+  <exec_depend>aps_plant</exec_depend>
+  <exec_depend>aps_cgm</exec_depend>
+  <exec_depend>aps_controller</exec_depend>
+  <exec_depend>aps_pump</exec_depend>
+  <exec_depend>aps_bringup</exec_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
