@@ -1,4 +1,4 @@
-"""``aps-study``: the clinical controller on the 30 simglucose patients over several days.
+"""``aps-study`` (flag form): the clinical controller on the 30 simglucose patients over several days.
 
 Per (patient, policy) one in-process closed loop (the same logic classes the nodes use: the
 clinical decision, the bolus calculator, the pump model), 5-min steps, simglucose's ODE at
@@ -11,6 +11,10 @@ clinical decision, the bolus calculator, the pump model), 5-min steps, simglucos
 * ``bb``: simglucose's own ``BBController`` (basal, and at an announced meal its bolus from the
   announced carbs), through the same pump model; it reads the CGM every step.
 * ``basal``: the basal rate only.
+
+The runs go to the study engine (:func:`aps_study.engine.map_local`, an embedded Dask
+LocalCluster); ``aps-study run`` with a study file of ``model: clinical`` runs the same
+:func:`run_one` per task into a resumable dataset.
 
 Writes to ``--out``: ``study.csv`` / ``study.md`` (per patient, cohort medians, paired
 differences against periodic and against bb), ``study.json`` (rows, medians, paired, the
@@ -28,7 +32,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -391,21 +394,12 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(p, pol) for p in patients for pol in policies]
     t0 = time.monotonic()
-    bar = None
-    if not args.quiet:
-        from tqdm import tqdm
+    from .engine import map_local
 
-        bar = tqdm(total=len(jobs), desc="patient-runs", unit="run", file=sys.stderr)
-    res: dict = {}
-    with ProcessPoolExecutor(max_workers=min(args.workers, len(jobs))) as ex:
-        futs = {ex.submit(run_one, str(files[p]), args.scenario, pol, steps, seed, announce,
-                          args.traces, settings): (p, pol) for p, pol in jobs}
-        for f in as_completed(futs):
-            res[futs[f]] = f.result()
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+    res = dict(zip(jobs, map_local(
+        run_one, [(str(files[p]), args.scenario, pol, steps, seed, announce, args.traces,
+                   settings) for p, pol in jobs], args.workers, "patient-runs",
+        progress=not args.quiet)))
     wall = time.monotonic() - t0
     rows = [res[j]["row"] for j in jobs]
     if args.traces:

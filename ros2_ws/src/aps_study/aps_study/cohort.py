@@ -2,7 +2,9 @@
 
 Every (patient, policy) pair runs the in-process loop (:func:`aps_bringup.loop.simulate`: the
 node logic without ROS) with a :class:`aps_plant.patient.PatientPlant` as the plant, in
-parallel worker processes. Writes to ``--out``:
+parallel worker processes of the study engine (:func:`aps_study.engine.map_local`, an
+embedded Dask LocalCluster; ``aps-study run`` with a study file of ``model: patient`` runs the
+same tasks into a resumable dataset). Writes to ``--out``:
 
 * ``cohort.csv`` and ``cohort.md``: one row per patient and policy, the cohort medians, and
   how often the linear model's band was left and what the controller did then;
@@ -24,7 +26,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -369,26 +370,15 @@ def main(argv: list[str] | None = None) -> int:
     (out / "traces").mkdir(parents=True, exist_ok=True)
     seed = sc.seed if args.seed < 0 else args.seed
     jobs = [(p, pol) for p in patients for pol in policies]
-    kw = {"steps": args.steps, "seed": seed, "estimator": args.estimator,
-          "max_basal_multiple": args.max_basal_multiple,
-          "gain_safety_factor": args.gain_safety_factor}
     config, scenario = str(Path(args.config).resolve()), str(Path(args.scenario).resolve())
     t0 = time.monotonic()
-    results: dict[tuple[str, str], dict] = {}
-    bar = None
-    if not args.quiet:
-        from tqdm import tqdm
+    from .engine import map_local
 
-        bar = tqdm(total=len(jobs), desc="patient-runs", unit="run", file=sys.stderr,
-                   mininterval=0.5)
-    with ProcessPoolExecutor(max_workers=min(args.workers, len(jobs))) as ex:
-        futs = {ex.submit(run_one, config, scenario, p, pol, **kw): (p, pol) for p, pol in jobs}
-        for f in as_completed(futs):
-            results[futs[f]] = f.result()
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+    res = map_local(run_one, [(config, scenario, p, pol, args.steps, seed, args.estimator,
+                               args.max_basal_multiple, args.gain_safety_factor)
+                              for p, pol in jobs], args.workers, "patient-runs",
+                    progress=not args.quiet)
+    results = dict(zip(jobs, res))
     wall = time.monotonic() - t0
     ordered = [results[j] for j in jobs]
     rows = [r["row"] for r in ordered]

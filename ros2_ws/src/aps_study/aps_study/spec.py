@@ -7,8 +7,8 @@ list, and the tasks are the Cartesian product::
     model: linear            # linear (the paper's model), patient (aps-cohort's loop on
                              # simglucose), clinical (aps-study's clinical controller)
     graph: true              # one run of the ROS 2 node graph per task (linear model only)
-    system: ../offline/configs/paper.yaml      # linear, patient
-    designs: ../designs                        # clinical: aps-design output directory
+    system: ../offline/configs/paper.yaml      # linear, patient (default: the repository's)
+    designs: ../designs                        # clinical (default: the repository's)
     scenario: ../scenarios/paper_day.yaml      # or a list
     patients: all            # patient, clinical: all, a group, a name, or a list of these
     policies: [periodic, self-triggered, loss-tolerant]
@@ -169,6 +169,8 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
     """Validate a parsed study document and expand it into tasks (paths relative to base)."""
     from aps_offline.system import ConfigError
 
+    from .clinical import repo_root
+
     unknown = sorted(set(doc) - KEYS)
     if unknown:
         raise StudyError(f"{name}: unknown key {unknown[0]!r} (known: {', '.join(sorted(KEYS))})")
@@ -206,8 +208,8 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
     patients: list[str | None] = [None]
     try:
         if model in ("linear", "patient"):
-            files["system"] = _read(f"{name}: 'system'", base,
-                                    doc.get("system", "../offline/configs/paper.yaml"))[1]
+            files["system"] = _read(f"{name}: 'system'", base, doc.get(
+                "system", str(repo_root() / "offline" / "configs" / "paper.yaml")))[1]
             _check_system(files["system"], model)
         elif "system" in doc:
             raise StudyError(f"{name}: 'system' is for the linear and patient models")
@@ -231,7 +233,7 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
         raise StudyError(f"{name}: {exc}") from None
     designs: dict[str, str] = {}
     if model == "clinical":
-        ddir = doc.get("designs", "../designs")
+        ddir = doc.get("designs", str(repo_root() / "designs"))
         for p in patients:
             designs[p] = _read(f"{name}: 'designs'", base,
                                str(Path(ddir) / (p.replace("#", "") + ".yaml")))[1]
