@@ -57,8 +57,8 @@ study: pkgs
 	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --out results/clinical/announced
 	$(VENV)/bin/aps-study --days $(UNANNOUNCED_DAYS) --no-announce \
 		--policies periodic,self-triggered,adaptive,basal --out results/clinical/unannounced
-	$(VENV)/bin/python bench/bench_study.py --from results/clinical/announced/study.json
-	$(VENV)/bin/python bench/bench_study.py --json > results/clinical/bench_study.json
+	$(VENV)/bin/python bench/bench_study.py --clinical --from results/clinical/announced/study.json
+	$(VENV)/bin/python bench/bench_study.py --clinical --json > results/clinical/bench_study.json
 	$(VENV)/bin/python tools/clinical_report.py
 
 lint: venv

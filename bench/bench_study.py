@@ -1,13 +1,24 @@
-"""Benchmark of the clinical study (issue 10): patient-days per wall minute, and where the time
-goes (the patient ODE, the decision QP, the estimators, set-up), plus the decision latency.
+"""Benchmarks of the study engine (issue 11) and of the clinical study (issue 10).
 
-Runs ``aps-study`` (default: 6 patients x 1 day x the 5 policies = 30 patient-days, 2 workers)
-and reads the per-run timings the study records. Prints medians where there are repeats
-(``--repeat``). The machine's load average is recorded: other processes on the 2 cores slow
-every figure, so compare the shares, not only the absolute times.
+Default (issue 11): the same study (``--patients`` x periodic, self-triggered x ``--days``
+on the patient model, aps-cohort's loop) through the Dask engine three ways: an embedded
+LocalCluster with 1 worker, with 2 workers, and an external ``dask scheduler`` with 2
+``dask worker`` processes started here on 127.0.0.1. Per way: patient-days per wall minute
+(from connecting to the last row written, cluster start-up excluded) and the scheduler
+overhead per task, (wall x workers - sum of the tasks' own wall times) / tasks: the time a
+worker was not running a task (dispatch, result transfer, the client writing the row). Parallel
+efficiency = 2-worker rate / (2 x 1-worker rate), measured side by side in one run; medians
+over ``--repeat``. The load average is recorded: other processes on the 2 cores lower it.
 
     .venv/bin/python bench/bench_study.py [--json] [--patients LIST] [--days 1] [--repeat 1]
-    .venv/bin/python bench/bench_study.py --from runs/study/study.json   # a finished study
+
+``--clinical`` (issue 10): patient-days per wall minute of the clinical study and where the
+time goes (the patient ODE, the decision QP, the estimators, set-up), plus the decision
+latency. Runs ``aps-study`` flag form (default: 6 patients x 1 day x the 5 policies = 30
+patient-days, 2 workers) and reads the per-run timings the study records.
+
+    .venv/bin/python bench/bench_study.py --clinical [--json] [--patients LIST] [--days 1]
+    .venv/bin/python bench/bench_study.py --clinical --from runs/study/study.json
 """
 
 from __future__ import annotations
@@ -45,9 +56,116 @@ def summarize(meta: dict) -> dict:
     }
 
 
+ENGINE_PATIENTS = ("adolescent#001,adolescent#002,adult#001,adult#002,adult#003,child#001,"
+                   "child#002,child#003")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def external_cluster(n_workers: int):
+    """``dask scheduler`` + ``n_workers`` single-threaded ``dask worker`` processes on
+    127.0.0.1; yields the scheduler address; stops them all."""
+    import subprocess
+    import sys
+
+    from distributed import Client
+
+    bindir = Path(sys.executable).parent
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = []
+    try:
+        procs.append(subprocess.Popen([str(bindir / "dask"), "scheduler", "--host", "127.0.0.1",
+                                       "--port", str(port), "--no-dashboard"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        for _ in range(n_workers):
+            procs.append(subprocess.Popen(
+                [str(bindir / "dask"), "worker", address, "--nthreads", "1", "--no-dashboard",
+                 "--host", "127.0.0.1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with Client(address, timeout="60s") as c:
+            c.wait_for_workers(n_workers, timeout=60)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=20)
+
+
+def engine_run(study_file: Path, workers: int, scheduler: str | None) -> dict:
+    """One run of the study into a fresh dataset: rate and overhead per task."""
+    from aps_study.engine import close, open_client, run_study
+    from aps_study.spec import load_study
+    from aps_study.store import Dataset
+
+    study = load_study(study_file)
+    with tempfile.TemporaryDirectory() as d:
+        client, cluster = open_client(scheduler, workers)
+        try:
+            n = sum(client.nthreads().values())
+            res = run_study(study, Dataset(d), client, retries=0, progress=False)
+        finally:
+            close(client, cluster)
+    if res.failed:
+        raise RuntimeError(f"{res.failed} tasks failed")
+    pdays = sum(t["days"] for t in study.tasks)
+    return {"workers": n, "scheduler": "external" if scheduler else "LocalCluster",
+            "tasks": res.total, "patient_days": pdays, "wall_s": round(res.wall_s, 3),
+            "task_wall_s": round(res.task_wall_s, 3),
+            "patient_days_per_min": round(pdays / res.wall_s * 60.0, 2),
+            "overhead_ms_per_task": round(1e3 * (res.wall_s * n - res.task_wall_s)
+                                          / res.total, 1)}
+
+
+def engine_bench(args: argparse.Namespace) -> dict:
+    """1 and 2 local workers and 2 external workers, side by side, ``--repeat`` times."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "bench.yaml"
+        f.write_text(yaml.safe_dump({
+            "name": "bench", "model": "patient",
+            "system": str(root / "offline/configs/paper.yaml"),
+            "scenario": str(root / "scenarios/patient_day.yaml"),
+            "patients": args.patients.split(","), "policies": ["periodic", "self-triggered"],
+            "days": args.days, "seeds": [1], "traces": False}))
+        runs: dict[str, list[dict]] = {"local_1": [], "local_2": [], "external_2": []}
+        for _ in range(args.repeat):
+            runs["local_1"].append(engine_run(f, 1, None))
+            runs["local_2"].append(engine_run(f, 2, None))
+            with external_cluster(2) as address:
+                runs["external_2"].append(engine_run(f, 2, address))
+    med = {k: {m: statistics.median(r[m] for r in v)
+               for m in ("patient_days_per_min", "overhead_ms_per_task", "wall_s")}
+           for k, v in runs.items()}
+    eff = [r2["patient_days_per_min"] / (2 * r1["patient_days_per_min"])
+           for r1, r2 in zip(runs["local_1"], runs["local_2"])]
+    return {"study": {"patients": args.patients, "policies": ["periodic", "self-triggered"],
+                      "days": args.days, "model": "patient"},
+            "runs": runs, "medians": med,
+            "parallel_efficiency": round(statistics.median(eff), 3),
+            "max_overhead_ms_per_task": max(m["overhead_ms_per_task"] for m in med.values()),
+            "targets": {"parallel_efficiency": ">= 0.8", "overhead_ms_per_task": "<= 50"},
+            "load_average": os.getloadavg(), "cpu_count": os.cpu_count()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--clinical", action="store_true",
+                    help="the issue-10 clinical study benchmark instead of the engine's")
     ap.add_argument("--patients", default=DEFAULT_PATIENTS)
     ap.add_argument("--policies", default="periodic,self-triggered,adaptive,bb,basal")
     ap.add_argument("--days", type=float, default=1.0)
@@ -56,6 +174,20 @@ def main() -> int:
     ap.add_argument("--from", dest="from_file", default=None,
                     help="summarize an existing study.json instead of running")
     args = ap.parse_args()
+    if not args.clinical:
+        if args.patients == DEFAULT_PATIENTS:
+            args.patients = ENGINE_PATIENTS
+        out = engine_bench(args)
+        if args.json:
+            print(json.dumps(out, indent=1))
+        else:
+            for k, m in out["medians"].items():
+                print(f"{k:>11s}: {m['patient_days_per_min']:.1f} patient-days/min, overhead "
+                      f"{m['overhead_ms_per_task']:.1f} ms per task ({m['wall_s']:.1f} s)")
+            print(f"parallel efficiency (2 local / 2 x 1 local): {out['parallel_efficiency']:.2f}"
+                  f" (target >= 0.8); load average {out['load_average'][0]:.2f} on "
+                  f"{out['cpu_count']} cores")
+        return 0
     if args.from_file:
         runs = [summarize(json.loads(Path(args.from_file).read_text())["meta"])]
     else:

@@ -20,7 +20,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 import yaml
-from aps_study.store import RUN_COLUMNS, Dataset
+from aps_study.store import Dataset, is_run_column
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -65,7 +65,7 @@ def _wait(cond, what: str, timeout_s: float = 60.0, proc: subprocess.Popen | Non
 
 def _comparable(out: Path) -> list[dict]:
     """The dataset's rows without the columns that say how they ran (worker, wall time)."""
-    return [{k: v for k, v in r.items() if k not in RUN_COLUMNS} for r in Dataset(out).rows()]
+    return [{k: v for k, v in r.items() if not is_run_column(k)} for r in Dataset(out).rows()]
 
 
 def _n_workers(address: str) -> int:
@@ -141,7 +141,7 @@ def test_worker_killed_mid_study_every_task_once(tmp_path, cluster):
                           "two finished tasks", proc=client)
         procs[1].send_signal(signal.SIGKILL)
         procs[1].wait(timeout=10)
-        stdout, stderr = client.communicate(timeout=TIMEOUT_S)
+        _, stderr = client.communicate(timeout=TIMEOUT_S)
     finally:
         if client.poll() is None:
             client.kill()

@@ -145,7 +145,7 @@ def main() -> int:
     bench = _load(ROOT / "results" / "clinical" / "bench_study.json")
     if bench is not None:
         r = bench["runs"][-1]
-        L += ["## Benchmark (`bench/bench_study.py --json > results/clinical/bench_study.json`)",
+        L += ["## Benchmark (`bench/bench_study.py --clinical --json > results/clinical/bench_study.json`)",
               "", f"{r['patient_days']:g} patient-days ({r['workers']} workers): "
               f"{r['patient_days_per_min']:.1f} patient-days per wall minute at load average "
               f"{bench['load_average'][0]:.1f}; worker CPU {r['cpu_s_per_patient_day']:.3f} s "

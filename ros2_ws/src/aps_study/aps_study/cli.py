@@ -87,6 +87,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     (out / "study.json").write_text(json.dumps(
         {"name": study.name, "model": study.model, "graph": study.graph,
          "baseline": study.baseline, "tasks": len(study.tasks),
+         "policies": list(dict.fromkeys(t["policy"] for t in study.tasks)),
          "command": "aps-study " + " ".join(sys.argv[1:])}, indent=1))
     try:
         client, cluster = open_client(args.scheduler, args.workers, args.dashboard)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .store import RUN_COLUMNS, Dataset
+from .store import Dataset, is_run_column
 
 #: Columns that identify a task but are not study axes (replicates or bookkeeping).
 ID_COLUMNS = ("key", "study", "model", "graph", "policy", "patient", "seed", "steps",
@@ -54,11 +54,12 @@ def _table(header: list[str], rows: list[list]) -> list[str]:
             + ["| " + " | ".join(_fmt(c) for c in r) + " |" for r in rows])
 
 
-def analyse(rows: list[dict], baseline: str) -> dict:
-    """Axes, metrics, medians, paired differences and per-group medians of the ok rows."""
+def analyse(rows: list[dict], baseline: str, order: list[str] | None = None) -> dict:
+    """Axes, metrics, medians, paired differences and per-group medians of the ok rows
+    (policies in ``order``, the study file's, where given)."""
     ok = [r for r in rows if r.get("status") == "ok"]
     cols = list(dict.fromkeys(c for r in rows for c in r))
-    metrics = [c for c in cols if c not in ID_COLUMNS and c not in RUN_COLUMNS
+    metrics = [c for c in cols if c not in ID_COLUMNS and not is_run_column(c)
                and c not in ("days", "scenario", "fault", "loss")
                and not c.startswith(("opt_", "ctl_"))
                and all(isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool)
@@ -67,7 +68,8 @@ def analyse(rows: list[dict], baseline: str) -> dict:
     axes = [c for c in cols if (c in ("days", "scenario", "fault", "loss")
                                 or c.startswith(("opt_", "ctl_")))
             and len({json.dumps(r.get(c)) for r in ok}) > 1]
-    policies = list(dict.fromkeys(r["policy"] for r in ok))
+    seen = {r["policy"] for r in ok}
+    policies = [p for p in (order or []) if p in seen] + sorted(seen - set(order or []))
 
     def gkey(r: dict) -> tuple:
         return tuple(r.get(a) for a in axes)
@@ -81,7 +83,7 @@ def analyse(rows: list[dict], baseline: str) -> dict:
                 med.append({"group": dict(zip(axes, g)), "policy": p, "n": len(sel),
                             **{m: float(np.median([r[m] for r in sel if r.get(m) is not None]))
                                for m in metrics if any(r.get(m) is not None for r in sel)}})
-    match = [c for c in cols if c not in ("key", "policy") and c not in RUN_COLUMNS
+    match = [c for c in cols if c not in ("key", "policy") and not is_run_column(c)
              and c not in metrics]
     base = {tuple(json.dumps(r.get(c)) for c in match): r for r in ok
             if r["policy"] == baseline}
@@ -240,7 +242,7 @@ def write_report(out: Path, baseline: str | None = None, figures: bool = True) -
     if base not in pols:
         raise ReportError(f"--baseline: {base!r} is not a policy of the dataset "
                           f"({', '.join(sorted(pols))})")
-    a = analyse(rows, base)
+    a = analyse(rows, base, meta.get("policies"))
     name = meta.get("name", out.name)
     md = markdown(a, name, meta.get("command", "aps-study run"))
     figs = write_figures(out, rows, a) if figures and a["n_ok"] else []

@@ -10,7 +10,7 @@ Columns: the task's axes (``key``, ``study``, ``model``, ``graph``, ``policy``, 
 ``days``, ``steps``, ``seed``, ``scenario``, ``fault``, ``loss``, ``opt_<option>``,
 ``ctl_<controller parameter>``, ``code_version``), the run's metrics, and ``status``,
 ``error``, ``attempts``, ``run_wall_s``, ``run_worker`` (``run_*``: how it ran, not what it
-computed).
+computed; every ``run_*`` column is such a column).
 """
 
 from __future__ import annotations
@@ -25,6 +25,11 @@ import pyarrow.parquet as pq
 #: Columns that describe how a task ran rather than what it computed (they differ between
 #: two runs of the same task).
 RUN_COLUMNS = ("status", "error", "attempts", "run_wall_s", "run_worker")
+
+
+def is_run_column(name: str) -> bool:
+    """Whether a column says how a task ran (:data:`RUN_COLUMNS` and every ``run_*``)."""
+    return name in RUN_COLUMNS or name.startswith("run_")
 
 
 def task_columns(task: dict, study: str) -> dict:

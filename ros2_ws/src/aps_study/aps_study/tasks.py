@@ -79,7 +79,7 @@ def _linear(task: dict, system_file: str, scenario_file: str) -> tuple[dict, dic
         steps = task["steps"]
         row.update(guaranteed_percent=100.0 * (steps - s["unguaranteed_steps"]) / steps,
                    inside_w_guaranteed=int(s["state_violations"]["inside_W_guaranteed"]),
-                   faults_injected=int(s["faults_injected"]), graph_run_s=float(s["run_s"]))
+                   faults_injected=int(s["faults_injected"]), run_graph_s=float(s["run_s"]))
         return row, trace
     if v_max > 0:  # as the controller node: refuse a CGM error no open-loop plan survives
         from aps_offline.output_feedback import safe_time_with_error
