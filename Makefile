@@ -10,7 +10,7 @@ STAMPS := .stamps
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
 ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_study aps_design $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-.PHONY: all venv ros pkgs run test lint soak clean designs study
+.PHONY: all venv ros pkgs run test lint soak clean designs study studies
 
 all: pkgs
 
@@ -60,6 +60,13 @@ study: pkgs
 	$(VENV)/bin/python bench/bench_study.py --clinical --from results/clinical/announced/study.json
 	$(VENV)/bin/python bench/bench_study.py --clinical --json > results/clinical/bench_study.json
 	$(VENV)/bin/python tools/clinical_report.py
+
+# Issue 11: study files on the Dask engine. cohort_day (= aps-cohort's default run) into a
+# resumable Parquet dataset, then its tables into docs/virtual_patients.md. The bigger studies
+# (studies/cohort_week.yaml, studies/loss_sweep.yaml) run the same way: docs/studies.md.
+studies: pkgs
+	$(VENV)/bin/aps-study run studies/cohort_day.yaml --out results/studies/cohort_day
+	$(VENV)/bin/aps-study report results/studies/cohort_day --into docs/virtual_patients.md
 
 lint: venv
 	$(VENV)/bin/ruff check offline tests bench ros2_ws/src

@@ -11,6 +11,9 @@ efficiency = 2-worker rate / (2 x 1-worker rate), measured side by side in one r
 over ``--repeat``. The load average is recorded: other processes on the 2 cores lower it.
 
     .venv/bin/python bench/bench_study.py [--json] [--patients LIST] [--days 1] [--repeat 1]
+        [--doc docs/studies.md]        # also the table in docs/studies.md
+    .venv/bin/python bench/bench_study.py --render results/studies/bench_engine.json \
+        --doc docs/studies.md          # redraw the table from a result file
 
 ``--clinical`` (issue 10): patient-days per wall minute of the clinical study and where the
 time goes (the patient ODE, the decision QP, the estimators, set-up), plus the decision
@@ -161,9 +164,42 @@ def engine_bench(args: argparse.Namespace) -> dict:
             "load_average": os.getloadavg(), "cpu_count": os.cpu_count()}
 
 
+BEGIN, END = "<!-- bench-engine:begin -->", "<!-- bench-engine:end -->"
+
+
+def render(out: dict) -> str:
+    """The Markdown table of an engine benchmark result."""
+    names = {"local_1": "LocalCluster, 1 worker", "local_2": "LocalCluster, 2 workers",
+             "external_2": "external scheduler, 2 workers"}
+    L = ["| engine | patient-days / min | overhead per task [ms] | wall [s] |",
+         "|---|---|---|---|"]
+    for k, m in out["medians"].items():
+        L.append(f"| {names.get(k, k)} | {m['patient_days_per_min']:.1f} | "
+                 f"{m['overhead_ms_per_task']:.1f} | {m['wall_s']:.1f} |")
+    n = len(out["runs"]["local_1"])
+    L += ["", (f"Parallel efficiency (2-worker rate / (2 x 1-worker rate)): "
+          f"**{out['parallel_efficiency']:.2f}** (target >= 0.8); largest overhead per task "
+          f"**{out['max_overhead_ms_per_task']:.1f} ms** (target <= 50); medians of {n} "
+          f"repeat(s), {out['study']['patients'].count(',') + 1} patients x 2 policies x "
+          f"{out['study']['days']:g} day; load average {out['load_average'][0]:.1f} on "
+          f"{out['cpu_count']} cores at the end (other jobs share the machine).")]
+    return "\n".join(L)
+
+
+def write_doc(doc: Path, out: dict) -> None:
+    """Replace the bench-engine block of ``doc`` with :func:`render`."""
+    text = doc.read_text()
+    head, rest = text.split(BEGIN, 1)
+    doc.write_text(head + BEGIN + "\n" + render(out) + "\n" + END + rest.split(END, 1)[1])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--doc", default=None, help="engine: write the table into this file's "
+                    "bench-engine block")
+    ap.add_argument("--render", default=None, help="engine: a result JSON to render "
+                    "(with --doc) instead of running")
     ap.add_argument("--clinical", action="store_true",
                     help="the issue-10 clinical study benchmark instead of the engine's")
     ap.add_argument("--patients", default=DEFAULT_PATIENTS)
@@ -177,7 +213,10 @@ def main() -> int:
     if not args.clinical:
         if args.patients == DEFAULT_PATIENTS:
             args.patients = ENGINE_PATIENTS
-        out = engine_bench(args)
+        out = (json.loads(Path(args.render).read_text()) if args.render
+               else engine_bench(args))
+        if args.doc:
+            write_doc(Path(args.doc), out)
         if args.json:
             print(json.dumps(out, indent=1))
         else:

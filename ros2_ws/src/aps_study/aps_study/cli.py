@@ -2,7 +2,7 @@
 
     aps-study run STUDY.yaml --out DIR [--scheduler tcp://HOST:PORT] [--workers N]
                                        [--retries N] [--dashboard] [--quiet]
-    aps-study report DIR [--baseline POLICY] [--no-figures]
+    aps-study report DIR [--baseline POLICY] [--no-figures] [--into DOC.md]
     aps-study --days 7 --out DIR ...     # the issue-10 clinical study (aps_study.clinical)
 
 ``run`` expands the study file (:mod:`aps_study.spec`) into tasks, skips those DIR already
@@ -47,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--baseline", default=None, help="policy of the paired differences "
                    "(default: the study's)")
     g.add_argument("--no-figures", action="store_true")
+    g.add_argument("--into", default=None, metavar="DOC.md",
+                   help="also replace DOC.md's <!-- study:NAME:begin/end --> block")
     return p
 
 
@@ -88,7 +90,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         {"name": study.name, "model": study.model, "graph": study.graph,
          "baseline": study.baseline, "tasks": len(study.tasks),
          "policies": list(dict.fromkeys(t["policy"] for t in study.tasks)),
-         "command": "aps-study " + " ".join(sys.argv[1:])}, indent=1))
+         "command": "aps-study " + " ".join(sys.argv[1:]),
+         # the report keeps to these: rows of an older study file or code version stay in
+         # the dataset (a rerun of that version skips them) but are not this study's
+         "keys": [t["key"] for t in study.tasks]}, indent=1))
     try:
         client, cluster = open_client(args.scheduler, args.workers, args.dashboard)
     except OSError as exc:  # no scheduler at that address (distributed raises OSError)
@@ -119,7 +124,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     try:
         files = write_report(Path(args.dir), baseline=args.baseline,
-                             figures=not args.no_figures)
+                             figures=not args.no_figures,
+                             into=Path(args.into) if args.into else None)
     except ReportError as exc:
         return _err(str(exc))
     print("report: " + ", ".join(str(f) for f in files))

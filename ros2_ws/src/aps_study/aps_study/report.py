@@ -11,7 +11,8 @@ From the successful rows of ``DIR/results`` (:mod:`aps_study.store`):
 * figures (``fig_<metric>.png``: the median against the one numeric axis if there is one,
   else a box per policy) and ``report.html`` with the tables and the figures embedded.
 
-Writes ``report.md``, ``report.json``, ``report.html`` and the figures into DIR.
+Writes ``report.md``, ``report.json``, ``report.html`` and the figures into DIR; with
+``--into DOC.md`` the tables also replace DOC.md's ``<!-- study:NAME:begin/end -->`` block.
 """
 
 from __future__ import annotations
@@ -229,14 +230,38 @@ def to_html(md: str, figs: list[Path], name: str) -> str:
             + "\n</body></html>\n")
 
 
-def write_report(out: Path, baseline: str | None = None, figures: bool = True) -> list[Path]:
-    """report.md, report.json, report.html (+ figures) in ``out``; returns the files."""
+def embed(md: str, name: str, target: Path) -> None:
+    """Replace the block between ``<!-- study:NAME:begin -->`` and ``<!-- study:NAME:end -->``
+    in ``target`` with the report's tables (headings as bold lines), so a document's tables
+    come from the dataset."""
+    begin, end = f"<!-- study:{name}:begin -->", f"<!-- study:{name}:end -->"
+    try:
+        doc = target.read_text()
+    except OSError as exc:
+        raise ReportError(f"--into: cannot read {target} ({exc.strerror})") from None
+    if begin not in doc or end not in doc or doc.index(begin) > doc.index(end):
+        raise ReportError(f"--into: {target} has no '{begin}' ... '{end}' block")
+    lines = md.splitlines()[1:]  # without the title
+    body = "\n".join(f"**{x[3:]}**" if x.startswith("## ") else x for x in lines).strip()
+    head, rest = doc.split(begin, 1)
+    target.write_text(head + begin + "\n" + body + "\n" + end + rest.split(end, 1)[1])
+
+
+def write_report(out: Path, baseline: str | None = None, figures: bool = True,
+                 into: Path | None = None) -> list[Path]:
+    """report.md, report.json, report.html (+ figures) in ``out``, and the tables into the
+    marked block of ``into`` if given; returns the files written."""
     data = Dataset(out)
     if not data.results.is_dir() or not any(data.results.glob("*.parquet")):
         raise ReportError(f"{out}: no results dataset (run 'aps-study run STUDY --out {out}')")
     meta = json.loads((out / "study.json").read_text()) if (out / "study.json").is_file() \
         else {}
     rows = data.rows()
+    if "keys" in meta:  # only the current study's tasks (see cli.cmd_run)
+        keep = set(meta["keys"])
+        rows = [r for r in rows if r["key"] in keep]
+        if not rows:
+            raise ReportError(f"{out}: none of the study's tasks has a row yet")
     pols = {r["policy"] for r in rows}
     base = baseline or meta.get("baseline") or rows[0]["policy"]
     if base not in pols:
@@ -250,5 +275,8 @@ def write_report(out: Path, baseline: str | None = None, figures: bool = True) -
     files[0].write_text(md)
     files[1].write_text(json.dumps(a, indent=1))
     files[2].write_text(to_html(md, figs, name))
+    if into is not None:
+        embed(md, name, into)
+        files.append(into)
     return files + figs
 
