@@ -4,9 +4,11 @@ Default (issue 11): the same study (``--patients`` x periodic, self-triggered x 
 on the patient model, aps-cohort's loop) through the Dask engine three ways: an embedded
 LocalCluster with 1 worker, with 2 workers, and an external ``dask scheduler`` with 2
 ``dask worker`` processes started here on 127.0.0.1. Per way: patient-days per wall minute
-(from connecting to the last row written, cluster start-up excluded) and the scheduler
-overhead per task, (wall x workers - sum of the tasks' own wall times) / tasks: the time a
-worker was not running a task (dispatch, result transfer, the client writing the row). Parallel
+(from connecting to the last row written, cluster start-up excluded); the scheduler overhead
+per task, the median gap on a worker between the end of one task and the start of its next
+(worker clock: dispatch and result hand-off); and the idle time per task, (wall x workers -
+sum of the tasks' own wall times) / tasks, which adds the tail (workers idle at the end while
+the last tasks finish) and start-up of the first task. Parallel
 efficiency = 2-worker rate / (2 x 1-worker rate), measured side by side in one run; medians
 over ``--repeat``. The load average is recorded: other processes on the 2 cores lower it.
 
@@ -29,6 +31,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import itertools
 import json
 import os
 import statistics
@@ -120,6 +123,13 @@ def engine_run(study_file: Path, workers: int, scheduler: str | None) -> dict:
             res = run_study(study, Dataset(d), client, retries=0, progress=False)
         finally:
             close(client, cluster)
+        rows = Dataset(d).rows()
+    # Scheduler overhead: on each worker, the gap between one task's end and the next one's
+    # start (the worker's own clock), i.e. dispatch + result hand-off, not the idle tail.
+    gaps = []
+    for w in {r["run_worker"] for r in rows}:
+        mine = sorted((r["run_started"], r["run_finished"]) for r in rows if r["run_worker"] == w)
+        gaps += [b[0] - a[1] for a, b in itertools.pairwise(mine)]
     if res.failed:
         raise RuntimeError(f"{res.failed} tasks failed")
     pdays = sum(t["days"] for t in study.tasks)
@@ -127,8 +137,10 @@ def engine_run(study_file: Path, workers: int, scheduler: str | None) -> dict:
             "tasks": res.total, "patient_days": pdays, "wall_s": round(res.wall_s, 3),
             "task_wall_s": round(res.task_wall_s, 3),
             "patient_days_per_min": round(pdays / res.wall_s * 60.0, 2),
-            "overhead_ms_per_task": round(1e3 * (res.wall_s * n - res.task_wall_s)
-                                          / res.total, 1)}
+            "overhead_ms_per_task": round(1e3 * statistics.median(gaps), 1) if gaps else None,
+            "overhead_max_ms": round(1e3 * max(gaps), 1) if gaps else None,
+            # every second a worker was not running a task, per task (incl. the idle tail)
+            "idle_ms_per_task": round(1e3 * (res.wall_s * n - res.task_wall_s) / res.total, 1)}
 
 
 def engine_bench(args: argparse.Namespace) -> dict:
@@ -151,7 +163,8 @@ def engine_bench(args: argparse.Namespace) -> dict:
             with external_cluster(2) as address:
                 runs["external_2"].append(engine_run(f, 2, address))
     med = {k: {m: statistics.median(r[m] for r in v)
-               for m in ("patient_days_per_min", "overhead_ms_per_task", "wall_s")}
+               for m in ("patient_days_per_min", "overhead_ms_per_task", "idle_ms_per_task",
+                         "wall_s")}
            for k, v in runs.items()}
     eff = [r2["patient_days_per_min"] / (2 * r1["patient_days_per_min"])
            for r1, r2 in zip(runs["local_1"], runs["local_2"])]
@@ -171,11 +184,12 @@ def render(out: dict) -> str:
     """The Markdown table of an engine benchmark result."""
     names = {"local_1": "LocalCluster, 1 worker", "local_2": "LocalCluster, 2 workers",
              "external_2": "external scheduler, 2 workers"}
-    L = ["| engine | patient-days / min | overhead per task [ms] | wall [s] |",
-         "|---|---|---|---|"]
+    L = [("| engine | patient-days / min | scheduler overhead per task [ms] | "
+         "idle per task incl. tail [ms] | wall [s] |"), "|---|---|---|---|---|"]
     for k, m in out["medians"].items():
         L.append(f"| {names.get(k, k)} | {m['patient_days_per_min']:.1f} | "
-                 f"{m['overhead_ms_per_task']:.1f} | {m['wall_s']:.1f} |")
+                 f"{m['overhead_ms_per_task']:.1f} | {m['idle_ms_per_task']:.1f} | "
+                 f"{m['wall_s']:.1f} |")
     n = len(out["runs"]["local_1"])
     L += ["", (f"Parallel efficiency (2-worker rate / (2 x 1-worker rate)): "
           f"**{out['parallel_efficiency']:.2f}** (target >= 0.8); largest overhead per task "

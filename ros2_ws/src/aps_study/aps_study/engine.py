@@ -134,7 +134,8 @@ def run_study(study: Study, data: Dataset, client, retries: int = 2,
             task_wall += res["wall_s"]
             data.write({**cols, **res["row"], "status": "ok", "error": None,
                         "attempts": attempts[key], "run_wall_s": res["wall_s"],
-                        "run_worker": res["worker"]}, res["trace"])
+                        "run_worker": res["worker"], "run_started": res["started"],
+                        "run_finished": res["finished"]}, res["trace"])
             done += 1
             if bar is not None:
                 bar.update(1)

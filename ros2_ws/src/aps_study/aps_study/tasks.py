@@ -101,12 +101,13 @@ def _linear(task: dict, system_file: str, scenario_file: str) -> tuple[dict, dic
 
 
 def execute(task: dict) -> dict:
-    """Run one task: ``{"key", "row", "trace", "wall_s", "worker", "code_version"}``.
+    """Run one task: ``{"key", "row", "trace", "wall_s", "started", "finished", "worker",
+    "code_version"}`` (``started``/``finished``: the worker's clock, Unix seconds).
 
     Raises whatever the run raises (the client records it and retries)."""
     from .spec import code_version
 
-    t0 = time.perf_counter()
+    t0, started = time.perf_counter(), time.time()
     files = task["files"]
     scenario_file = materialize(files["scenario"])
     if task["model"] == "linear":
@@ -136,5 +137,6 @@ def execute(task: dict) -> dict:
         row, trace = res["row"], res["trace"]
     row = {k: v for k, v in row.items() if k not in ("patient", "policy")}
     return {"key": task["key"], "row": row, "trace": trace if task["traces"] else None,
-            "wall_s": time.perf_counter() - t0, "worker": f"{socket.gethostname()}:{os.getpid()}",
+            "wall_s": time.perf_counter() - t0, "started": started, "finished": time.time(),
+            "worker": f"{socket.gethostname()}:{os.getpid()}",
             "code_version": code_version()}
