@@ -26,7 +26,10 @@ SUBCOMMANDS = ("run", "report")
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``aps-study run|report`` argument parser."""
-    p = argparse.ArgumentParser(prog="aps-study", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="aps-study", description=__doc__.splitlines()[0],
+        epilog="Without a sub-command, aps-study takes the issue-10 clinical study's flags "
+               "(aps-study --days 7 --out DIR; aps-study --days 1 --help lists them).")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run (or resume) a study file into DIR")
     r.add_argument("study", help="study YAML file")
@@ -94,6 +97,12 @@ def cmd_run(args: argparse.Namespace) -> int:
          # the report keeps to these: rows of an older study file or code version stay in
          # the dataset (a rerun of that version skips them) but are not this study's
          "keys": [t["key"] for t in study.tasks]}, indent=1))
+    status = data.status()
+    left = sum(status.get(t["key"]) != "ok" for t in study.tasks)
+    if left == 0:  # nothing to run: no cluster needed
+        print(f"{study.name}: {len(study.tasks)} tasks: {len(study.tasks)} already in {out}, "
+              "0 run, 0 failed")
+        return 0
     try:
         client, cluster = open_client(args.scheduler, args.workers, args.dashboard)
     except OSError as exc:  # no scheduler at that address (distributed raises OSError)
