@@ -96,7 +96,8 @@ def analyse(rows: list[dict], baseline: str, order: list[str] | None = None) -> 
         if b is not None:
             pairs.setdefault((gkey(r), r["policy"]), []).append((r, b))
     paired = []
-    for (g, p), prs in sorted(pairs.items(), key=lambda kv: json.dumps(kv[0])):
+    for (g, p), prs in sorted(pairs.items(), key=lambda kv: (json.dumps(kv[0][0]),
+                                                             policies.index(kv[0][1]))):
         d = {"group": dict(zip(axes, g)), "policy": p, "n": len(prs)}
         for m in metrics:
             diff = np.array([r[m] - b[m] for r, b in prs

@@ -65,9 +65,12 @@ KEYS = {"name", "model", "graph", "system", "designs", "scenario", "patients", "
         "description"}
 LINKS = ("cgm_to_controller", "controller_to_pump", "controller_to_cgm")
 STEPS_PER_DAY = 288
-#: The packages whose source makes up the code version (hashed, so no git is needed).
+#: The packages whose source makes up the code version (hashed, so no git is needed): the
+#: code that computes a row. Of aps_study only the modules that run a task count (the engine,
+#: the dataset and the report do not change a result).
 CODE_PACKAGES = ("aps_offline", "aps_common", "aps_plant", "aps_cgm", "aps_controller",
-                 "aps_pump", "aps_bringup", "aps_study")
+                 "aps_pump", "aps_bringup")
+CODE_MODULES = ("aps_study/tasks.py", "aps_study/cohort.py", "aps_study/clinical.py")
 
 
 class StudyError(ValueError):
@@ -89,8 +92,9 @@ class Study:
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """SHA-256 (16 hex digits) of the source of this project's packages and simglucose's
-    version: results of different code never share a key."""
+    """SHA-256 (16 hex digits) of the source that computes a task's row
+    (:data:`CODE_PACKAGES`, :data:`CODE_MODULES`) and simglucose's version: results of
+    different code never share a key."""
     from importlib.metadata import PackageNotFoundError, version
 
     h = hashlib.sha256()
@@ -103,6 +107,10 @@ def code_version() -> str:
         for f in sorted(root.rglob("*.py")):
             h.update(f"{pkg}/{f.relative_to(root)}".encode())
             h.update(f.read_bytes())
+    here = Path(__file__).resolve().parent
+    for m in CODE_MODULES:
+        h.update(m.encode())
+        h.update((here / Path(m).name).read_bytes())
     try:
         h.update(version("simglucose").encode())
     except PackageNotFoundError:
