@@ -82,7 +82,7 @@ def test_each_announced_meal_gets_a_sample_and_a_bolus(graph_day: dict) -> None:
 
 
 def test_graph_lives_the_same_day_as_the_in_process_loop(graph_day: dict) -> None:
-    from aps_bringup.study import run_one
+    from aps_study.clinical import run_one
 
     r = run_one(str(DESIGN), str(SCENARIO), "self-triggered", STEPS, 1, True, traces=True)
     tr = graph_day["trace"]
