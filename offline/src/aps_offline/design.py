@@ -1,14 +1,25 @@
-"""The offline design a controller needs: the system, its C∞ and its safe time α."""
+"""The offline design a controller needs: the system, its C∞ and its safe time α.
+
+:func:`load_design` keeps each design it computes on disk (:mod:`aps_offline.cache`, under
+``design/``), named by the content hash of the system's matrices and sets and of this
+package's source, and reads it back on the next call: every node of a run, and every run,
+would otherwise compute the same C∞ and α again (and import the LP and Qhull code to do so).
+A hit holds the very arrays the computation gave (C∞'s H and h, its irredundant form, α).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
 
-from .invariant import max_rci
-from .polytope import Polytope
-from .safe_time import safe_time
+import numpy as np
+
+from . import cache
+from .polytope import DEFAULT_RTOL, Polytope
 from .system import ConfigError, System, load_system
+
+#: Bump when the stored layout or the meaning of a field changes.
+DESIGN_FORMAT = "aps-design-1"
 
 
 @dataclass(frozen=True)
@@ -27,6 +38,9 @@ class Design:
 
 def compute_design(system: System, time_budget_s: float = 60.0) -> Design:
     """C∞ and α for ``system``; a ConfigError if C∞ does not converge or α is 0."""
+    from .invariant import max_rci  # lazy: a cached design needs neither
+    from .safe_time import safe_time
+
     res = max_rci(system, time_budget_s=time_budget_s)
     if not res.converged:
         raise ConfigError("<system>", f"no invariant set: {res.status} ({res.reason})")
@@ -36,6 +50,36 @@ def compute_design(system: System, time_budget_s: float = 60.0) -> Design:
     return Design(system, res.set, st.alpha, st.capped)
 
 
-def load_design(path: str | Path) -> Design:
-    """:func:`compute_design` for a system file."""
-    return compute_design(load_system(path))
+def design_key(system: System) -> str:
+    """The content hash a design is cached under: the system's matrices and sets, the
+    package's source and the numeric libraries' versions (the name is not part of it)."""
+    s = system
+    return (cache.Key(DESIGN_FORMAT).sources(*Path(__file__).parent.glob("*.py"))
+            .values(sample_time_min=float(s.sample_time_min),
+                    **{d: cache.dist_version(d) for d in ("numpy", "scipy", "highspy")})
+            .arrays(A=s.A, B=s.B, E=s.E, C=s.C, XH=s.X.H, Xh=s.X.h, UH=s.U.H, Uh=s.U.h,
+                    WH=s.W.H, Wh=s.W.h).hexdigest())
+
+
+def cached_design(system: System, directory: Path | None = None) -> Design:
+    """:func:`compute_design`, read from the design cache when it holds this system's."""
+    path = (directory or cache.cache_root() / "design") / f"{design_key(system)}.npz"
+    f = cache.load(path)
+    if f is not None and {"H", "h", "Hmin", "hmin", "alpha", "capped"} <= set(f):
+        C, Cmin = Polytope(f["H"], f["h"]), Polytope(f["Hmin"], f["hmin"])
+        key = ("minimal", DEFAULT_RTOL)
+        Cmin._cache[key] = Cmin  # what C.minimal() computed and cached before storing
+        C._cache[key] = Cmin
+        return Design(system, C, int(f["alpha"]), bool(f["capped"]))
+    d = compute_design(system)
+    Cmin = d.C.minimal()
+    cache.store(path, H=d.C.H, h=d.C.h, Hmin=Cmin.H, hmin=Cmin.h, alpha=np.int64(d.alpha),
+                capped=np.bool_(d.alpha_capped))
+    return d
+
+
+def load_design(path: str | Path, use_cache: bool = True) -> Design:
+    """:func:`compute_design` for a system file (through :func:`cached_design` unless
+    ``use_cache`` is False)."""
+    system = load_system(path)
+    return cached_design(system) if use_cache else compute_design(system)

@@ -10,11 +10,13 @@ from __future__ import annotations
 import os
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import highspy
 import numpy as np
-from scipy import sparse
-from scipy.sparse import spmatrix
+
+if TYPE_CHECKING:
+    import highspy
+    from scipy.sparse import spmatrix
 
 #: HiGHS feasibility tolerances (absolute, on the scaled problem HiGHS builds internally).
 HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
@@ -32,6 +34,8 @@ class LPResult:
 
 def _new_highs() -> highspy.Highs:
     """A silent Highs object (its constructor prints a banner on fd 1, hidden here)."""
+    import highspy  # lazy, as scipy.sparse below: start-up of nodes that solve no LP
+
     sys.stdout.flush()
     saved = os.dup(1)
     try:
@@ -51,6 +55,8 @@ _HIGHS: list[highspy.Highs] = []
 
 
 def _bounds(bounds: object, n: int) -> tuple[np.ndarray, np.ndarray]:
+    import highspy
+
     inf = highspy.kHighsInf
     if isinstance(bounds, tuple) and len(bounds) == 2 and not isinstance(bounds[0], tuple):
         pairs = [bounds] * n
@@ -78,6 +84,9 @@ def solve_lp(
     h = _HIGHS[0]
     c = np.asarray(c, dtype=float).reshape(-1)
     n = c.size
+    import highspy
+    from scipy import sparse
+
     inf = highspy.kHighsInf
     blocks, lo_r, up_r = [], [], []
     if A_ub is not None and np.shape(A_ub)[0] > 0:
@@ -136,6 +145,9 @@ def solve_lp_family(c: np.ndarray, A_ub: np.ndarray, B_ub: np.ndarray,
     c = np.asarray(c, dtype=float).reshape(-1)
     B_ub = np.atleast_2d(np.asarray(B_ub, dtype=float))
     n, k = c.size, B_ub.shape[1]
+    import highspy
+    from scipy import sparse
+
     inf = highspy.kHighsInf
     A = sparse.csc_matrix(A_ub)
     lo_c, up_c = _bounds(bounds, n)

@@ -17,13 +17,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from . import budget
 from .lp import solve_lp
+
+if TYPE_CHECKING:
+    from scipy.spatial import HalfspaceIntersection
 
 #: Relative tolerance used by containment, equality, emptiness and redundancy tests.
 DEFAULT_RTOL = 1e-7
@@ -295,6 +297,8 @@ class Polytope:
         """Qhull's halfspace intersection, or None if P is empty, flat or unbounded."""
         if "qhull" in self._cache:
             return self._cache["qhull"]
+        from scipy.spatial import HalfspaceIntersection, QhullError  # lazy: ~0.3 s import
+
         P = self.normalized()
         out = None
         c, r = P.chebyshev()
@@ -453,6 +457,8 @@ class Polytope:
         if method == "auto":
             method = "fm" if len(drop) == 1 else "vertex"
         if method == "vertex":
+            from scipy.spatial import QhullError
+
             try:
                 return _hull(self.vertices()[:, keep], self.tol())
             except (ValueError, QhullError):
@@ -543,6 +549,8 @@ def _confirm_redundant(P: Polytope, keep: np.ndarray, touching: np.ndarray,
     from one Qhull call, from P's Chebyshev centre as P ⊆ R). A row exceeding ``h_i + tol``
     is added to ``keep`` (the worst one first, then R is recomputed).
     """
+    from scipy.spatial import HalfspaceIntersection, QhullError
+
     keep = keep.copy()
     cand = np.flatnonzero(~keep & touching)
     c, _ = P.chebyshev()
@@ -595,6 +603,8 @@ def _spans_facet(V: np.ndarray, n: int, tol: float) -> bool:
 
 def _hull(points: np.ndarray, tol: float) -> Polytope:
     """H-representation of the convex hull of ``points`` (full-dimensional), irredundant."""
+    from scipy.spatial import ConvexHull
+
     hull = ConvexHull(points)
     eq = hull.equations  # normal @ x + offset <= 0, unit normals
     out = _unique_rows(np.hstack([eq[:, :-1], -eq[:, -1:]]), tol)

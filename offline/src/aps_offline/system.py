@@ -172,6 +172,8 @@ def parse_set(doc: dict, field: str, dim: int, src: str | None = None) -> Polyto
         P = Polytope(H, h)
     else:
         raise ConfigError(field, "needs lower/upper or H/h", src)
+    if P.box() is not None:
+        return P  # lower <= upper in every coordinate: non-empty and bounded, no LP needed
     if P.is_empty():
         raise ConfigError(field, "the set is empty", src)
     if not P.is_bounded():

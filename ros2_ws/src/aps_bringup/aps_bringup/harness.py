@@ -64,6 +64,9 @@ class RunConfig:
     #: CGM error bound |v| <= this [mg/dL]: the plant's sensor noise and the controller's
     #: design assumption (a controller given 0 with a noisy plant is "untightened")
     sensor_error_mg_dl: float = 0.0
+    #: Every node in this process on the monitor's executor (aps_bringup.container) instead
+    #: of one process per node; refused with a fault plan that kills nodes.
+    composed: bool = False
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -302,6 +305,44 @@ class Graph:
                     pass
 
 
+class ComposedGraph:
+    """The nodes of one run composed into this process (:mod:`aps_bringup.container`), on
+    the monitor's context and executor; the same interface as :class:`Graph`."""
+
+    def __init__(self, nodes: list[str], monitor: Monitor, workdir: Path) -> None:
+        from .container import ComposeError, build_nodes
+
+        self.monitor = monitor
+        self.procs: dict[str, subprocess.Popen] = {}  # none: nothing to sample or kill
+        self.restarts: dict[str, int] = {}
+        self.down: set[str] = set()
+        try:
+            self.nodes = build_nodes(nodes, monitor.executor, monitor.context,
+                                     str(workdir / "params.yaml"))
+        except ComposeError as exc:
+            raise HarnessError(str(exc)) from None
+
+    def kill(self, name: str) -> None:
+        """Not possible: a composed node is no process."""
+        raise HarnessError(f"cannot kill node '{name}': it is composed into this process")
+
+    def failed(self, planned: set[str] = frozenset()) -> tuple[str, int] | None:
+        """Never: a node that fails raises in this process."""
+        return None
+
+    def log_tail(self, name: str, lines: int = 5) -> str:
+        """Composed nodes log to this process's console."""
+        return ""
+
+    def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
+        """Destroy every node (the recorder last, after it has finished its bag)."""
+        from .container import destroy_nodes
+
+        codes: dict[str, int | None] = dict.fromkeys(self.nodes, 0)
+        destroy_nodes(self.nodes, self.monitor.executor)
+        return codes
+
+
 def proc_memory_mb(pid: int | str = "self") -> dict[str, float] | None:
     """Resident set size of one process now and its peak (``VmRSS``, ``VmHWM`` from /proc,
     in MiB); None where /proc is missing."""
@@ -376,17 +417,21 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             auth.create_key_file(f)
     (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
     lease = DomainLease()
-    graph: Graph | None = None
+    graph: Graph | ComposedGraph | None = None
     monitor: Monitor | None = None
     try:
         env = ros_env(lease.domain_id)
         os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         plan = load_fault_plan(cfg.faults_file)
+        if cfg.composed and plan.kills:
+            raise HarnessError("a composed run cannot kill nodes (the fault plan has kills): "
+                               "kills need separate processes")
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
         nodes += injector_roles(plan)
         monitor = Monitor(cfg, plan=plan, keys=keys)
-        graph = Graph(cfg, out, env, nodes)
+        graph = ComposedGraph(nodes, monitor, out) if cfg.composed else Graph(
+            cfg, out, env, nodes)
         deadline = time.monotonic() + cfg.connect_timeout_s
         while not monitor.connected(nodes):
             _check(graph)
@@ -395,6 +440,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                                    f"{monitor.unmatched(nodes)}")
             monitor.spin_once(0.05)
         t_start = time.monotonic()
+        connect_s = t_start - wall0
         monitor.start_run()
         budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,
                                      monitor.design.system.sample_time_min)
@@ -402,6 +448,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             budget = cfg.run_timeout_s
         deadline = t_start + budget
         last, last_progress = -1, t_start
+        first_step_s = None
         killer = Killer(plan, graph, monitor, out)
         probe = MemoryProbe(cfg.steps)
         while not monitor.finished():
@@ -417,6 +464,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             monitor.spin_once(0.05)
             if monitor.plant_step != last:
                 last, last_progress = monitor.plant_step, time.monotonic()
+                if first_step_s is None and last >= 1:
+                    first_step_s = last_progress - wall0
                 probe.sample(graph, last)
                 if on_step is not None:
                     on_step(last, cfg.steps)
@@ -430,6 +479,9 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             _drain(monitor)  # the nodes' last StepSyncs: exact published counts
         summary = monitor.summary()
         summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
+                       connect_s=round(connect_s, 3),
+                       first_step_s=round(first_step_s if first_step_s is not None
+                                          else time.monotonic() - wall0, 3),
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
                        node_restarts=sum(killer.restarts.values()),
                        node_restarts_by_node=dict(killer.restarts),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import secrets
+from typing import Any
 
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
@@ -87,8 +88,8 @@ def malformed_message(kind: str, step: int, glucose: float, last: CgmMeasurement
 class InjectorNode(GraphNode):
     """Publishes malformed messages (``injector``) or rogue schedules (``rogue``)."""
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name, upstream=("plant",))
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, upstream=("plant",), **kwargs)
         self.declare_parameter("steps", 288)
         self.steps = int(self.get_parameter("steps").value)
         self.role = name

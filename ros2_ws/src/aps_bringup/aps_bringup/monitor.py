@@ -47,6 +47,17 @@ from aps_offline.schedule import gaps as schedule_gaps
 from aps_offline.schedule import reduction_percent
 from rclpy.executors import SingleThreadedExecutor
 
+
+def make_executor(context: Any, events: bool) -> Any:
+    """The executor of this process's nodes: rclpy's C++ events executor when ``events``
+    (a composed graph: its per-wait rebuild of the wait set over every entity of every node
+    cost about 4 ms a step in Python), else the single-threaded executor."""
+    if events:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
 #: Which node publishes and subscribes what (counted data topics and the lockstep topics).
 GRAPH: dict[str, dict[str, list[str]]] = {
     "plant": {"pub": ["/clock", PLANT_STATE, sync_topic("plant")],
@@ -186,7 +197,7 @@ class Monitor:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("monitor", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context, getattr(cfg, "composed", False))
         self.executor.add_node(self.node)
         graph = {k: {"pub": list(v["pub"]), "sub": list(v["sub"])} for k, v in GRAPH.items()}
         if cfg.mode == "realtime":

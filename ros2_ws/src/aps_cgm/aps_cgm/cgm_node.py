@@ -14,6 +14,8 @@ Parameters: ``system_file`` (sample time, and the design's α), ``steps``, ``mod
 
 from __future__ import annotations
 
+from typing import Any
+
 from aps_common import auth
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
@@ -54,8 +56,8 @@ def measurement_message(tx: Transmission, sample_time_min: float,
 class CgmNode(GraphNode):
     """The continuous glucose monitor."""
 
-    def __init__(self) -> None:
-        super().__init__("cgm", upstream=("plant", "controller"))
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("cgm", upstream=("plant", "controller"), **kwargs)
         p = declare(self, DEFAULTS)
         try:
             self.system = load_system(require_file(p, "system_file"))

@@ -16,13 +16,17 @@ guarantee must hold for: the controller refuses to start when α(v_max) = 0,
 :mod:`aps_offline.output_feedback`); ``steps``; ``mode``;
 ``auth_key_file`` (the controller's key: signs schedules and transmission requests),
 ``peer_key_files`` (``cgm=PATH,pump=PATH``: verify measurements and delivery reports),
-``freshness_steps`` (largest |message step - own step| accepted).
+``freshness_steps`` (largest |message step - own step| accepted); ``qp_cache`` (directory
+of the compiled QPs, :mod:`aps_controller.qp_cache`; empty: its default, ``none``: compile
+in this process every time).
 The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from aps_common import auth
@@ -63,12 +67,14 @@ from .decision import POLICIES, Controller, Decision
 from .estimator import KINDS as ESTIMATORS
 from .estimator import StateEstimator
 from .observer import Observer, check_samples, implausible, range_reason
+from .qp_cache import cache_dir as qp_cache_dir
 
 DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "adaptive_max": 0, "rho": 1e-2, "tail_steps": 0, "schedule_copies": 0,
             "steps": 288, "mode": "lockstep",
             "auth_key_file": "", "estimator": "exact", "initial_state": "flat",
-            "sensor_error_mg_dl": 0.0, "peer_key_files": "", "freshness_steps": 12}
+            "sensor_error_mg_dl": 0.0, "peer_key_files": "", "freshness_steps": 12,
+            "qp_cache": ""}
 
 
 def parse_initial_state(value: object, n: int) -> list[float]:
@@ -89,8 +95,8 @@ def parse_initial_state(value: object, n: int) -> list[float]:
 class ControllerNode(GraphNode):
     """The controller of the artificial pancreas."""
 
-    def __init__(self) -> None:
-        super().__init__("controller", upstream=("cgm", "pump"))
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("controller", upstream=("cgm", "pump"), **kwargs)
         p = declare(self, DEFAULTS)
         policy = require_choice(p, "policy", POLICIES)
         try:
@@ -110,6 +116,9 @@ class ControllerNode(GraphNode):
                     f"alpha({v_max:g} mg/dL) = 0: with this CGM error the {r.estimator} "
                     f"estimator's error box [{box}] mg/dL does not fit C∞, so no open-loop "
                     "plan is safe (README, 'Output feedback')"))
+        cache = p["qp_cache"]
+        if not isinstance(cache, str):
+            raise ParamError("qp_cache", "must be a directory path, '' or 'none'")
         try:
             self.ctrl = Controller(design.system, design.C, design.alpha, policy,
                                    schedule=list(p["schedule"]) if policy == "schedule" else None,
@@ -117,7 +126,9 @@ class ControllerNode(GraphNode):
                                    adaptive_max=require_int(p, "adaptive_max", 0) or None,
                                    rho=require_float(p, "rho", minimum=0.0),
                                    tail_steps=require_int(p, "tail_steps", 0),
-                                   schedule_copies=require_int(p, "schedule_copies", 0) or None)
+                                   schedule_copies=require_int(p, "schedule_copies", 0) or None,
+                                   qp_cache_dir=None if cache == "none" else (
+                                       Path(cache) if cache else qp_cache_dir()))
         except (ScheduleError, ValueError) as exc:
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None

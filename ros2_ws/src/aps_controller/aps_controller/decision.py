@@ -16,7 +16,9 @@ At a transmission at step t with measured state x:
        subject to F x + G û <= g   (x_1..x_k in C∞ for every w in W; û in U; tail rows soft)
 
    a cvxpy QP built once per horizon with x as a Parameter (DPP), compiled once to
-   Clarabel's standard form, and re-solved by Clarabel for each measured state.
+   Clarabel's standard form, and re-solved by Clarabel for each measured state. The compiled
+   form can be kept on disk (:mod:`aps_controller.qp_cache`, keyed by the content hash of
+   the problem's data), so that a later start needs neither cvxpy nor its compile.
 
 The math (C∞, α, τ(x), F/G/g, prediction matrices) comes from ``aps_offline``; this module only
 chooses among its feasible sequences.
@@ -51,15 +53,21 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.prediction import prediction_matrices
 from aps_offline.safe_time import open_loop_constraints, tau
 from aps_offline.schedule import ScheduleError, extend_schedule, validate_schedule
 from aps_offline.system import System
+
+from . import qp_cache
+from .qp_cache import CompiledQP
+
+if TYPE_CHECKING:  # cvxpy is imported only to compile a QP the cache does not hold
+    import cvxpy as cp
 
 POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
 #: Weight of the constraint-violation slack when the state is outside C∞ (per mg/dL).
@@ -87,28 +95,15 @@ class Decision:
     copies: int = 1  # identical schedules to send (see Controller.schedule_copies)
 
 
-@dataclass(frozen=True)
-class _Compiled:
-    """A cvxpy problem compiled once to Clarabel's form, affine in the parameter x0:
-    minimize ½ zᵀ P z + (c0 + Cx x0)ᵀ z  s.t.  A z + s = b0 + Bx x0, s in cones."""
-
-    P: object
-    A: object
-    cones: list
-    c0: np.ndarray
-    Cx: np.ndarray
-    b0: np.ndarray
-    Bx: np.ndarray
-    u_slice: slice
-
-
-def _compile(prob: cp.Problem, x0: cp.Parameter, u: cp.Variable) -> _Compiled:
+def _compile(prob: cp.Problem, x0: cp.Parameter, u: cp.Variable) -> CompiledQP:
     """Canonicalize ``prob`` once per parameter basis vector.
 
     cvxpy's DPP canonicalization makes the solver data an affine function of the parameters,
     so evaluating it at x0 = 0 and x0 = e_i gives that function exactly; every later solve
     is then one Clarabel call with no cvxpy overhead (about 1 ms less per decision).
     """
+    import cvxpy as cp
+    import scipy.sparse as sp
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
 
     n = x0.shape[0]
@@ -130,7 +125,7 @@ def _compile(prob: cp.Problem, x0: cp.Parameter, u: cp.Variable) -> _Compiled:
     off = offsets[u.id]
     # Clarabel takes the upper triangle of P (as cvxpy's own Clarabel interface passes it).
     P = sp.triu(d0["P"]).tocsc()
-    return _Compiled(P, d0["A"].tocsc(), dims_to_solver_cones(d0["dims"]), d0["c"],
+    return CompiledQP(P, d0["A"].tocsc(), dims_to_solver_cones(d0["dims"]), d0["c"],
                      np.column_stack(cols_c), d0["b"], np.column_stack(cols_b),
                      slice(off, off + u.size))
 
@@ -140,8 +135,13 @@ class RobustPlanner:
     re-solved with Clarabel for each measured state."""
 
     def __init__(self, system: System, C: Polytope, rho: float = 1e-2,
-                 w_nominal: np.ndarray | None = None) -> None:
+                 w_nominal: np.ndarray | None = None, cache_dir: Path | None = None) -> None:
         import clarabel
+
+        #: Where compiled QPs are kept across processes (:mod:`aps_controller.qp_cache`);
+        #: None: compile every QP in this process.
+        self.cache_dir = cache_dir
+        self.cache_hits = 0
 
         self.system, self.C, self.rho = system, C.minimal(), float(rho)
         if w_nominal is None:
@@ -150,7 +150,7 @@ class RobustPlanner:
             w_nominal = system.W.vertices().min(axis=0)
         self.w_nominal = np.asarray(w_nominal, dtype=float)
         self._problems: dict[tuple[int, bool], tuple[cp.Problem, cp.Parameter, cp.Variable]] = {}
-        self._compiled: dict[tuple[int, bool], _Compiled] = {}
+        self._compiled: dict[tuple[int, int], CompiledQP] = {}
         self._settings = clarabel.DefaultSettings()
         self._settings.verbose = False
 
@@ -163,14 +163,29 @@ class RobustPlanner:
             self._problems[key] = self._build(*key)
         return self._problems[key]
 
-    def _build(self, j: int, hard_steps: int) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
+    def _data(self, j: int) -> tuple:
+        """What the QP of horizon ``j`` is built from: (eq. (8) rows, prediction matrices,
+        stacked output matrix, nominal disturbance sequence)."""
         s = self.system
-        olc = open_loop_constraints(s, self.C, j)
-        pred = prediction_matrices(s, j)
-        Cbig = np.kron(np.eye(j), s.C)
+        return (open_loop_constraints(s, self.C, j), prediction_matrices(s, j),
+                np.kron(np.eye(j), s.C), np.tile(self.w_nominal, j))
+
+    def cache_key(self, j: int, hard_steps: int) -> str:
+        """The content hash the compiled QP (j, hard_steps) is cached under."""
+        olc, pred, Cbig, w_hat = self._data(j)
+        return qp_cache.qp_key(
+            {"F": olc.F, "G": olc.G, "g": olc.g, "Phi": pred.Phi, "Gamma": pred.Gamma,
+             "Psi": pred.Psi, "Cbig": Cbig, "w_hat": w_hat},
+            j=j, hard_steps=hard_steps, n_state_rows=olc.n_state_rows, rho=self.rho,
+            n=self.system.n, m=self.system.m, soft_penalty=SOFT_PENALTY)
+
+    def _build(self, j: int, hard_steps: int) -> tuple[cp.Problem, cp.Parameter, cp.Variable]:
+        import cvxpy as cp
+
+        s = self.system
+        olc, pred, Cbig, w_hat = self._data(j)
         x0 = cp.Parameter(s.n, name="x0")
         u = cp.Variable(j * s.m, name="u")
-        w_hat = np.tile(self.w_nominal, j)
         y = Cbig @ pred.Phi @ x0 + Cbig @ pred.Gamma @ u + Cbig @ pred.Psi @ w_hat
         cost = cp.sum_squares(y) + self.rho * cp.sum_squares(u)
         ns = olc.n_state_rows
@@ -185,6 +200,20 @@ class RobustPlanner:
             cost = cost + SOFT_PENALTY * cp.sum(slack)
         return cp.Problem(cp.Minimize(cost), cons), x0, u
 
+    def compiled(self, j: int, hard_steps: int) -> CompiledQP:
+        """The compiled QP (j, hard_steps): from the on-disk cache when it holds it (no
+        cvxpy import), else compiled with cvxpy and stored there."""
+        key = self.cache_key(j, hard_steps) if self.cache_dir is not None else None
+        if key is not None:
+            hit = qp_cache.load(key, self.cache_dir)
+            if hit is not None:
+                self.cache_hits += 1
+                return hit
+        c = _compile(*self.problem(j, hard_steps))
+        if key is not None:
+            qp_cache.store(key, c, self.cache_dir)
+        return c
+
     def plan(self, x: np.ndarray, j: int, hard_steps: int | None = None) -> np.ndarray | None:
         """Inputs (j, m) minimizing the cost with the robust constraints of x_1..x_hard_steps
         hard (default: all j) and those of later steps softened; None if infeasible (never
@@ -193,7 +222,7 @@ class RobustPlanner:
 
         key = (j, j if hard_steps is None else hard_steps)
         if key not in self._compiled:
-            self._compiled[key] = _compile(*self.problem(*key))
+            self._compiled[key] = self.compiled(*key)
         c = self._compiled[key]
         x = np.asarray(x, dtype=float)
         solver = clarabel.DefaultSolver(c.P, c.c0 + c.Cx @ x, c.A, c.b0 + c.Bx @ x, c.cones,
@@ -211,7 +240,7 @@ class Controller:
                  schedule: Sequence[int] | None = None, horizon_steps: int = 288,
                  adaptive_max: int | None = None, rho: float = 1e-2,
                  rtol: float = DEFAULT_RTOL, tail_steps: int | None = None,
-                 schedule_copies: int | None = None) -> None:
+                 schedule_copies: int | None = None, qp_cache_dir: Path | None = None) -> None:
         if policy not in POLICIES:
             raise ValueError(f"unknown policy {policy!r}; expected one of {', '.join(POLICIES)}")
         if alpha < 1:
@@ -219,7 +248,7 @@ class Controller:
         self.system, self.C, self.alpha, self.policy = system, C.minimal(), alpha, policy
         self.rtol = rtol
         self.tail_steps = 0 if tail_steps is None else int(tail_steps)
-        self.planner = RobustPlanner(system, self.C, rho)
+        self.planner = RobustPlanner(system, self.C, rho, cache_dir=qp_cache_dir)
         self.adaptive_max = adaptive_max or alpha + 2
         self.schedule: list[int] = []
         if policy == "schedule":
@@ -378,6 +407,8 @@ class ClinicalController:
 
     # -- the QP -----------------------------------------------------------------------------
     def _build(self, j: int, hard: bool) -> _ClinicalQP:
+        import scipy.sparse as sp
+
         cfg, N = self.cfg, self.cfg.horizon_steps
         # Input blocking: the first j inputs free, then blocks of cfg.block steps.
         cols: list[np.ndarray] = []

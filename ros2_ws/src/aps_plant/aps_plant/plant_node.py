@@ -19,6 +19,8 @@ patient, :mod:`aps_plant.patient`, with ``scenario_file`` a patient scenario), `
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from aps_common import auth
 from aps_common.graph_node import GraphNode
@@ -53,8 +55,8 @@ DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
 class PlantNode(GraphNode):
     """The plant of the emulated patient."""
 
-    def __init__(self) -> None:
-        super().__init__("plant", upstream=("pump",))
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("plant", upstream=("pump",), **kwargs)
         p = declare(self, DEFAULTS)
         q = declare(self, PATIENT_DEFAULTS)
         backend = require_choice(q, "backend", BACKENDS)

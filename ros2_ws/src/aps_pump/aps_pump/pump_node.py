@@ -9,6 +9,8 @@ hardware can infuse, model units, ``lo,...,hi,...``; empty: all of U — a patie
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from aps_common import auth
 from aps_common.graph_node import GraphNode
@@ -61,8 +63,8 @@ def parse_limits(value: object, m: int) -> tuple[np.ndarray, np.ndarray] | None:
 class PumpNode(GraphNode):
     """The insulin pump."""
 
-    def __init__(self) -> None:
-        super().__init__("pump", upstream=("controller", "cgm"))
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("pump", upstream=("controller", "cgm"), **kwargs)
         p = declare(self, DEFAULTS)
         try:
             system = load_system(require_file(p, "system_file"))

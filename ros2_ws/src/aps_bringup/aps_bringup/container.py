@@ -1,0 +1,133 @@
+"""Composed mode: every node of the graph in one process, on one executor.
+
+ROS 2 composition (a component container) for the graph's rclpy nodes: :func:`build_nodes`
+builds the nodes a run needs from the same parameter file the separate processes read, in one
+rclpy context, and adds them to one executor. They exchange the same messages on the same
+topics; with every endpoint in one DDS participant, discovery is immediate and Fast DDS
+delivers between them inside the process (rclpy itself has no intra-process transport).
+The harness composes the graph into its own process (``RunConfig(composed=True)``,
+``aps-run --composed``); ``aps-container`` (``python -m aps_bringup.container``) is the
+stand-alone container::
+
+    aps-container --nodes plant,cgm,controller,pump --ros-args --params-file params.yaml
+
+Fault injection by killing a node needs the node to be a process: composed runs refuse plans
+with ``kills`` (separate processes stay the default).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+from collections.abc import Iterable
+from typing import Any
+
+#: module:class of every node the harness can run (the injector roles take their name).
+NODE_CLASSES = {"plant": "aps_plant.plant_node:PlantNode", "cgm": "aps_cgm.cgm_node:CgmNode",
+                "controller": "aps_controller.controller_node:ControllerNode",
+                "pump": "aps_pump.pump_node:PumpNode",
+                "recorder": "aps_bag.recorder_node:RecorderNode",
+                "injector": "aps_bringup.injector:InjectorNode",
+                "rogue": "aps_bringup.injector:InjectorNode"}
+INJECTOR_ROLES = ("injector", "rogue")
+
+
+class ComposeError(RuntimeError):
+    """A node could not be built (its parameters were refused)."""
+
+
+def node_class(name: str) -> type:
+    """The node class of ``name`` (imported on first use)."""
+    mod, _, cls = NODE_CLASSES[name].partition(":")
+    return getattr(importlib.import_module(mod), cls)
+
+
+def build_node(name: str, context: Any = None, params_file: str | None = None) -> Any:
+    """Build node ``name``; with ``params_file``, its parameters come from that file only
+    (node-local arguments, as ``--ros-args --params-file`` of its own process)."""
+    from aps_common.params import ParamError
+
+    kwargs: dict[str, Any] = {}
+    if context is not None:
+        kwargs["context"] = context
+    if params_file is not None:
+        kwargs.update(cli_args=["--ros-args", "--params-file", str(params_file)],
+                      use_global_arguments=False)
+    cls = node_class(name)
+    try:
+        return cls(name, **kwargs) if name in INJECTOR_ROLES else cls(**kwargs)
+    except ParamError as exc:
+        raise ComposeError(f"node '{name}' refused to start: {exc}") from None
+
+
+def build_nodes(names: Iterable[str], executor: Any, context: Any = None,
+                params_file: str | None = None) -> dict[str, Any]:
+    """Build every node of ``names`` and add it to ``executor``; on a refusal the nodes
+    already built are destroyed and :class:`ComposeError` is raised."""
+    nodes: dict[str, Any] = {}
+    try:
+        for name in names:
+            nodes[name] = build_node(name, context, params_file)
+            executor.add_node(nodes[name])
+    except BaseException:
+        destroy_nodes(nodes, executor)
+        raise
+    return nodes
+
+
+def destroy_nodes(nodes: dict[str, Any], executor: Any) -> None:
+    """Finish (the recorder's bag) and destroy ``nodes``, the recorder last."""
+    for name in sorted(nodes, key=lambda n: n == "recorder"):
+        node = nodes.pop(name)
+        finish = getattr(node, "finish", None)
+        if finish is not None:
+            finish()
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``aps-container``: build the listed nodes, spin until SIGINT/SIGTERM."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = list(sys.argv if argv is None else argv)
+    ap = argparse.ArgumentParser(prog="aps-container", description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", default="plant,cgm,controller,pump",
+                    help=f"comma-separated, of: {', '.join(NODE_CLASSES)}")
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    args = ap.parse_args(argv[1:len(argv) - len(ros_args)])
+    names = [n.strip() for n in args.nodes.split(",") if n.strip()]
+    unknown = [n for n in names if n not in NODE_CLASSES]
+    if unknown or not names:
+        print(f"aps-container: error: unknown node(s) {', '.join(unknown) or '(none)'}; "
+              f"choose from {', '.join(NODE_CLASSES)}", file=sys.stderr)
+        return 2
+    rclpy.init(args=[argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
+    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
+    executor = SingleThreadedExecutor()
+    try:
+        nodes = build_nodes(names, executor)
+    except ComposeError as exc:
+        print(f"aps-container: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if "recorder" in nodes:
+            nodes["recorder"].drain(executor)
+    finally:
+        destroy_nodes(nodes, executor)
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
