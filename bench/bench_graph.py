@@ -1,15 +1,24 @@
-"""Benchmark of the node graph (issue 3): steps per second and decision latency.
+"""Benchmark of the node graph (issues 3, 14): start-up, steps per second, decision latency.
 
-Prints, side by side in one run:
-- ``graph_steps_per_s``: one simulated day (288 steps) of the full graph in lockstep, separate
-  processes (time from the start signal to the last step; process start-up reported apart);
+Prints, side by side in one run (medians over ``--repeats``; separate and composed runs
+alternate, so both see the same machine load):
+- ``separate_first_step_s`` / ``composed_first_step_s``: wall time from the harness call to
+  the plant's first closed-loop step (step 1), one process per node vs every node composed
+  into the harness process (``RunConfig(composed=True)``, aps_bringup.container); with the
+  compiled QPs and the design already in the cache (:mod:`aps_offline.cache`, a fresh
+  directory per bench run), as every run after the first finds them;
+- ``cold_first_step_s``: the same for the very first separate run (empty cache: the
+  controller imports cvxpy and compiles its QPs, every node computes the design);
+- ``separate_day_s`` / ``composed_day_s``: one simulated day (``--steps``) in lockstep, from
+  the start signal to the last step; ``*_wall_s``: the whole call, start-up and shut-down too;
 - ``loop_steps_per_s``: the same loop in one Python process without ROS (aps_bringup.loop);
 - ``decision_ms_median`` / ``decision_ms_p99``: the controller's decision latency
   (Controller.decide, self-triggered policy) over ``--solves`` random states in C∞;
 - ``decision_with_estimator_ms_median`` / ``_p99``: what the controller does per
   transmission with output feedback (merge the backfilled samples, advance the estimator,
   decide), timed in the closed loop (aps_bringup.loop) over ``3 * --solves`` steps.
-Targets: one simulated day in <= 2 s wall; decision p99 <= 2 ms.
+Targets: first step <= 2 s separate, <= 1 s composed; a lockstep day <= 1 s separate,
+<= 0.3 s composed; decision p99 <= 2 ms. ``load_average_1min`` says how busy the machine was.
 
     .venv/bin/python bench/bench_graph.py [--json] [--repeats 3] [--solves 1000]
 """
@@ -60,23 +69,41 @@ def main() -> int:
     scen = load_scenario(DAY)
     res: dict = {"steps": args.steps, "repeats": args.repeats}
 
-    graph_run, graph_wall = [], []
-    for i in range(args.repeats):
+    os.environ["APS_CACHE_DIR"] = tempfile.mkdtemp(prefix="aps_bench_cache_")
+    cfg = {"system_file": str(PAPER), "scenario_file": str(DAY), "policy": "self-triggered",
+           "steps": args.steps}
+
+    def one(composed: bool) -> dict:
         with tempfile.TemporaryDirectory() as d:
-            s = run(RunConfig(system_file=str(PAPER), scenario_file=str(DAY),
-                              policy="self-triggered", steps=args.steps, out_dir=d))
-        graph_run.append(s["run_s"])
-        graph_wall.append(s["wall_s"])
-        print(f"graph run {i + 1}: {s['run_s']:.3f} s ({s['wall_s']:.1f} s with start-up)",
-              file=sys.stderr)
+            return run(RunConfig(**cfg, out_dir=d, composed=composed))
+
+    cold = one(False)
+    res["cold_first_step_s"] = cold["first_step_s"]
+    print(f"cold separate run: first step {cold['first_step_s']:.2f} s", file=sys.stderr)
+    runs: dict[str, list[dict]] = {"separate": [], "composed": []}
+    for i in range(args.repeats):
+        for kind, done in runs.items():
+            s = one(kind == "composed")
+            done.append(s)
+            print(f"{kind} run {i + 1}: first step {s['first_step_s']:.2f} s, day "
+                  f"{s['run_s']:.3f} s, {s['wall_s']:.2f} s in all", file=sys.stderr)
+    for kind, ss in runs.items():
+        res[f"{kind}_first_step_s"] = statistics.median(s["first_step_s"] for s in ss)
+        res[f"{kind}_connect_s"] = statistics.median(s["connect_s"] for s in ss)
+        res[f"{kind}_day_s"] = statistics.median(s["run_s"] for s in ss)
+        res[f"{kind}_wall_s"] = statistics.median(s["wall_s"] for s in ss)
+    same = [a["transmission_steps"] == b["transmission_steps"] for a, b in
+            zip(runs["separate"], runs["composed"])]
+    res["composed_same_transmissions"] = all(same)
+    res["graph_day_s_median"] = res["separate_day_s"]
+    res["graph_wall_with_startup_s_median"] = res["separate_wall_s"]
+    res["graph_steps_per_s"] = args.steps / res["separate_day_s"]
+    res["composed_steps_per_s"] = args.steps / res["composed_day_s"]
     loop = []
     for _ in range(args.repeats):
         t = time.perf_counter()
         simulate(design, scen, "self-triggered", args.steps)
         loop.append(time.perf_counter() - t)
-    res["graph_day_s_median"] = statistics.median(graph_run)
-    res["graph_wall_with_startup_s_median"] = statistics.median(graph_wall)
-    res["graph_steps_per_s"] = args.steps / res["graph_day_s_median"]
     res["loop_day_s_median"] = statistics.median(loop)
     res["loop_steps_per_s"] = args.steps / res["loop_day_s_median"]
     res["graph_over_loop"] = res["graph_day_s_median"] / res["loop_day_s_median"]
@@ -108,6 +135,10 @@ def main() -> int:
     res["decision_with_estimator_cpu_ms_median"] = float(np.median(est_ms[:, 1]))
     res["decision_with_estimator_cpu_ms_p99"] = float(np.percentile(est_ms[:, 1], 99))
     res["load_average_1min"] = os.getloadavg()[0]
+    res["target_first_step_separate_le_2s"] = res["separate_first_step_s"] <= 2.0
+    res["target_first_step_composed_le_1s"] = res["composed_first_step_s"] <= 1.0
+    res["target_day_separate_le_1s"] = res["separate_day_s"] <= 1.0
+    res["target_day_composed_le_0_3s"] = res["composed_day_s"] <= 0.3
     res["target_day_le_2s"] = res["graph_day_s_median"] <= 2.0
     res["target_p99_le_2ms"] = res["decision_ms_p99"] <= 2.0
     res["target_p99_with_estimator_le_2ms"] = res["decision_with_estimator_ms_p99"] <= 2.0

@@ -25,6 +25,7 @@ setup(
             "aps-run = aps_bringup.run:main",
             "aps-cohort = aps_bringup.cohort:main",
             "aps-study = aps_bringup.study:main",
+            "aps-container = aps_bringup.container:main",
         ],
     },
 )

@@ -1,11 +1,15 @@
 """Scripted multi-node launches from Python: the harness tests and the main job use.
 
-:func:`run` starts every node as its own OS process (as a launch file would), on a
+:func:`run` starts every node as its own OS process (as a launch file would) or, with
+``RunConfig(composed=True)``, builds them all in this process on the monitor's executor (as a
+component container would, :mod:`aps_bringup.container`); either way on a
 ``ROS_DOMAIN_ID`` no concurrent run holds and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
 waits until the graph is connected (every node's readiness heartbeat shows its endpoints
 matched); starts the run by publishing the latched RunInfo; follows it with a monitor node in
 this process; shuts every node down (SIGINT, then SIGTERM, then SIGKILL) even when one fails;
-and returns the run's summary.
+and returns the run's summary. The summary's ``connect_s`` is the wall time from the call to
+the start signal, ``first_step_s`` to the plant's first closed-loop step (step 1), ``run_s``
+from the start signal to the last step.
 
 Example::
 

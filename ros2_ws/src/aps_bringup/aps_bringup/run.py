@@ -4,6 +4,9 @@
 --mode lockstep|realtime --out DIR`` writes ``DIR/summary.json`` (and ``DIR/trace.json``) and
 records the run's bag in ``DIR/bag/`` (rosbag2, MCAP; ``--no-bag`` to skip).
 ``--compare`` runs ``periodic`` and then the chosen policy and prints them side by side.
+``--composed`` runs every node in this process on one executor (:mod:`aps_bringup.container`)
+with the same messages, topics, bag and summary; one process per node stays the default
+(fault plans that kill nodes need it).
 Exit codes: 0 ok, 2 bad input, 1 the run failed.
 """
 
@@ -89,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-auth", action="store_true", help="do not authenticate schedules")
     p.add_argument("--no-bag", action="store_true",
                    help="do not record the run's bag (default: DIR/bag, rosbag2 MCAP)")
+    p.add_argument("--composed", action="store_true",
+                   help="run every node in this process on one executor (aps_bringup."
+                        "container) instead of one process per node; not with node kills")
     return p
 
 
@@ -116,6 +122,9 @@ def validate_args(args: argparse.Namespace) -> list[int]:
 
     plan = load_fault_plan(args.faults)
     check_plan_for_run(plan, args.steps, system.p)
+    if getattr(args, "composed", False) and plan.kills:
+        raise ConfigError("--composed", "the fault plan kills nodes, which needs one process "
+                          "per node: run without --composed", args.faults)
     args.policy = args.policy or plan.policy or "self-triggered"
     if args.policy not in POLICIES:
         raise ConfigError("policy", f"unknown policy {args.policy!r} (must be one of "
@@ -177,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                         schedule=schedule, out_dir=str(run_out),
                         authenticate=not args.no_auth, record=not args.no_bag,
                         faults_file=args.faults if pol == args.policy else None,
-                        sensor_error_mg_dl=args.sensor_error)
+                        sensor_error_mg_dl=args.sensor_error, composed=args.composed)
         try:
             results[pol] = run(cfg, on_step=_progress(pol))
         except HarnessError as exc:

@@ -136,6 +136,9 @@ def _is_vector(v: object) -> bool:
 
 
 def _box(W: Polytope) -> tuple[np.ndarray, np.ndarray]:
+    box = W.box()
+    if box is not None:  # its own bounds (what the vertices give, without Qhull and LPs)
+        return box
     V = W.vertices()
     return V.min(axis=0), V.max(axis=0)
 
