@@ -140,7 +140,7 @@ class RobustPlanner:
 
         #: Where compiled QPs are kept across processes (:mod:`aps_controller.qp_cache`);
         #: None: compile every QP in this process.
-        self.cache_dir = cache_dir
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self.cache_hits = 0
 
         self.system, self.C, self.rho = system, C.minimal(), float(rho)
