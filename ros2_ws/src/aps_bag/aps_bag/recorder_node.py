@@ -186,7 +186,7 @@ class RecorderNode(GraphNode):
 
     def drain(self, executor: Any) -> None:
         """Take what DDS has already delivered: spin until nothing arrives for a while."""
-        self._heartbeat.cancel()
+        self._ready_reports = False
         if self._status_timer is not None:
             self._status_timer.cancel()
         first = last = self.writer.message_count

@@ -45,6 +45,7 @@ from aps_msgs.msg import (
 from aps_offline.design import load_design
 from aps_offline.schedule import gaps as schedule_gaps
 from aps_offline.schedule import reduction_percent
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 
 
@@ -236,7 +237,10 @@ class Monitor:
         self.rejected: Counter = Counter()
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
-        self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
+        # Its matched events wake the harness's wait for the graph (nothing else to do).
+        self._info_pub = self.node.create_publisher(
+            RunInfo, RUN_INFO, LATCHED_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=lambda _info: None))
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
         self.recorded: dict[str, int] = {}  # the recorder's progress reports

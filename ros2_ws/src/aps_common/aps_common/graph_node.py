@@ -1,15 +1,19 @@
 """Base class of the APS nodes: counted publishers, the lockstep barrier and readiness.
 
-Start-up handshake (no sleeps): until the run starts, every node publishes a readiness
-heartbeat on its ``/sim/sync/<node>``: a StepSync with ``step = -1`` whose ``topics`` are
-``pub:<topic>`` / ``sub:<topic>`` and whose counts are the matched endpoint counts of its
-publishers and subscriptions. The harness knows the graph, waits until every expected
-endpoint is matched, then publishes the latched RunInfo on ``/run/info``: that is the start.
+Start-up handshake (no sleeps, no polling): until the run starts, every node publishes a
+readiness report on its ``/sim/sync/<node>`` each time one of its endpoints matches or
+unmatches a peer (the DDS matched events of every publisher and subscription it creates): a
+StepSync with ``step = -1`` whose ``topics`` are ``pub:<topic>`` / ``sub:<topic>`` and whose
+counts are the matched endpoint counts of its publishers and subscriptions. The sync topic
+keeps its history for late subscribers, so the last report is the node's current state. The
+harness knows the graph, waits until every expected endpoint is matched, then publishes the
+latched RunInfo on ``/run/info``: that is the start.
 
 A node restarted mid-run (fault injection) finds the latched RunInfo at once; it repeats the
 same check before it acts: the harness writes the endpoint counts the node must see matched
 (``ready_matches``, its downstream nodes, the monitor and the recorder) into its state file,
-and the node keeps beating, and does not start, until its own endpoints reach them. Without
+and the node keeps reporting at each matched event, and does not start, until its own
+endpoints reach them. Without
 this, what it publishes before a subscriber has matched it reaches that subscriber only
 through the transient-local history, and not at all where a subscriber has none.
 """
@@ -25,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from aps_msgs.msg import RunInfo, StepSync
-from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from .faults import FaultError, load_fault_plan
@@ -37,7 +41,6 @@ from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 READY_STEP = -1
 #: StepSync ``step`` of the bag recorder's progress reports (aps_bag): counts recorded so far.
 RECORDER_STATUS_STEP = -2
-HEARTBEAT_S = 0.02
 
 
 class GraphNode(Node):
@@ -54,13 +57,15 @@ class GraphNode(Node):
         self._pending_info: RunInfo | None = None
         # Each node announces its steps on its own topic and listens only to its upstream's,
         # so a StepSync reaches just the nodes that wait for it.
-        self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS)
+        self._ready_reports = True  # until the run starts (see the module docstring)
+        self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS,
+                                               event_callbacks=self._pub_events())
         self._sync_subs = {
             sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
-                                                    DATA_QOS) for u in upstream}
-        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS)
-        self._heartbeat = self.create_timer(HEARTBEAT_S, self._beat,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+                                                    DATA_QOS, event_callbacks=self._sub_events())
+            for u in upstream}
+        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
+                                 event_callbacks=self._sub_events())
         # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
         # across a restart (its "non-volatile memory", a JSON file).
         self.declare_parameter("faults_file", "")
@@ -79,10 +84,22 @@ class GraphNode(Node):
         self.resume_step: int | None = self.persisted.get("resume_step")
         self.barrier.resume_step = self.resume_step
 
+    def _pub_events(self) -> PublisherEventCallbacks:
+        return PublisherEventCallbacks(matched=self._on_matched)
+
+    def _sub_events(self) -> SubscriptionEventCallbacks:
+        return SubscriptionEventCallbacks(matched=self._on_matched)
+
+    def _on_matched(self, _info: Any) -> None:
+        """An endpoint of this node matched or unmatched a peer: report, and start if due."""
+        if self._ready_reports:
+            self._beat()
+
     # ----- outputs ----------------------------------------------------------------------
     def output(self, topic: str, msg_type: type, qos: Any = DATA_QOS) -> None:
         """Create a counted publisher on ``topic``."""
-        self._pubs[topic] = self.create_publisher(msg_type, topic, qos)
+        self._pubs[topic] = self.create_publisher(msg_type, topic, qos,
+                                                  event_callbacks=self._pub_events())
         self.counts[topic] = int(self.persisted.get("counts", {}).get(topic, 0))
 
     def publish(self, topic: str, msg: Any) -> None:
@@ -153,7 +170,8 @@ class GraphNode(Node):
             if self.run_info is not None:
                 self.progress()
 
-        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos, raw=raw)
+        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos, raw=raw,
+                                                     event_callbacks=self._sub_events())
 
     def release_delayed(self, step: int) -> None:
         """Hand over delayed messages whose delay has expired by ``step``."""
@@ -193,9 +211,9 @@ class GraphNode(Node):
         matched = self._matches()
         want = self.persisted.get("ready_matches", {}) if self.resume_step is not None else {}
         if any(matched.get(k, 0) < n for k, n in want.items()):
-            return  # checked again on the next heartbeat
+            return  # checked again on the next matched event
         self.run_info, self._pending_info = self._pending_info, None
-        self._heartbeat.cancel()
+        self._ready_reports = False
         self.on_start(self.run_info)
         self.progress()
 
