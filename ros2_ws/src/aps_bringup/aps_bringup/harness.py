@@ -209,12 +209,19 @@ PROXY_NEEDS = {"cgm": (("plant", 0), ("controller", -1)),
                "controller": (("cgm", 0), ("pump", -1)), "pump": (("controller", 0),)}
 
 
+#: Fast DDS participant profile of the run's processes (faster discovery announcements; see
+#: the file). A profile file the user has set (FASTRTPS_DEFAULT_PROFILES_FILE) is kept.
+DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
+
+
 def ros_env(domain_id: int) -> dict[str, str]:
     """Environment of a run's processes: isolated discovery on this host."""
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
+    if DISCOVERY_PROFILE.is_file():
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DISCOVERY_PROFILE))
     return env
 
 
@@ -427,6 +434,9 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         env = ros_env(lease.domain_id)
         os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        if "FASTRTPS_DEFAULT_PROFILES_FILE" in env:  # read at this process's first participant
+            os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                  env["FASTRTPS_DEFAULT_PROFILES_FILE"])
         plan = load_fault_plan(cfg.faults_file)
         if cfg.composed and plan.kills:
             raise HarnessError("a composed run cannot kill nodes (the fault plan has kills): "
