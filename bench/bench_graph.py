@@ -18,7 +18,8 @@ alternate, so both see the same machine load):
   transmission with output feedback (merge the backfilled samples, advance the estimator,
   decide), timed in the closed loop (aps_bringup.loop) over ``3 * --solves`` steps.
 Targets: first step <= 2 s separate, <= 1 s composed; a lockstep day <= 1 s separate,
-<= 0.3 s composed; decision p99 <= 2 ms. ``load_average_1min`` says how busy the machine was.
+<= 0.3 s composed; decision p99 <= 2 ms. ``load_average_1min_at_start`` and
+``load_average_1min`` (at the end) say how busy the machine was.
 
     .venv/bin/python bench/bench_graph.py [--json] [--repeats 3] [--solves 1000]
 """
@@ -69,6 +70,7 @@ def main() -> int:
     scen = load_scenario(DAY)
     res: dict = {"steps": args.steps, "repeats": args.repeats}
 
+    res["load_average_1min_at_start"] = os.getloadavg()[0]
     os.environ["APS_CACHE_DIR"] = tempfile.mkdtemp(prefix="aps_bench_cache_")
     cfg = {"system_file": str(PAPER), "scenario_file": str(DAY), "policy": "self-triggered",
            "steps": args.steps}
