@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from aps_bringup.harness import RunConfig, run
+from aps_bringup.harness import HarnessError, RunConfig, run
 from aps_controller.decision import Controller
 from aps_offline.design import cached_design, compute_design, design_key
 from aps_offline.system import load_system
@@ -168,3 +168,9 @@ def test_container_rejects_unknown_node():
                          check=False)
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "pancreas" in res.stderr
+
+
+def test_composed_node_refusing_its_parameters_fails_the_run(tmp_path):
+    with pytest.raises(HarnessError, match="node 'controller' refused to start: .*policy"):
+        run(RunConfig(system_file=PAPER, scenario_file=DAY, steps=6, out_dir=str(tmp_path),
+                      composed=True, extra_params={"controller": {"policy": "bogus"}}))

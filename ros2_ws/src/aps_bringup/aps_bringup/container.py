@@ -62,30 +62,36 @@ def build_node(name: str, context: Any = None, params_file: str | None = None) -
         raise ComposeError(f"node '{name}' refused to start: {exc}") from None
 
 
-def build_nodes(names: Iterable[str], executor: Any, context: Any = None,
-                params_file: str | None = None) -> dict[str, Any]:
-    """Build every node of ``names`` and add it to ``executor``; on a refusal the nodes
-    already built are destroyed and :class:`ComposeError` is raised."""
-    nodes: dict[str, Any] = {}
-    try:
-        for name in names:
-            nodes[name] = build_node(name, context, params_file)
-            executor.add_node(nodes[name])
-    except BaseException:
-        destroy_nodes(nodes, executor)
-        raise
-    return nodes
+def build_nodes(names: Iterable[str], executor: Any, nodes: dict[str, Any],
+                context: Any = None, params_file: str | None = None) -> None:
+    """Build every node of ``names`` into ``nodes`` and add it to ``executor``. On a refusal
+    (:class:`ComposeError`) ``nodes`` holds those already built: the caller stops and
+    destroys them (:func:`stop_nodes`, :func:`destroy_nodes`)."""
+    for name in names:
+        nodes[name] = build_node(name, context, params_file)
+        executor.add_node(nodes[name])
 
 
-def destroy_nodes(nodes: dict[str, Any], executor: Any) -> None:
-    """Finish (the recorder's bag) and destroy ``nodes``, the recorder last."""
-    for name in sorted(nodes, key=lambda n: n == "recorder"):
-        node = nodes.pop(name)
+def stop_nodes(nodes: dict[str, Any], executor: Any) -> None:
+    """Take ``nodes`` off ``executor`` (none of their callbacks runs again), then finish
+    the recorder's bag. The nodes still exist: destroy them once the executor is shut down
+    (:func:`destroy_nodes`), since the events executor may still hold queued events of their
+    entities."""
+    for node in nodes.values():
+        if node in executor.get_nodes():
+            executor.remove_node(node)
+    for node in nodes.values():
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
-        executor.remove_node(node)
-        node.destroy_node()
+
+
+def destroy_nodes(nodes: dict[str, Any], executor: Any | None = None) -> None:
+    """Stop ``nodes`` (if ``executor`` is given) and destroy them."""
+    if executor is not None:
+        stop_nodes(nodes, executor)
+    for name in list(nodes):
+        nodes.pop(name).destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -111,22 +117,23 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
     signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
     executor = SingleThreadedExecutor()
+    nodes: dict[str, Any] = {}
+    code = 0
     try:
-        nodes = build_nodes(names, executor)
-    except ComposeError as exc:
-        print(f"aps-container: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
+        build_nodes(names, executor, nodes)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         if "recorder" in nodes:
             nodes["recorder"].drain(executor)
+    except ComposeError as exc:
+        print(f"aps-container: error: {exc}", file=sys.stderr)
+        code = 2
     finally:
-        destroy_nodes(nodes, executor)
+        stop_nodes(nodes, executor)
         executor.shutdown()
+        destroy_nodes(nodes)
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == "__main__":

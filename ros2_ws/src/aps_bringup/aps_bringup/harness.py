@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 from aps_common.faults import FaultPlan, load_fault_plan
@@ -327,10 +328,12 @@ class ComposedGraph:
         self.procs: dict[str, subprocess.Popen] = {}  # none: nothing to sample or kill
         self.restarts: dict[str, int] = {}
         self.down: set[str] = set()
+        self.nodes: dict[str, Any] = {}
         try:
-            self.nodes = build_nodes(nodes, monitor.executor, monitor.context,
-                                     str(workdir / "params.yaml"))
+            build_nodes(nodes, monitor.executor, self.nodes, monitor.context,
+                        str(workdir / "params.yaml"))
         except ComposeError as exc:
+            self.stop()
             raise HarnessError(str(exc)) from None
 
     def kill(self, name: str) -> None:
@@ -346,12 +349,13 @@ class ComposedGraph:
         return ""
 
     def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
-        """Destroy every node (the recorder last, after it has finished its bag)."""
-        from .container import destroy_nodes
+        """Take every node off the executor and finish the recorder's bag; the nodes are
+        destroyed by the monitor once its executor is shut down (:meth:`Monitor.close`)."""
+        from .container import stop_nodes
 
-        codes: dict[str, int | None] = dict.fromkeys(self.nodes, 0)
-        destroy_nodes(self.nodes, self.monitor.executor)
-        return codes
+        stop_nodes(self.nodes, self.monitor.executor)
+        self.monitor.retired.update(self.nodes)
+        return dict.fromkeys(self.nodes, 0)
 
 
 def proc_memory_mb(pid: int | str = "self") -> dict[str, float] | None:

@@ -195,6 +195,8 @@ class Monitor:
         self.keys = {n: read_key_file(f) for n, f in (keys or {}).items()}
         self.key = self.keys.get("controller")
         self.design = load_design(cfg.system_file)
+        #: Nodes composed into this process, taken off the executor, destroyed by close().
+        self.retired: dict[str, Any] = {}
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("monitor", context=self.context)
@@ -584,7 +586,10 @@ class Monitor:
         }
 
     def close(self) -> None:
-        """Tear down this node and its context."""
+        """Tear down this node, the composed nodes of the run (``retired``) and the context."""
         self.executor.shutdown()
+        from .container import destroy_nodes
+
+        destroy_nodes(self.retired)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
