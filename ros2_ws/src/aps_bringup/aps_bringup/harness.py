@@ -447,9 +447,11 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                                "kills need separate processes")
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
         nodes += injector_roles(plan)
+        if not cfg.composed:  # the processes start while this one builds its monitor
+            graph = Graph(cfg, out, env, nodes)
         monitor = Monitor(cfg, plan=plan, keys=keys)
-        graph = ComposedGraph(nodes, monitor, out) if cfg.composed else Graph(
-            cfg, out, env, nodes)
+        if cfg.composed:
+            graph = ComposedGraph(nodes, monitor, out)
         deadline = time.monotonic() + cfg.connect_timeout_s
         while not monitor.connected(nodes):
             _check(graph)

@@ -242,7 +242,7 @@ class Monitor:
         # Its matched events wake the harness's wait for the graph (nothing else to do).
         self._info_pub = self.node.create_publisher(
             RunInfo, RUN_INFO, LATCHED_QOS,
-            event_callbacks=PublisherEventCallbacks(matched=lambda _info: None))
+            event_callbacks=PublisherEventCallbacks(matched=self._wake))
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
         self.recorded: dict[str, int] = {}  # the recorder's progress reports
@@ -387,8 +387,21 @@ class Monitor:
             return False
         return self._info_pub.get_subscription_count() >= len(nodes)
 
+    @staticmethod
+    def _wake(_info: Any) -> None:
+        """A subscriber of the RunInfo matched: the executor's wait returns."""
+
     def start_run(self) -> None:
-        """Publish the latched RunInfo: every node starts on it."""
+        """Publish the latched RunInfo: every node starts on it (the RunInfo's matched
+        events are no longer needed: out of a wait-set executor's waits, as in
+        :meth:`aps_common.graph_node.GraphNode._drop_matched_events`)."""
+        from rclpy.executors import Executor
+
+        if isinstance(self.executor, Executor):
+            for h in [h for h in self._info_pub.event_handlers if h.callback == self._wake]:
+                self._info_pub.event_handlers.remove(h)
+                self.node.remove_waitable(h)
+                h.destroy()
         sc = Path(self.cfg.scenario_file)
         self._info_pub.publish(RunInfo(
             system_name=self.design.system.name, policy=self.cfg.policy,

@@ -64,8 +64,9 @@ class GraphNode(Node):
             sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
                                                     DATA_QOS, event_callbacks=self._sub_events())
             for u in upstream}
-        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
-                                 event_callbacks=self._sub_events())
+        self._run_info_sub = self.create_subscription(RunInfo, RUN_INFO, self._on_run_info,
+                                                      LATCHED_QOS,
+                                                      event_callbacks=self._sub_events())
         # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
         # across a restart (its "non-volatile memory", a JSON file).
         self.declare_parameter("faults_file", "")
@@ -94,6 +95,22 @@ class GraphNode(Node):
         """An endpoint of this node matched or unmatched a peer: report, and start if due."""
         if self._ready_reports:
             self._beat()
+
+    def _drop_matched_events(self) -> None:
+        """Once the run has started no report is due: take the matched-event handlers out of
+        the node. rclpy's wait-set executors go over every handler at every wait (they made
+        a publish-and-spin about 40 % slower on a node of 16 endpoints); the events executor
+        does not, and it may still hold queued events of a handler, so there they stay."""
+        from rclpy.executors import Executor
+
+        if not isinstance(self.executor, Executor):
+            return
+        for ent in (*self._pubs.values(), self._sync_pub, *self._subs.values(),
+                    *self._sync_subs.values(), self._run_info_sub):
+            for h in [h for h in ent.event_handlers if h.callback == self._on_matched]:
+                ent.event_handlers.remove(h)
+                self.remove_waitable(h)
+                h.destroy()
 
     # ----- outputs ----------------------------------------------------------------------
     def output(self, topic: str, msg_type: type, qos: Any = DATA_QOS) -> None:
@@ -214,6 +231,7 @@ class GraphNode(Node):
             return  # checked again on the next matched event
         self.run_info, self._pending_info = self._pending_info, None
         self._ready_reports = False
+        self._drop_matched_events()
         self.on_start(self.run_info)
         self.progress()
 
