@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP
+from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -392,16 +392,9 @@ class Monitor:
         """A subscriber of the RunInfo matched: the executor's wait returns."""
 
     def start_run(self) -> None:
-        """Publish the latched RunInfo: every node starts on it (the RunInfo's matched
-        events are no longer needed: out of a wait-set executor's waits, as in
-        :meth:`aps_common.graph_node.GraphNode._drop_matched_events`)."""
-        from rclpy.executors import Executor
-
-        if isinstance(self.executor, Executor):
-            for h in [h for h in self._info_pub.event_handlers if h.callback == self._wake]:
-                self._info_pub.event_handlers.remove(h)
-                self.node.remove_waitable(h)
-                h.destroy()
+        """Publish the latched RunInfo: every node starts on it (this node's DDS event
+        handlers are no longer needed: :func:`aps_common.graph_node.drop_event_handlers`)."""
+        drop_event_handlers(self.node, (*self.node.publishers, *self.node.subscriptions))
         sc = Path(self.cfg.scenario_file)
         self._info_pub.publish(RunInfo(
             system_name=self.design.system.name, policy=self.cfg.policy,

@@ -24,7 +24,7 @@ import json
 import os
 import signal
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,28 @@ from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 READY_STEP = -1
 #: StepSync ``step`` of the bag recorder's progress reports (aps_bag): counts recorded so far.
 RECORDER_STATUS_STEP = -2
+
+
+def drop_event_handlers(node: Node, endpoints: Iterable[Any]) -> int:
+    """Take every DDS event handler of ``endpoints`` (matched events, rclpy's default
+    incompatible-QoS and -type warnings) out of ``node``, when it spins on one of rclpy's
+    wait-set executors; returns how many. Those executors go over every handler at every
+    wait: two per endpoint by default, they doubled the cost of a publish-and-spin on a node
+    of 16 endpoints. Called once the run has started, when every endpoint has matched (a
+    restarted node has its own before its start). The events executor does not poll them and
+    may still hold queued events of a handler: there they stay."""
+    from rclpy.executors import Executor
+
+    if not isinstance(node.executor, Executor):
+        return 0
+    n = 0
+    for ent in endpoints:
+        for h in list(ent.event_handlers):
+            ent.event_handlers.remove(h)
+            node.remove_waitable(h)
+            h.destroy()
+            n += 1
+    return n
 
 
 class GraphNode(Node):
@@ -64,9 +86,8 @@ class GraphNode(Node):
             sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
                                                     DATA_QOS, event_callbacks=self._sub_events())
             for u in upstream}
-        self._run_info_sub = self.create_subscription(RunInfo, RUN_INFO, self._on_run_info,
-                                                      LATCHED_QOS,
-                                                      event_callbacks=self._sub_events())
+        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
+                                 event_callbacks=self._sub_events())
         # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
         # across a restart (its "non-volatile memory", a JSON file).
         self.declare_parameter("faults_file", "")
@@ -96,21 +117,9 @@ class GraphNode(Node):
         if self._ready_reports:
             self._beat()
 
-    def _drop_matched_events(self) -> None:
-        """Once the run has started no report is due: take the matched-event handlers out of
-        the node. rclpy's wait-set executors go over every handler at every wait (they made
-        a publish-and-spin about 40 % slower on a node of 16 endpoints); the events executor
-        does not, and it may still hold queued events of a handler, so there they stay."""
-        from rclpy.executors import Executor
-
-        if not isinstance(self.executor, Executor):
-            return
-        for ent in (*self._pubs.values(), self._sync_pub, *self._subs.values(),
-                    *self._sync_subs.values(), self._run_info_sub):
-            for h in [h for h in ent.event_handlers if h.callback == self._on_matched]:
-                ent.event_handlers.remove(h)
-                self.remove_waitable(h)
-                h.destroy()
+    def _drop_event_handlers(self) -> None:
+        """Once the run has started no report is due (:func:`drop_event_handlers`)."""
+        drop_event_handlers(self, (*self.publishers, *self.subscriptions))
 
     # ----- outputs ----------------------------------------------------------------------
     def output(self, topic: str, msg_type: type, qos: Any = DATA_QOS) -> None:
@@ -231,7 +240,7 @@ class GraphNode(Node):
             return  # checked again on the next matched event
         self.run_info, self._pending_info = self._pending_info, None
         self._ready_reports = False
-        self._drop_matched_events()
+        self._drop_event_handlers()
         self.on_start(self.run_info)
         self.progress()
 
