@@ -318,7 +318,10 @@ class Polytope:
         """
         if "vertices" in self._cache:
             return self._cache["vertices"]
-        if self.is_empty():
+        box = self.box() if self.dim == 1 else None
+        if box is not None:  # an interval given by its bounds: those (no LP, no HiGHS import)
+            V = _unique_rows(np.array([box[0], box[1]]), self.tol())
+        elif self.is_empty():
             V = np.zeros((0, self.dim))
         elif self.dim == 1:  # an interval; Qhull needs dimension >= 2
             lo, up = -self.support(np.array([-1.0])), self.support(np.array([1.0]))
