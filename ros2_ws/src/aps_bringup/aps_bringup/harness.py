@@ -1,11 +1,15 @@
 """Scripted multi-node launches from Python: the harness tests and the main job use.
 
-:func:`run` starts every node as its own OS process (as a launch file would), on a
+:func:`run` starts every node as its own OS process (as a launch file would) or, with
+``RunConfig(composed=True)``, builds them all in this process on the monitor's executor (as a
+component container would, :mod:`aps_bringup.container`); either way on a
 ``ROS_DOMAIN_ID`` no concurrent run holds and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
 waits until the graph is connected (every node's readiness heartbeat shows its endpoints
 matched); starts the run by publishing the latched RunInfo; follows it with a monitor node in
 this process; shuts every node down (SIGINT, then SIGTERM, then SIGKILL) even when one fails;
-and returns the run's summary.
+and returns the run's summary. The summary's ``connect_s`` is the wall time from the call to
+the start signal, ``first_step_s`` to the plant's first closed-loop step (step 1), ``run_s``
+from the start signal to the last step.
 
 Example::
 
@@ -28,6 +32,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 from aps_common.design_file import clinical_design_info
@@ -65,6 +70,9 @@ class RunConfig:
     #: CGM error bound |v| <= this [mg/dL]: the plant's sensor noise and the controller's
     #: design assumption (a controller given 0 with a noisy plant is "untightened")
     sensor_error_mg_dl: float = 0.0
+    #: Every node in this process on the monitor's executor (aps_bringup.container) instead
+    #: of one process per node; refused with a fault plan that kills nodes.
+    composed: bool = False
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -209,12 +217,19 @@ PROXY_NEEDS = {"cgm": (("plant", 0), ("controller", -1)),
                "controller": (("cgm", 0), ("pump", -1)), "pump": (("controller", 0),)}
 
 
+#: Fast DDS participant profile of the run's processes (faster discovery announcements; see
+#: the file). A profile file the user has set (FASTRTPS_DEFAULT_PROFILES_FILE) is kept.
+DISCOVERY_PROFILE = Path(__file__).with_name("fastdds_discovery.xml")
+
+
 def ros_env(domain_id: int) -> dict[str, str]:
     """Environment of a run's processes: isolated discovery on this host."""
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
+    if DISCOVERY_PROFILE.is_file():
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DISCOVERY_PROFILE))
     return env
 
 
@@ -309,6 +324,47 @@ class Graph:
                     pass
 
 
+class ComposedGraph:
+    """The nodes of one run composed into this process (:mod:`aps_bringup.container`), on
+    the monitor's context and executor; the same interface as :class:`Graph`."""
+
+    def __init__(self, nodes: list[str], monitor: Monitor, workdir: Path) -> None:
+        from .container import ComposeError, build_nodes
+
+        self.monitor = monitor
+        self.procs: dict[str, subprocess.Popen] = {}  # none: nothing to sample or kill
+        self.restarts: dict[str, int] = {}
+        self.down: set[str] = set()
+        self.nodes: dict[str, Any] = {}
+        try:
+            build_nodes(nodes, monitor.executor, self.nodes, monitor.context,
+                        str(workdir / "params.yaml"))
+        except ComposeError as exc:
+            self.stop()
+            raise HarnessError(str(exc)) from None
+
+    def kill(self, name: str) -> None:
+        """Not possible: a composed node is no process."""
+        raise HarnessError(f"cannot kill node '{name}': it is composed into this process")
+
+    def failed(self, planned: set[str] = frozenset()) -> tuple[str, int] | None:
+        """Never: a node that fails raises in this process."""
+        return None
+
+    def log_tail(self, name: str, lines: int = 5) -> str:
+        """Composed nodes log to this process's console."""
+        return ""
+
+    def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
+        """Take every node off the executor and finish the recorder's bag; the nodes are
+        destroyed by the monitor once its executor is shut down (:meth:`Monitor.close`)."""
+        from .container import stop_nodes
+
+        stop_nodes(self.nodes, self.monitor.executor)
+        self.monitor.retired.update(self.nodes)
+        return dict.fromkeys(self.nodes, 0)
+
+
 def proc_memory_mb(pid: int | str = "self") -> dict[str, float] | None:
     """Resident set size of one process now and its peak (``VmRSS``, ``VmHWM`` from /proc,
     in MiB); None where /proc is missing."""
@@ -383,17 +439,26 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             auth.create_key_file(f)
     (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
     lease = DomainLease()
-    graph: Graph | None = None
+    graph: Graph | ComposedGraph | None = None
     monitor: Monitor | None = None
     try:
         env = ros_env(lease.domain_id)
         os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        if "FASTRTPS_DEFAULT_PROFILES_FILE" in env:  # read at this process's first participant
+            os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                  env["FASTRTPS_DEFAULT_PROFILES_FILE"])
         plan = load_fault_plan(cfg.faults_file)
+        if cfg.composed and plan.kills:
+            raise HarnessError("a composed run cannot kill nodes (the fault plan has kills): "
+                               "kills need separate processes")
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
         nodes += injector_roles(plan)
+        if not cfg.composed:  # the processes start while this one builds its monitor
+            graph = Graph(cfg, out, env, nodes)
         monitor = Monitor(cfg, plan=plan, keys=keys)
-        graph = Graph(cfg, out, env, nodes)
+        if cfg.composed:
+            graph = ComposedGraph(nodes, monitor, out)
         deadline = time.monotonic() + cfg.connect_timeout_s
         while not monitor.connected(nodes):
             _check(graph)
@@ -402,6 +467,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                                    f"{monitor.unmatched(nodes)}")
             monitor.spin_once(0.05)
         t_start = time.monotonic()
+        connect_s = t_start - wall0
         monitor.start_run()
         budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,
                                      monitor.design.system.sample_time_min)
@@ -409,6 +475,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             budget = cfg.run_timeout_s
         deadline = t_start + budget
         last, last_progress = -1, t_start
+        first_step_s = None
         killer = Killer(plan, graph, monitor, out)
         probe = MemoryProbe(cfg.steps)
         while not monitor.finished():
@@ -424,6 +491,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             monitor.spin_once(0.05)
             if monitor.plant_step != last:
                 last, last_progress = monitor.plant_step, time.monotonic()
+                if first_step_s is None and last >= 1:
+                    first_step_s = last_progress - wall0
                 probe.sample(graph, last)
                 if on_step is not None:
                     on_step(last, cfg.steps)
@@ -437,6 +506,9 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             _drain(monitor)  # the nodes' last StepSyncs: exact published counts
         summary = monitor.summary()
         summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
+                       connect_s=round(connect_s, 3),
+                       first_step_s=round(first_step_s if first_step_s is not None
+                                          else time.monotonic() - wall0, 3),
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
                        node_restarts=sum(killer.restarts.values()),
                        node_restarts_by_node=dict(killer.restarts),

@@ -17,7 +17,7 @@ import numpy as np
 import rclpy
 from aps_common.design_file import clinical_design_info
 from aps_common.glycemia import consensus_metrics
-from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP
+from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -49,7 +49,19 @@ from aps_msgs.msg import (
 from aps_offline.design import load_design
 from aps_offline.schedule import gaps as schedule_gaps
 from aps_offline.schedule import reduction_percent
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
+
+
+def make_executor(context: Any, events: bool) -> Any:
+    """The executor of this process's nodes: rclpy's C++ events executor when ``events``
+    (a composed graph: its per-wait rebuild of the wait set over every entity of every node
+    cost about 4 ms a step in Python), else the single-threaded executor."""
+    if events:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 #: Which node publishes and subscribes what (counted data topics and the lockstep topics).
 GRAPH: dict[str, dict[str, list[str]]] = {
@@ -188,10 +200,12 @@ class Monitor:
         self.keys = {n: read_key_file(f) for n, f in (keys or {}).items()}
         self.key = self.keys.get("controller")
         self.design = load_design(cfg.system_file)
+        #: Nodes composed into this process, taken off the executor, destroyed by close().
+        self.retired: dict[str, Any] = {}
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("monitor", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context, getattr(cfg, "composed", False))
         self.executor.add_node(self.node)
         graph = {k: {"pub": list(v["pub"]), "sub": list(v["sub"])} for k, v in GRAPH.items()}
         if cfg.mode == "realtime":
@@ -241,7 +255,10 @@ class Monitor:
         self.rejected: Counter = Counter()
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
-        self._info_pub = self.node.create_publisher(RunInfo, RUN_INFO, LATCHED_QOS)
+        # Its matched events wake the harness's wait for the graph (nothing else to do).
+        self._info_pub = self.node.create_publisher(
+            RunInfo, RUN_INFO, LATCHED_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self._wake))
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
         self.recorded: dict[str, int] = {}  # the recorder's progress reports
@@ -388,8 +405,14 @@ class Monitor:
             return False
         return self._info_pub.get_subscription_count() >= len(nodes)
 
+    @staticmethod
+    def _wake(_info: Any) -> None:
+        """A subscriber of the RunInfo matched: the executor's wait returns."""
+
     def start_run(self) -> None:
-        """Publish the latched RunInfo: every node starts on it."""
+        """Publish the latched RunInfo: every node starts on it (this node's DDS event
+        handlers are no longer needed: :func:`aps_common.graph_node.drop_event_handlers`)."""
+        drop_event_handlers(self.node, (*self.node.publishers, *self.node.subscriptions))
         sc = Path(self.cfg.scenario_file)
         self._info_pub.publish(RunInfo(
             system_name=self.design.system.name, policy=self.cfg.policy,
@@ -592,7 +615,10 @@ class Monitor:
         }
 
     def close(self) -> None:
-        """Tear down this node and its context."""
+        """Tear down this node, the composed nodes of the run (``retired``) and the context."""
         self.executor.shutdown()
+        from .container import destroy_nodes
+
+        destroy_nodes(self.retired)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -1,15 +1,19 @@
 """Base class of the APS nodes: counted publishers, the lockstep barrier and readiness.
 
-Start-up handshake (no sleeps): until the run starts, every node publishes a readiness
-heartbeat on its ``/sim/sync/<node>``: a StepSync with ``step = -1`` whose ``topics`` are
-``pub:<topic>`` / ``sub:<topic>`` and whose counts are the matched endpoint counts of its
-publishers and subscriptions. The harness knows the graph, waits until every expected
-endpoint is matched, then publishes the latched RunInfo on ``/run/info``: that is the start.
+Start-up handshake (no sleeps, no polling): until the run starts, every node publishes a
+readiness report on its ``/sim/sync/<node>`` each time one of its endpoints matches or
+unmatches a peer (the DDS matched events of every publisher and subscription it creates): a
+StepSync with ``step = -1`` whose ``topics`` are ``pub:<topic>`` / ``sub:<topic>`` and whose
+counts are the matched endpoint counts of its publishers and subscriptions. The sync topic
+keeps its history for late subscribers, so the last report is the node's current state. The
+harness knows the graph, waits until every expected endpoint is matched, then publishes the
+latched RunInfo on ``/run/info``: that is the start.
 
 A node restarted mid-run (fault injection) finds the latched RunInfo at once; it repeats the
 same check before it acts: the harness writes the endpoint counts the node must see matched
 (``ready_matches``, its downstream nodes, the monitor and the recorder) into its state file,
-and the node keeps beating, and does not start, until its own endpoints reach them. Without
+and the node keeps reporting at each matched event, and does not start, until its own
+endpoints reach them. Without
 this, what it publishes before a subscriber has matched it reaches that subscriber only
 through the transient-local history, and not at all where a subscriber has none.
 """
@@ -20,12 +24,12 @@ import json
 import os
 import signal
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 from aps_msgs.msg import RunInfo, StepSync
-from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from .faults import FaultError, load_fault_plan
@@ -37,7 +41,28 @@ from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 READY_STEP = -1
 #: StepSync ``step`` of the bag recorder's progress reports (aps_bag): counts recorded so far.
 RECORDER_STATUS_STEP = -2
-HEARTBEAT_S = 0.02
+
+
+def drop_event_handlers(node: Node, endpoints: Iterable[Any]) -> int:
+    """Take every DDS event handler of ``endpoints`` (matched events, rclpy's default
+    incompatible-QoS and -type warnings) out of ``node``, when it spins on one of rclpy's
+    wait-set executors; returns how many. Those executors go over every handler at every
+    wait: two per endpoint by default, they doubled the cost of a publish-and-spin on a node
+    of 16 endpoints. Called once the run has started, when every endpoint has matched (a
+    restarted node has its own before its start). The events executor does not poll them and
+    may still hold queued events of a handler: there they stay."""
+    from rclpy.executors import Executor
+
+    if not isinstance(node.executor, Executor):
+        return 0
+    n = 0
+    for ent in endpoints:
+        for h in list(ent.event_handlers):
+            ent.event_handlers.remove(h)
+            node.remove_waitable(h)
+            h.destroy()
+            n += 1
+    return n
 
 
 class GraphNode(Node):
@@ -54,13 +79,15 @@ class GraphNode(Node):
         self._pending_info: RunInfo | None = None
         # Each node announces its steps on its own topic and listens only to its upstream's,
         # so a StepSync reaches just the nodes that wait for it.
-        self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS)
+        self._ready_reports = True  # until the run starts (see the module docstring)
+        self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS,
+                                               event_callbacks=self._pub_events())
         self._sync_subs = {
             sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
-                                                    DATA_QOS) for u in upstream}
-        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS)
-        self._heartbeat = self.create_timer(HEARTBEAT_S, self._beat,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+                                                    DATA_QOS, event_callbacks=self._sub_events())
+            for u in upstream}
+        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
+                                 event_callbacks=self._sub_events())
         # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
         # across a restart (its "non-volatile memory", a JSON file).
         self.declare_parameter("faults_file", "")
@@ -79,10 +106,26 @@ class GraphNode(Node):
         self.resume_step: int | None = self.persisted.get("resume_step")
         self.barrier.resume_step = self.resume_step
 
+    def _pub_events(self) -> PublisherEventCallbacks:
+        return PublisherEventCallbacks(matched=self._on_matched)
+
+    def _sub_events(self) -> SubscriptionEventCallbacks:
+        return SubscriptionEventCallbacks(matched=self._on_matched)
+
+    def _on_matched(self, _info: Any) -> None:
+        """An endpoint of this node matched or unmatched a peer: report, and start if due."""
+        if self._ready_reports:
+            self._beat()
+
+    def _drop_event_handlers(self) -> None:
+        """Once the run has started no report is due (:func:`drop_event_handlers`)."""
+        drop_event_handlers(self, (*self.publishers, *self.subscriptions))
+
     # ----- outputs ----------------------------------------------------------------------
     def output(self, topic: str, msg_type: type, qos: Any = DATA_QOS) -> None:
         """Create a counted publisher on ``topic``."""
-        self._pubs[topic] = self.create_publisher(msg_type, topic, qos)
+        self._pubs[topic] = self.create_publisher(msg_type, topic, qos,
+                                                  event_callbacks=self._pub_events())
         self.counts[topic] = int(self.persisted.get("counts", {}).get(topic, 0))
 
     def publish(self, topic: str, msg: Any) -> None:
@@ -153,7 +196,8 @@ class GraphNode(Node):
             if self.run_info is not None:
                 self.progress()
 
-        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos, raw=raw)
+        self._subs[topic] = self.create_subscription(msg_type, topic, handler, qos, raw=raw,
+                                                     event_callbacks=self._sub_events())
 
     def release_delayed(self, step: int) -> None:
         """Hand over delayed messages whose delay has expired by ``step``."""
@@ -193,9 +237,10 @@ class GraphNode(Node):
         matched = self._matches()
         want = self.persisted.get("ready_matches", {}) if self.resume_step is not None else {}
         if any(matched.get(k, 0) < n for k, n in want.items()):
-            return  # checked again on the next heartbeat
+            return  # checked again on the next matched event
         self.run_info, self._pending_info = self._pending_info, None
-        self._heartbeat.cancel()
+        self._ready_reports = False
+        self._drop_event_handlers()
         self.on_start(self.run_info)
         self.progress()
 

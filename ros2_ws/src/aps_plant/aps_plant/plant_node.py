@@ -25,6 +25,8 @@ it counted, never through the CGM.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from aps_common import auth
 from aps_common.graph_node import GraphNode
@@ -59,8 +61,8 @@ DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
 class PlantNode(GraphNode):
     """The plant of the emulated patient."""
 
-    def __init__(self) -> None:
-        super().__init__("plant", upstream=("pump",))
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("plant", upstream=("pump",), **kwargs)
         p = declare(self, DEFAULTS)
         q = declare(self, PATIENT_DEFAULTS)
         backend = require_choice(q, "backend", BACKENDS)

@@ -15,6 +15,8 @@ increments and reports what it delivered.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from aps_common import auth
 from aps_common.design_file import clinical_design_info
@@ -69,8 +71,8 @@ def parse_limits(value: object, m: int) -> tuple[np.ndarray, np.ndarray] | None:
 class PumpNode(GraphNode):
     """The insulin pump."""
 
-    def __init__(self) -> None:
-        super().__init__("pump", upstream=("controller", "cgm"))
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("pump", upstream=("controller", "cgm"), **kwargs)
         p = declare(self, DEFAULTS)
         try:
             system = load_system(require_file(p, "system_file"))
