@@ -9,12 +9,15 @@ Parameters: ``system_file`` (sample time, and the design's α), ``steps``, ``mod
 ``clinical_max_sleep_steps`` (an upper bound on it whatever α says, default 12 = 1 h),
 ``auth_key_file`` (the CGM's key: signs transmissions; empty: unauthenticated run),
 ``peer_key_files`` (``controller=PATH``: verifies transmission requests),
-``freshness_steps`` (largest |request step - own step| accepted, default 12).
+``freshness_steps`` (largest |request step - own step| accepted, default 12),
+``tx_energy_mj`` (battery energy one transmission is assumed to cost, for the diagnostics'
+estimate; an assumption to set from the transmitter's data sheet, default 1 mJ).
 """
 
 from __future__ import annotations
 
 from aps_common import auth
+from aps_common.diagnostics import OK, Status
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -22,6 +25,7 @@ from aps_common.params import (
     declare,
     require_choice,
     require_file,
+    require_float,
     require_int,
     require_key_file,
     require_peer_keys,
@@ -35,7 +39,7 @@ from .sensor import MAX_BACKFILL, CgmLogic, Transmission
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "max_backfill": MAX_BACKFILL,
             "max_sleep_steps": 0, "clinical_max_sleep_steps": 12, "auth_key_file": "",
-            "peer_key_files": "", "freshness_steps": 12}
+            "peer_key_files": "", "freshness_steps": 12, "tx_energy_mj": 1.0}
 
 
 def measurement_message(tx: Transmission, sample_time_min: float,
@@ -84,6 +88,9 @@ class CgmNode(GraphNode):
         # the sensor's history (transient-local): kept for backfill, not transmitted.
         self.input(PLANT_STATE, PlantState, self._on_state, keep_history=True)
         self.input(TRANSMISSION_REQUEST, TransmissionRequest, self._on_request)
+        tx_energy = require_float(p, "tx_energy_mj", minimum=0.0)
+        self.enable_diagnostics(lambda: cgm_status(self.logic, self.t + 1, tx_energy),
+                                self.mode)
 
     def persist_extra(self) -> dict:
         return {"logic": self.logic.snapshot(), "last_request_seq": self.requests.last_sequence}
@@ -139,6 +146,20 @@ class CgmNode(GraphNode):
             self.release_delayed(self.t)
             self._sample(self.t)
             self.t += 1
+
+
+def cgm_status(logic: CgmLogic, steps_done: int, tx_energy_mj: float) -> list[Status]:
+    """The CGM's diagnostics: transmissions and samples sent, estimated battery use
+    (``tx_energy_mj`` per transmission) against a periodic CGM (one per step)."""
+    used = logic.transmissions * tx_energy_mj
+    return [Status("cgm: transmitter", OK,
+                   f"{logic.transmissions} transmissions in {steps_done} steps",
+                   {"transmissions": logic.transmissions, "samples_sent": logic.samples_sent,
+                    "retries": logic.retries, "sleeps_refused": logic.sleeps_refused,
+                    "next_transmission_step": logic.next_step,
+                    "energy_per_transmission_mJ": tx_energy_mj,
+                    "battery_used_mJ": used,
+                    "battery_used_periodic_mJ": steps_done * tx_energy_mj})]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -71,6 +71,7 @@ class GraphNode(Node):
             raise ParamError("faults_file", str(exc)) from None
         self.faults_seen: Counter = Counter()
         self._delayed: list[tuple[int, Callable[[Any], Any], Any]] = []
+        self.diagnostics: Any = None  # a DiagnosticsPublisher (enable_diagnostics)
         sf = self.get_parameter("state_file").value
         self.state_file = Path(sf) if sf else None
         self.persisted: dict = {}
@@ -92,6 +93,8 @@ class GraphNode(Node):
 
     def publish_sync(self, step: int) -> None:
         """Announce that this node has finished ``step`` (and what it has published)."""
+        if self.diagnostics is not None:
+            self.diagnostics.on_step(step)
         topics = list(self.counts)
         if self.state_file is not None:
             self._persist(step)
@@ -101,6 +104,13 @@ class GraphNode(Node):
         if self.resume_step is None and any(
                 k["node"] == self.get_name() and k["at_step"] == step for k in self.faults.kills):
             self._die()
+
+    def enable_diagnostics(self, collect: Callable[[], list], mode: str) -> None:
+        """Publish ``collect()`` (a list of :class:`aps_common.diagnostics.Status`) on
+        ``/diagnostics``: per step in lockstep, at 1 Hz in realtime."""
+        from .diagnostics import DiagnosticsPublisher
+
+        self.diagnostics = DiagnosticsPublisher(self, collect, mode)
 
     def _die(self) -> None:
         """Fault injection: SIGKILL this process right after finishing the planned step (so

@@ -25,6 +25,7 @@ SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
 START = "/sim/start"
 RUN_INFO = "/run/info"
 MEAL_ANNOUNCEMENT = "/meal/announcement"  # aps_msgs/MealAnnouncement (issue 10)
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray of every node (aps_common.diagnostics)
 
 #: Data and lockstep topics: reliable and transient-local with a deep history, so nothing is
 #: lost in a run and a node restarted mid-run still receives the recent messages it needs
@@ -56,6 +57,7 @@ GRAPH_TOPICS: list[tuple[str, str, bool]] = [
     (PUMP_DELIVERY, "aps_msgs/msg/PumpDelivery", False),
     (ESTIMATE, "aps_msgs/msg/StateEstimate", False),
     (SAFETY_EVENTS, "aps_msgs/msg/SafetyEvent", False),
+    (DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", False),
     *((sync_topic(n), "aps_msgs/msg/StepSync", False) for n in NODES),
     (RUN_INFO, "aps_msgs/msg/RunInfo", True),
 ]

@@ -23,9 +23,11 @@ The decision itself is :meth:`aps_controller.decision.Controller.decide`.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from aps_common import auth
+from aps_common.diagnostics import ERROR, OK, Status
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -144,6 +146,7 @@ class ControllerNode(GraphNode):
         self.t = self.resume_step or 0
         self.pending: dict[int, CgmMeasurement] = {}
         self.last_decision: Decision | None = None  # only the last: no growth per step
+        self.latency_ms: list[float] = []  # decision latencies since the last diagnostics
         # Build and warm the QPs before the run so the first decision is as fast as the rest.
         x0 = np.zeros(design.system.n)
         self.ctrl.decide(0, x0)  # the problem this policy solves inside C∞
@@ -152,6 +155,7 @@ class ControllerNode(GraphNode):
         self.output(TRANSMISSION_REQUEST, TransmissionRequest)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.output(ESTIMATE, StateEstimate)
+        self.enable_diagnostics(self._status, self.mode)
         self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement)
         # Reports from before a restart are still wanted: the estimate resumes where its
         # saved state left off, which may be steps before this process started.
@@ -160,6 +164,11 @@ class ControllerNode(GraphNode):
                   "on the safe time and is used as such)") if design.alpha_capped else ""
         self.get_logger().info(f"policy {policy}, alpha {design.alpha}{capped}, "
                                f"C∞ with {design.C.n_constraints} facets")
+
+    def _status(self) -> list[Status]:
+        out = controller_status(self.ctrl.policy, self.last_decision, self.latency_ms)
+        self.latency_ms = []
+        return out
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(
@@ -234,7 +243,9 @@ class ControllerNode(GraphNode):
 
     def _handle(self, msg: CgmMeasurement) -> None:
         x = self.observer.estimate(msg.step)
+        t0 = time.perf_counter()
         d = self.ctrl.decide(msg.step, x)
+        self.latency_ms.append((time.perf_counter() - t0) * 1e3)
         self.observer.add_plan(msg.step, d.inputs)
         self.expected_step = d.next_transmission_step
         self.last_decision = d
@@ -309,6 +320,22 @@ class ControllerNode(GraphNode):
                 return step not in self.observer.delivered
             before = prev.get(PUMP_DELIVERY, 0)
         return now == before
+
+
+def controller_status(policy: str, last: Decision | None,
+                      latency_ms: list[float]) -> list[Status]:
+    """The controller's diagnostics: policy, the last decision's inside-C∞ flag (ERROR when
+    the estimate is outside: the guarantee does not hold there) and the decision latency
+    [ms] of the decisions since the previous report."""
+    inside = last is None or bool(last.inside_invariant)
+    values: dict = {"policy": policy, "inside_invariant": inside,
+                    "decisions": len(latency_ms)}
+    if latency_ms:
+        values.update(latency_ms_last=latency_ms[-1], latency_ms_max=max(latency_ms))
+    if last is not None:
+        values["next_transmission_step"] = last.next_transmission_step
+    return [Status("controller: decision", OK if inside else ERROR,
+                   "state inside C∞" if inside else "estimated state outside C∞", values)]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 from aps_common import auth
+from aps_common.diagnostics import OK, Status
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -92,6 +93,8 @@ class PlantNode(GraphNode):
         self.output(PLANT_STATE, PlantState)
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
         self._timer = None
+        self.enable_diagnostics(lambda: plant_status(self.plant.t, self.steps,
+                                                     self.plant.glucose()), self.mode)
 
     def _patient_plant(self, system, p: dict, q: dict, seed: int):
         """The simglucose backend (imported only when selected)."""
@@ -164,6 +167,12 @@ class PlantNode(GraphNode):
             return
         t = self.plant.t
         self._advance(self.delivered.get(t, np.zeros(self.plant.system.m)))
+
+
+def plant_status(step: int, steps: int, glucose_mg_dl: float) -> list[Status]:
+    """The plant's diagnostics: the step reached and the true glucose."""
+    return [Status("plant: simulation", OK, f"step {step} of {steps}",
+                   {"step": step, "steps": steps, "glucose_mg_dl": glucose_mg_dl})]
 
 
 def main(args: list[str] | None = None) -> int:

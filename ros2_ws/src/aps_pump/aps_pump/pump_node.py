@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 from aps_common import auth
+from aps_common.diagnostics import OK, WARN, Status
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -29,7 +30,7 @@ from aps_msgs.msg import InsulinSchedule, PlantState, PumpDelivery, SafetyEvent
 from aps_offline.system import ConfigError, load_system
 from rclpy.clock import Clock, ClockType
 
-from .buffer import PumpLogic, ScheduleData
+from .buffer import Delivery, PumpLogic, ScheduleData
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
             "auth_key_file": "", "peer_key_files": "", "infusion_limits": ""}
@@ -90,6 +91,10 @@ class PumpNode(GraphNode):
         self.input(SCHEDULE, InsulinSchedule, self._on_schedule)
         if self.mode == "realtime":
             self.input(PLANT_STATE, PlantState, self._on_state, counted=False)
+        self.last_delivery: Delivery | None = None
+        self.fallback_steps = 0
+        self.enable_diagnostics(lambda: pump_status(self.logic, self.last_delivery,
+                                                    self.fallback_steps), self.mode)
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(
@@ -119,6 +124,8 @@ class PumpNode(GraphNode):
 
     def _deliver(self, t: int) -> None:
         d = self.logic.deliver(t)
+        self.last_delivery = d
+        self.fallback_steps += int(d.fallback)
         self.report_sequence += 1
         msg = PumpDelivery(
             stamp=step_time(t, self.sample_time_min), step=t, input=d.u.tolist(),
@@ -164,6 +171,20 @@ class PumpNode(GraphNode):
             self._deliver(step)
 
         timer = self.create_timer(half, fire, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def pump_status(logic: PumpLogic, last: Delivery | None, fallback_steps: int) -> list[Status]:
+    """The pump's diagnostics: schedule buffer depth (steps of inputs held) and the
+    fallback state; WARN while the last delivery was the basal fallback (safe, but not the
+    controller's plan)."""
+    on_fallback = last is not None and last.fallback
+    return [Status("pump: delivery", WARN if on_fallback else OK,
+                   "basal fallback: schedule buffer empty" if on_fallback
+                   else "delivering the schedule",
+                   {"buffer_depth_steps": len(logic.buffer), "fallback": on_fallback,
+                    "fallback_steps": fallback_steps,
+                    "last_step": -1 if last is None else last.step,
+                    "last_schedule_sequence": logic.last_accepted_sequence})]
 
 
 def main(args: list[str] | None = None) -> int:
