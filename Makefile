@@ -8,7 +8,7 @@ STAMPS := .stamps
 
 # The ament_python packages of the workspace, installed editable into the venv too (their
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
-ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_design $(notdir $(wildcard ros2_ws/src/aps_bag))
+ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_design aps_viz $(notdir $(wildcard ros2_ws/src/aps_bag))
 
 .PHONY: all venv ros pkgs run test lint soak clean designs study
 

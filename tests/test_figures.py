@@ -36,7 +36,7 @@ def garbage_empty(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_faces_are_one_padded_array_of_closed_polygons() -> None:
-    F = figures._faces(_prism())
+    F = figures.faces(_prism())
     assert F.ndim == 3 and F.shape[0] == 5 and F.shape[2] == 3
     assert np.isfinite(F).all()
     # every face lies on one facet plane of the prism (padding repeats a real vertex)

@@ -17,7 +17,7 @@ from .polytope import Polytope
 AXIS_LABELS = ("$x_1$ (mg/dL)", "$x_2$ (mg/dL)", "$x_3$ = glucose dev. (mg/dL)")
 
 
-def _faces(P: Polytope) -> np.ndarray:
+def faces(P: Polytope) -> np.ndarray:
     """Polygonal facets of a 3-D polytope, vertices ordered around each face.
 
     Returned as one (faces, k, 3) array, each face padded to the longest by repeating its
@@ -49,7 +49,7 @@ def _faces(P: Polytope) -> np.ndarray:
 def draw_polytope(ax: plt.Axes, P: Polytope, color: str, alpha: float = 0.25,
                   label: str | None = None) -> None:
     """Shade a 3-D polytope on a 3-D axis."""
-    coll = Poly3DCollection(_faces(P), facecolor=color, edgecolor="k", linewidths=0.4,
+    coll = Poly3DCollection(faces(P), facecolor=color, edgecolor="k", linewidths=0.4,
                             alpha=alpha)
     ax.add_collection3d(coll, autolim=False)  # limits come from X (_setup)
     V = P.vertices()
@@ -89,7 +89,7 @@ def fig_feasible_sets(C: Polytope, X: Polytope, sets: dict[int, Polytope | None]
     fig = plt.figure(figsize=(5 * len(sets), 4.8))
     for i, (j, Xj) in enumerate(sorted(sets.items())):
         ax = fig.add_subplot(1, len(sets), i + 1, projection="3d")
-        coll = Poly3DCollection(_faces(C), facecolor="none", edgecolor="tab:blue",
+        coll = Poly3DCollection(faces(C), facecolor="none", edgecolor="tab:blue",
                                 linewidths=0.5)
         ax.add_collection3d(coll, autolim=False)
         if Xj is None:

@@ -542,6 +542,11 @@ class BagReader:
             return False
         return fields(self._definition(msgtype)) == fields(installed)
 
+    def definition(self, msgtype: str) -> str:
+        """The complete ``ros2msg`` definition of ``msgtype`` as the bag stores it (else the
+        installed one)."""
+        return self._definition(msgtype)
+
     def _definition(self, msgtype: str) -> str:
         for f in self.files:
             if f in self.truncated:

@@ -5,6 +5,7 @@
   aps-bag replay BAG [options]     publish the bag's messages in recorded order (ros2 bag play)
   aps-bag report BAG --out DIR     figures (PNG) and one self-contained HTML page
   aps-bag reindex BAG              rebuild metadata.yaml from the .mcap (e.g. after a SIGKILL)
+  aps-bag serve BAG [--port P]     serve the bag to Foxglove (WebSocket, play/pause/seek)
 
 Exit codes: 0 ok, 2 bad input (no such bag, unknown topic, bad option), 1 failure.
 """
@@ -118,6 +119,14 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="figures and an HTML page")
     s.add_argument("bag")
     s.add_argument("--out", required=True, help="output directory")
+    s = sub.add_parser("serve", help="serve the bag to Foxglove (WebSocket, playback control)")
+    s.add_argument("bag")
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
+    s.add_argument("--port", type=int, default=8765, help="port (%(default)s; 0: any free)")
+    s.add_argument("--speed", type=float, default=1.0,
+                   help="initial playback speed factor (Foxglove can change it)")
+    s.add_argument("--play", action="store_true",
+                   help="start playing at once (default: paused until a client plays)")
     s = sub.add_parser("reindex", help="rebuild metadata.yaml from the .mcap file(s)")
     s.add_argument("bag")
     s.add_argument("--no-repair", action="store_true",
@@ -169,11 +178,34 @@ def check_replay_args(args: argparse.Namespace) -> None:
         raise BagError(f"--loops must be >= 1, got {args.loops}")
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import threading
+
+    from .serve import serve
+
+    if not 0 <= args.port <= 65535:
+        raise BagError(f"--port must be in 0..65535, got {args.port}")
+    if not math.isfinite(args.speed) or args.speed <= 0:
+        raise BagError(f"--speed must be a finite number > 0, got {args.speed}")
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+
+    def ready(server: Any, reader: BagReader) -> None:
+        t0, t1 = reader.time_range()
+        print(f"serving {args.bag} ({reader.message_count} messages, {(t1 - t0) / 1e9:g} s) "
+              f"on ws://{args.host}:{server.port}", flush=True)
+
+    sent = serve(args.bag, args.host, args.port, args.speed, args.play, ready, stop)
+    print(f"stopped: {sent} messages sent", flush=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-bag``."""
     args = build_parser().parse_args(argv)
     try:
-        if args.command in ("info", "count", "report", "replay") and not Path(args.bag).exists():
+        if args.command in ("info", "count", "report", "replay", "serve") and not Path(args.bag).exists():
             raise BagError(f"{args.bag}: no such bag")
         if args.command == "info":
             d = info(args.bag)
@@ -188,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"aps-bag count: warning: {warning}", file=sys.stderr)
         elif args.command == "replay":
             return _replay(args)
+        elif args.command == "serve":
+            return _serve(args)
         elif args.command == "report":
             from .report import report
 

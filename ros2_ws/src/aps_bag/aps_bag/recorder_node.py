@@ -43,6 +43,7 @@ import time
 from typing import Any
 
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
+from aps_common.node_main import drain_until_quiet
 from aps_common.params import ParamError, declare, require_choice, require_float, require_int
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
 from aps_msgs.msg import StepSync
@@ -189,15 +190,10 @@ class RecorderNode(GraphNode):
         self._heartbeat.cancel()
         if self._status_timer is not None:
             self._status_timer.cancel()
-        first = last = self.writer.message_count
-        quiet_since = deadline = time.monotonic()
-        deadline += DRAIN_MAX_S
-        while time.monotonic() - quiet_since < DRAIN_QUIET_S and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-            n = self.writer.message_count
-            if n != last:
-                last, quiet_since = n, time.monotonic()
-        self.get_logger().info(f"stopping: drained {last - first} messages after the "
+        first = self.writer.message_count
+        n = drain_until_quiet(executor, lambda: self.writer.message_count, DRAIN_QUIET_S,
+                              DRAIN_MAX_S)
+        self.get_logger().info(f"stopping: drained {n} messages after the "
                                f"stop signal ({first} before)")
 
     def finish(self) -> dict:

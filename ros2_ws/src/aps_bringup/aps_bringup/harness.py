@@ -32,7 +32,7 @@ from pathlib import Path
 import yaml
 from aps_common.faults import FaultPlan, load_fault_plan
 
-from .monitor import GRAPH, RECORDER, Monitor
+from .monitor import BRIDGE, GRAPH, RECORDER, Monitor
 
 DOMAIN_IDS = range(1, 101)  # Fast DDS: ids up to 232 are valid; 1..100 leaves room for others
 LOCK_DIR = Path(tempfile.gettempdir()) / "aps_domain_locks"
@@ -64,6 +64,13 @@ class RunConfig:
     #: CGM error bound |v| <= this [mg/dL]: the plant's sensor noise and the controller's
     #: design assumption (a controller given 0 with a noisy plant is "untightened")
     sensor_error_mg_dl: float = 0.0
+    #: Start the Foxglove bridge (aps_viz) with the graph, on viz_host:viz_port (0: any free
+    #: port; the port is written to <out>/bridge.port); the run starts once viz_wait_clients
+    #: Foxglove clients have subscribed.
+    viz: bool = False
+    viz_host: str = "127.0.0.1"
+    viz_port: int = 8765
+    viz_wait_clients: int = 0
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -145,6 +152,12 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
         params[RECORDER] = {"output": str(bag.resolve()), "overwrite": True,
                             "use_sim_time": True}
+    if cfg.viz:
+        params[BRIDGE] = {"host": cfg.viz_host, "port": cfg.viz_port,
+                          "port_file": str(((out_dir or Path(cfg.out_dir or ".")) /
+                                            "bridge.port").resolve()),
+                          "system_file": common["system_file"],
+                          "wait_for_clients": cfg.viz_wait_clients, "use_sim_time": True}
     plan = load_fault_plan(cfg.faults_file)
     if cfg.faults_file:
         faults = str(Path(cfg.faults_file).resolve())
@@ -194,7 +207,8 @@ def injector_roles(plan: FaultPlan) -> list[str]:
 
 NODE_MODULES = {"plant": "aps_plant.plant_node", "cgm": "aps_cgm.cgm_node",
                 "controller": "aps_controller.controller_node", "pump": "aps_pump.pump_node",
-                RECORDER: "aps_bag.recorder_node", "injector": "aps_bringup.injector",
+                RECORDER: "aps_bag.recorder_node", BRIDGE: "aps_viz.bridge_node",
+                "injector": "aps_bringup.injector",
                 "rogue": "aps_bringup.injector"}
 #: What a dead node's stand-in waits for before announcing step t: (upstream, offset) pairs,
 #: i.e. the upstream must have finished step t + offset (mirrors each node's own barrier).
@@ -276,10 +290,12 @@ class Graph:
     def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
         """SIGINT every node, then SIGTERM and SIGKILL those that do not exit in time.
 
-        The recorder is stopped last, once the others have exited, so that it drains.
+        The recorder and the bridge are stopped last, once the others have exited, so that
+        they drain.
         """
-        for group in ([p for n, p in self.procs.items() if n != RECORDER],
-                      [p for n, p in self.procs.items() if n == RECORDER]):
+        last = (RECORDER, BRIDGE)
+        for group in ([p for n, p in self.procs.items() if n not in last],
+                      [p for n, p in self.procs.items() if n in last]):
             self._stop(group, grace_s)
         return {name: p.poll() for name, p in self.procs.items()}
 
@@ -384,6 +400,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                           ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         plan = load_fault_plan(cfg.faults_file)
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
+        nodes += [BRIDGE] if cfg.viz else []
         nodes += injector_roles(plan)
         monitor = Monitor(cfg, plan=plan, keys=keys)
         graph = Graph(cfg, out, env, nodes)
@@ -423,6 +440,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         run_s = time.monotonic() - t_start
         if cfg.record:  # stop the publishers only once the recorder has it all
             _wait_for_recorder(monitor, graph)
+        if cfg.viz:  # and the bridge
+            _wait_for_recorder(monitor, graph, done=monitor.bridge_caught_up)
         memory = probe.final(graph, monitor.plant_step)
         codes = graph.stop()
         graph = None
@@ -518,11 +537,14 @@ class Killer:
         self.restarts[name] = self.restarts.get(name, 0) + 1
 
 
-def _wait_for_recorder(monitor: Monitor, graph: Graph, timeout_s: float = 60.0) -> None:
-    """Spin until the recorder reports every published message written (bounded: a recorder
-    that cannot keep up shows as ``bag_messages_lost`` in the summary)."""
+def _wait_for_recorder(monitor: Monitor, graph: Graph, timeout_s: float = 60.0,
+                       done: Callable[[], bool] | None = None) -> None:
+    """Spin until the recorder (or ``done``: the bridge) reports every published message
+    written (bounded: a recorder that cannot keep up shows as ``bag_messages_lost`` in the
+    summary)."""
+    done = done or monitor.recorder_caught_up
     deadline = time.monotonic() + timeout_s
-    while not monitor.recorder_caught_up() and time.monotonic() < deadline:
+    while not done() and time.monotonic() < deadline:
         _check(graph)
         monitor.spin_once(0.05)
 

@@ -92,6 +92,7 @@ EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
 #: The bag recorder (aps_bag) of runs with ``record``: subscribes to every graph topic and
 #: publishes nothing but its readiness heartbeat.
 RECORDER = "recorder"
+BRIDGE = "bridge"  # the Foxglove bridge (aps_viz), started by ``aps-run --viz``
 
 
 def recorder_entry() -> dict[str, list[str]]:
@@ -193,6 +194,8 @@ class Monitor:
             graph["pump"]["sub"].append(PLANT_STATE)
         if getattr(cfg, "record", False):
             graph[RECORDER] = recorder_entry()
+        if getattr(cfg, "viz", False):  # subscribes to every topic, as the recorder
+            graph[BRIDGE] = {"pub": [sync_topic(BRIDGE)], "sub": recorder_entry()["sub"]}
         from .harness import injector_roles
 
         for role in injector_roles(self.plan):
@@ -200,6 +203,10 @@ class Monitor:
             graph[role] = {"pub": [*entry["pub"], sync_topic(role)],
                            "sub": [*entry["sub"], sync_topic("plant")]}
         self.expected = expected_matches(graph, extra_subscribers)
+        if BRIDGE in graph:
+            from aps_viz.bridge_node import CLIENTS_KEY
+
+            self.expected[BRIDGE][CLIENTS_KEY] = int(getattr(cfg, "viz_wait_clients", 0))
         self._graph, self._extra_subscribers = graph, extra_subscribers
         self._stand_in_pubs: dict[str, Any] = {}
         self.heartbeats: dict[str, dict[str, int]] = {}
@@ -229,6 +236,10 @@ class Monitor:
         for topic, typ in MONITORED.items():
             self.node.create_subscription(typ, topic, self._handler(topic), DATA_QOS)
         self.recorded: dict[str, int] = {}  # the recorder's progress reports
+        self.forwarded: dict[str, int] = {}  # the bridge's
+        if BRIDGE in graph:
+            self.node.create_subscription(StepSync, sync_topic(BRIDGE),
+                                          self._on_bridge_sync, DATA_QOS)
         if getattr(cfg, "record", False):
             self.node.create_subscription(StepSync, sync_topic(RECORDER),
                                           self._on_recorder_sync, DATA_QOS)
@@ -238,6 +249,17 @@ class Monitor:
             self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
         elif msg.step == RECORDER_STATUS_STEP:
             self.recorded = dict(zip(msg.topics, msg.published_counts))
+
+    def _on_bridge_sync(self, msg: StepSync) -> None:
+        if msg.step == READY_STEP:
+            self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
+        elif msg.step == RECORDER_STATUS_STEP:
+            self.forwarded = dict(zip(msg.topics, msg.published_counts))
+
+    def bridge_caught_up(self) -> bool:
+        """The bridge has forwarded every message published (the nodes' StepSync counts)."""
+        return all(self.forwarded.get(t, 0) >= n for t, n in self.published().items()
+                   if t in self.forwarded)
 
     def recorder_caught_up(self) -> bool:
         """The recorder has written every message published (as far as this monitor knows:

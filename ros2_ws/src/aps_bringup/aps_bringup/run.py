@@ -87,6 +87,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", action="store_true",
                    help="also run 'periodic' and print both side by side")
     p.add_argument("--no-auth", action="store_true", help="do not authenticate schedules")
+    p.add_argument("--viz", action="store_true",
+                   help="start the Foxglove bridge with the graph (aps_viz; pair with "
+                        "--mode realtime --rate R to watch live)")
+    p.add_argument("--viz-host", default="127.0.0.1", help="bridge address (default %(default)s)")
+    p.add_argument("--viz-port", type=int, default=8765,
+                   help="bridge WebSocket port (0: any free; written to OUT/bridge.port)")
+    p.add_argument("--viz-wait-clients", type=int, default=0, metavar="N",
+                   help="start the run once N Foxglove clients have subscribed")
     p.add_argument("--no-bag", action="store_true",
                    help="do not record the run's bag (default: DIR/bag, rosbag2 MCAP)")
     return p
@@ -105,6 +113,10 @@ def validate_args(args: argparse.Namespace) -> list[int]:
                           f"{args.sensor_error}")
     if not math.isfinite(args.rate) or args.rate <= 0:
         raise ConfigError("--rate", f"must be a finite number > 0, got {args.rate}")
+    if not 0 <= args.viz_port <= 65535:
+        raise ConfigError("--viz-port", f"must be in 0..65535, got {args.viz_port}")
+    if args.viz_wait_clients < 0:
+        raise ConfigError("--viz-wait-clients", f"must be >= 0, got {args.viz_wait_clients}")
     if not -1 <= args.seed < 2**63:
         raise ConfigError("--seed", f"must be -1 (the scenario's) or in 0..2**63-1, got "
                           f"{args.seed}")
@@ -177,7 +189,11 @@ def main(argv: list[str] | None = None) -> int:
                         schedule=schedule, out_dir=str(run_out),
                         authenticate=not args.no_auth, record=not args.no_bag,
                         faults_file=args.faults if pol == args.policy else None,
-                        sensor_error_mg_dl=args.sensor_error)
+                        sensor_error_mg_dl=args.sensor_error,
+                        viz=args.viz and pol == args.policy, viz_host=args.viz_host,
+                        viz_port=args.viz_port, viz_wait_clients=args.viz_wait_clients,
+                        # waiting for a person to open Foxglove takes longer than a graph
+                        connect_timeout_s=600.0 if args.viz_wait_clients else 60.0)
         try:
             results[pol] = run(cfg, on_step=_progress(pol))
         except HarnessError as exc:

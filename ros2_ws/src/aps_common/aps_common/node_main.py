@@ -43,3 +43,21 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def drain_until_quiet(executor: Any, count: Callable[[], int], quiet_s: float = 0.3,
+                      max_s: float = 3.0) -> int:
+    """Spin ``executor`` until ``count()`` has not changed for ``quiet_s`` (at most ``max_s``
+    wall seconds): take what DDS has already delivered before shutting down. Returns how much
+    ``count()`` grew."""
+    import time
+
+    first = last = count()
+    quiet_since = deadline = time.monotonic()
+    deadline += max_s
+    while time.monotonic() - quiet_since < quiet_s and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        n = count()
+        if n != last:
+            last, quiet_since = n, time.monotonic()
+    return last - first

@@ -1,0 +1,178 @@
+"""Foxglove bridge, ``aps-bag serve``, /diagnostics and the 3-D scene (issue 13).
+
+The graph runs through ``aps-run`` (separate OS processes, a leased ROS_DOMAIN_ID); a
+Foxglove protocol client written for these tests (``foxglove_ws``, not the SDK) connects to
+the bridge. What it receives is decoded with rosbags' CDR decoder from the schema the server
+advertised and compared with the bag of the same run, read with mcap_ros2 (aps_bag's reader).
+Waits are on conditions with deadlines.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from foxglove_ws import PLAY, Client
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = str(ROOT / "offline/configs/paper.yaml")
+STEPS = 24
+DELIMITER = "=" * 80
+
+
+def typestore_from_schema(name: str, schema: str):
+    """A rosbags type store knowing ``name`` from a complete ros2msg definition."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    chunks = schema.split(DELIMITER + "\n")
+    types = dict(get_types_from_msg(chunks[0], name))
+    for chunk in chunks[1:]:
+        head, _, body = chunk.partition("\n")
+        types.update(get_types_from_msg(body, head.removeprefix("MSG:").strip()))
+    store.register(types)
+    return store
+
+
+def wait_for(cond, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def measurement_values(m) -> tuple:
+    return (int(m.step), int(m.sequence), int(m.transmission_index),
+            [(int(s.step), float(s.glucose_mg_dl)) for s in m.samples])
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """One run with the bridge; a client subscribed before the run starts (the harness
+    waits for it: --viz-wait-clients 1) and reading until the bridge closes."""
+    out = tmp_path_factory.mktemp("viz") / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aps_bringup.run", "--config", PAPER, "--steps", str(STEPS),
+         "--out", str(out), "--viz", "--viz-port", "0", "--viz-wait-clients", "1"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    topics = ["/cgm/measurement", "/viz/scene", "/diagnostics", "/clock"]
+    try:
+        port_file = out / "bridge.port"
+        wait_for(lambda: port_file.is_file() or proc.poll() is not None, 90,
+                 "the bridge's port file")
+        assert proc.poll() is None, proc.communicate()[0]
+        port = int(port_file.read_text())
+
+        async def session() -> Client:
+            c = await Client.connect(f"ws://127.0.0.1:{port}")
+            await c.wait_advertised(topics)
+            await c.subscribe(topics)
+            await c.receive_until(lambda got: False, timeout_s=180)  # until the bridge stops
+            return c
+        client = asyncio.run(session())
+        stdout, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stdout
+    return out, client.got
+
+
+def test_bridge_serves_measurements_as_recorded(live) -> None:
+    from aps_bag.bagfile import BagReader
+
+    out, got = live
+    ch = got.channels["/cgm/measurement"]
+    assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == (
+        "cdr", "ros2msg", "aps_msgs/msg/CgmMeasurement")
+    store = typestore_from_schema(ch["schemaName"], ch["schema"])
+    live_msgs = [(t, measurement_values(store.deserialize_cdr(d, ch["schemaName"])))
+                 for t, d in got.messages["/cgm/measurement"]]
+    bag = [(m.log_time, measurement_values(d))
+           for m, d in BagReader(out / "bag").decoded(["/cgm/measurement"])]
+    assert len(bag) > 0
+    assert live_msgs == bag
+    # the server's time follows /clock (the Time capability)
+    assert got.times and max(got.times) == max(t for t, _ in got.messages["/clock"])
+
+
+def test_bridge_scene_carries_the_invariant_set(live) -> None:
+    import json
+
+    from aps_bag.bagfile import BagReader
+    from aps_offline.design import load_design
+
+    out, got = live
+    assert got.channels["/viz/scene"]["schemaName"] == "foxglove.SceneUpdate"
+    scenes = [json.loads(d) for _, d in got.messages["/viz/scene"]]
+    assert len(scenes) >= STEPS + 1  # at least one per plant state
+    ents = {e["id"]: e for e in scenes[-1]["entities"]}
+    pts = np.array([[p["x"], p["y"], p["z"]] for p in ents["invariant_set"]["triangles"][0]["points"]])
+    V = load_design(PAPER).C.vertices()
+    # the scale is the one the state sphere tells: compare in model units through the state
+    states = [d for _, d in BagReader(out / "bag").decoded(["/plant/state"])]
+    x_last = np.array(states[-1].state[:3])
+    sphere = ents["state"]["spheres"][0]["pose"]["position"]
+    p_last = np.array([sphere["x"], sphere["y"], sphere["z"]])
+    scale = np.linalg.norm(p_last) / np.linalg.norm(x_last)
+    assert np.allclose(p_last, scale * x_last)
+    mesh = np.unique(np.round(pts / scale, 6), axis=0)
+    assert mesh.shape == np.unique(np.round(V, 6), axis=0).shape
+    for v in V:  # every vertex of C∞ is a mesh point, and every mesh point a vertex
+        assert np.min(np.linalg.norm(mesh - v, axis=1)) < 1e-6
+    for p in mesh:
+        assert np.min(np.linalg.norm(V - p, axis=1)) < 1e-6
+    # one transmission marker per CGM transmission
+    assert len(ents["transmissions"]["spheres"]) == len(got.messages["/cgm/measurement"])
+
+
+def test_bag_serve_plays_every_measurement_with_recorded_times(live) -> None:
+    from aps_bag.bagfile import BagReader
+
+    out, _ = live
+    bag = out / "bag"
+    reader = BagReader(bag)
+    want = [(m.log_time, m.data) for m in reader.messages(["/cgm/measurement"])]
+    t0, t1 = reader.time_range()
+    proc = subprocess.Popen([sys.executable, "-m", "aps_bag.cli", "serve", str(bag), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()  # "serving BAG (...) on ws://HOST:PORT"
+        assert line.startswith("serving "), (line, proc.stderr.read() if proc.poll() else "")
+        url = line.split(" on ")[-1].strip()
+
+        async def session() -> Client:
+            c = await Client.connect(url)
+            await c.wait_advertised(["/cgm/measurement"])
+            info = c.got.server_info
+            assert "playbackControl" in info["capabilities"]
+            assert (info["dataStartTime"]["sec"] * 10**9 + info["dataStartTime"]["nsec"],
+                    info["dataEndTime"]["sec"] * 10**9 + info["dataEndTime"]["nsec"]) == (t0, t1)
+            await c.subscribe(["/cgm/measurement"])
+            await c.playback(PLAY, speed=1e4, request_id="play-1")  # 5-min steps in 30 ms
+            got = c.got.messages["/cgm/measurement"]
+            await c.receive_until(lambda g: len(got) >= len(want) and any(
+                p["status"] == "ended" for p in g.playback), timeout_s=60)
+            # seek back to the third message and play again: from there to the end
+            await c.playback(PLAY, speed=1e4, seek_ns=want[2][0], request_id="seek-1")
+            await c.receive_until(lambda g: len(got) >= 2 * len(want) - 2, timeout_s=60)
+            await c.close()
+            return c
+        c = asyncio.run(session())
+    finally:
+        proc.send_signal(2)
+        _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    got = c.got.messages["/cgm/measurement"]
+    assert got[:len(want)] == want  # every message, in order, recorded log times and bytes
+    assert got[len(want):] == want[2:]
+    replies = {p["request_id"]: p for p in c.got.playback}
+    assert replies["play-1"]["status"] == "playing"
+    assert replies["seek-1"]["did_seek"] and replies["seek-1"]["time"] == want[2][0]
