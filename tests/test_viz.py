@@ -23,6 +23,16 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 STEPS = 24
 DELIMITER = "=" * 80
+#: The first schedule is lost (the pump runs on basal until the next one: fallback) and two
+#: meals outside W push the state out of C∞ (the controller reports it).
+FAULTS = """name: viz
+seed: 1
+links:
+  controller_to_pump: {drop_steps: [0]}
+disturbance:
+  - {step: 8, w: [40.0]}
+  - {step: 9, w: [40.0]}
+"""
 
 
 def typestore_from_schema(name: str, schema: str):
@@ -54,12 +64,16 @@ def measurement_values(m) -> tuple:
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    """One run with the bridge; a client subscribed before the run starts (the harness
-    waits for it: --viz-wait-clients 1) and reading until the bridge closes."""
-    out = tmp_path_factory.mktemp("viz") / "run"
+    """One run with the bridge (and FAULTS); a client subscribed before the run starts (the
+    harness waits for it: --viz-wait-clients 1) and reading until the bridge closes."""
+    tmp = tmp_path_factory.mktemp("viz")
+    out = tmp / "run"
+    faults = tmp / "faults.yaml"
+    faults.write_text(FAULTS)
     proc = subprocess.Popen(
         [sys.executable, "-m", "aps_bringup.run", "--config", PAPER, "--steps", str(STEPS),
-         "--out", str(out), "--viz", "--viz-port", "0", "--viz-wait-clients", "1"],
+         "--out", str(out), "--viz", "--viz-port", "0", "--viz-wait-clients", "1",
+         "--faults", str(faults)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     topics = ["/cgm/measurement", "/viz/scene", "/diagnostics", "/clock"]
     try:
@@ -176,3 +190,47 @@ def test_bag_serve_plays_every_measurement_with_recorded_times(live) -> None:
     replies = {p["request_id"]: p for p in c.got.playback}
     assert replies["play-1"]["status"] == "playing"
     assert replies["seek-1"]["did_seek"] and replies["seek-1"]["time"] == want[2][0]
+
+
+def test_diagnostics_in_bag_follow_fallback_and_invariant(live) -> None:
+    from aps_bag.bagfile import BagReader
+    from aps_msgs.msg import PumpDelivery
+
+    out, got = live
+    r = BagReader(out / "bag")
+    assert r.topics["/diagnostics"].type == "diagnostic_msgs/msg/DiagnosticArray"
+    step_ns = 300 * 10**9
+    by_node: dict[str, dict[int, tuple[int, dict]]] = {}
+    for m, d in r.decoded(["/diagnostics"]):
+        assert m.log_time == d.header.stamp.sec * 10**9 + d.header.stamp.nanosec
+        for s in d.status:
+            node = s.name.split(":")[0]
+            step = m.log_time // step_ns
+            assert step not in by_node.get(node, {}), f"two reports of {node} at step {step}"
+            by_node.setdefault(node, {})[step] = (s.level[0] if isinstance(s.level, bytes)
+                                                 else int(s.level),
+                                                 {kv.key: kv.value for kv in s.values})
+    # lockstep: one array per finished step and node
+    assert sorted(by_node["plant"]) == list(range(STEPS + 1))
+    for node in ("cgm", "controller", "pump"):
+        assert sorted(by_node[node]) == list(range(STEPS)), node
+    # pump: WARN exactly at the steps it delivered the basal fallback
+    fallback = {d.step for _, d in r.decoded(["/pump/delivery"])
+                if d.source == PumpDelivery.SOURCE_FALLBACK}
+    assert fallback, "the fault plan should cause a fallback"
+    assert {t for t, (lvl, _) in by_node["pump"].items() if lvl == 1} == fallback
+    assert all(lvl == 0 for t, (lvl, _) in by_node["pump"].items() if t not in fallback)
+    # controller: ERROR exactly while its latest estimate is outside C∞
+    outside, inside_now = set(), True
+    estimates = {d.step: d.inside_invariant for _, d in r.decoded(["/controller/estimate"])}
+    for t in range(STEPS):
+        inside_now = estimates.get(t, inside_now)
+        if not inside_now:
+            outside.add(t)
+    assert outside, "the meals outside W should push the estimate out of C∞"
+    assert {t for t, (lvl, _) in by_node["controller"].items() if lvl == 2} == outside
+    # CGM: transmissions counted as the bag counts them
+    tx = len(list(r.messages(["/cgm/measurement"])))
+    assert int(by_node["cgm"][STEPS - 1][1]["transmissions"]) == tx
+    # the bridge forwarded them live too
+    assert len(got.messages["/diagnostics"]) == r.topics["/diagnostics"].count
