@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from foxglove_ws import PLAY, Client
+from aps_viz.wsclient import PLAY, Client
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
@@ -234,3 +234,24 @@ def test_diagnostics_in_bag_follow_fallback_and_invariant(live) -> None:
     assert int(by_node["cgm"][STEPS - 1][1]["transmissions"]) == tx
     # the bridge forwarded them live too
     assert len(got.messages["/diagnostics"]) == r.topics["/diagnostics"].count
+
+
+def test_layout_reads_what_the_bridge_serves(live) -> None:
+    import json
+
+    from aps_bag.bagfile import BagReader
+    from aps_viz.snapshot import evaluate, layout_topics, plot_panels, split_path
+
+    out, got = live
+    layout = json.loads((ROOT / "viz/aps.foxglove-layout.json").read_text())
+    assert layout_topics(layout) <= set(got.channels)  # every panel's topic is advertised
+    panels = plot_panels(layout)
+    assert {t for t, _ in panels.values()} >= {"Glucose (mg/dL)"}
+    first = {}
+    for m, d in BagReader(out / "bag").decoded():
+        first.setdefault(m.topic, d)
+    for _, paths in panels.values():
+        for _, p in paths:
+            topic, fields = split_path(p)
+            vals = evaluate(first[topic], fields)  # the path fits the message definition
+            assert vals and all(np.isfinite(float(v)) for v in vals), p

@@ -20,6 +20,7 @@ setup(
         "console_scripts": [
             "bridge = aps_viz.bridge_node:main",
             "aps-viz-bridge = aps_viz.bridge_node:main",
+            "aps-viz-snapshot = aps_viz.snapshot:main",
         ],
     },
 )

@@ -1,5 +1,5 @@
-"""A minimal Foxglove WebSocket protocol client for the tests (written from the protocol, not
-the SDK): subprotocol negotiation, serverInfo/advertise, subscribe, message data, time,
+"""A minimal Foxglove WebSocket protocol client (tests, bench): written from the protocol, not
+the SDK: subprotocol negotiation, serverInfo/advertise, subscribe, message data, time,
 playback control and playback state. Built on ``websockets`` (asyncio).
 
 Wire format (the SDK's ``foxglove.sdk.v1``, as foxglove/ws-protocol's ``foxglove.websocket.v1``
