@@ -32,6 +32,7 @@ from pathlib import Path
 import yaml
 from aps_common.faults import FaultPlan, load_fault_plan
 
+from .lifecycle import DOWN, UP, LifecycleError, Supervisor
 from .monitor import BRIDGE, GRAPH, RECORDER, Monitor
 
 DOMAIN_IDS = range(1, 101)  # Fast DDS: ids up to 232 are valid; 1..100 leaves room for others
@@ -411,6 +412,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                 raise HarnessError(f"graph not connected after {cfg.connect_timeout_s:g} s: "
                                    f"{monitor.unmatched(nodes)}")
             monitor.spin_once(0.05)
+        supervisor = Supervisor(monitor.node, nodes)
+        supervisor.run(UP, lambda: (_check(graph), monitor.spin_once(0.05)))
         t_start = time.monotonic()
         monitor.start_run()
         budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,
@@ -419,10 +422,11 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             budget = cfg.run_timeout_s
         deadline = t_start + budget
         last, last_progress = -1, t_start
-        killer = Killer(plan, graph, monitor, out)
+        killer = Killer(plan, graph, monitor, out, supervisor)
         probe = MemoryProbe(cfg.steps)
         while not monitor.finished():
             killer.step()
+            supervisor.poll()
             _check(graph, {k["node"] for k in killer.pending})
             now = time.monotonic()
             if now > deadline:
@@ -443,6 +447,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         if cfg.viz:  # and the bridge
             _wait_for_recorder(monitor, graph, done=monitor.bridge_caught_up)
         memory = probe.final(graph, monitor.plant_step)
+        supervisor.run(DOWN, lambda: monitor.spin_once(0.05))
         codes = graph.stop()
         graph = None
         if cfg.record:
@@ -452,7 +457,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
                        node_restarts=sum(killer.restarts.values()),
                        node_restarts_by_node=dict(killer.restarts),
-                       recorder_down_steps=killer.recorder_down_steps, memory=memory)
+                       recorder_down_steps=killer.recorder_down_steps, memory=memory,
+                       lifecycle=supervisor.log)
         kills = len(plan.kills) - len(killer.pending)
         if kills:
             summary["faults_injected_by_kind"]["node_kill"] = kills
@@ -463,6 +469,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         (out / "trace.json").write_text(json.dumps(monitor.trace()))
         summary["out_dir"] = str(out)
         return summary
+    except LifecycleError as exc:
+        raise HarnessError(str(exc)) from None
     finally:
         if graph is not None:
             graph.stop(grace_s=5.0)
@@ -480,8 +488,10 @@ class Killer:
     counts and its own saved state (sequence numbers); its buffers are gone.
     """
 
-    def __init__(self, plan: FaultPlan, graph: Graph, monitor: Monitor, out: Path) -> None:
+    def __init__(self, plan: FaultPlan, graph: Graph, monitor: Monitor, out: Path,
+                 supervisor: Supervisor | None = None) -> None:
         self.plan, self.graph, self.monitor, self.out = plan, graph, monitor, out
+        self.supervisor = supervisor
         self.pending = sorted(plan.kills, key=lambda k: k["at_step"])
         self.dead: dict[str, dict] = {}  # node -> {"until": plant step, "last": StepSync}
         self.restarts: dict[str, int] = {}
@@ -534,6 +544,8 @@ class Killer:
                          ready_matches=self.monitor.expected_without(name, self.graph.down))
             f.write_text(json.dumps(state))
         self.graph.start(name)
+        if self.supervisor is not None:  # a managed node restarts unconfigured
+            self.supervisor.restarted(name)
         self.restarts[name] = self.restarts.get(name, 0) + 1
 
 

@@ -28,7 +28,7 @@ import time
 import numpy as np
 from aps_common import auth
 from aps_common.diagnostics import ERROR, OK, Status
-from aps_common.graph_node import GraphNode
+from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
     ParamError,
@@ -88,8 +88,9 @@ def parse_initial_state(value: object, n: int) -> list[float]:
     return x0
 
 
-class ControllerNode(GraphNode):
-    """The controller of the artificial pancreas."""
+class ControllerNode(ManagedGraphNode):
+    """The controller of the artificial pancreas (a managed node: it starts the run only once
+    ``active``)."""
 
     def __init__(self) -> None:
         super().__init__("controller", upstream=("cgm", "pump"))

@@ -67,6 +67,17 @@ class PumpLogic:
         self.last_sequence = -1
         self.last_accepted_sequence = 0
         self.next_step = 0  # first step not yet delivered
+        #: A pump that is not active (lifecycle) holds no schedule and infuses basal only.
+        self.suspended = False
+
+    def suspend(self) -> None:
+        """Not active: drop the buffer; schedules are refused until :meth:`resume`."""
+        self.suspended = True
+        self.buffer = {}
+
+    def resume(self) -> None:
+        """Active again: schedules are accepted (the next one refills the buffer)."""
+        self.suspended = False
 
     def authentic(self, s: ScheduleData) -> bool:
         """Does ``s`` come from the controller? (Valid tag; without a key: well-formed.)"""
@@ -106,6 +117,8 @@ class PumpLogic:
         reason = self.check(s)
         if reason is not None:
             return reason
+        if self.suspended:
+            return "pump not active: schedule refused"
         u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
         self.buffer = {k: v for k, v in self.buffer.items() if k < s.start_step}
         if self._box is not None:
@@ -117,8 +130,11 @@ class PumpLogic:
         return None
 
     def deliver(self, step: int) -> Delivery:
-        """The input for ``step``: from the buffer, else basal (a fallback)."""
+        """The input for ``step``: from the buffer, else basal (a fallback); basal while
+        suspended."""
         self.next_step = step + 1
+        if self.suspended:
+            self.buffer = {}
         u = self.buffer.pop(step, None)
         for k in [k for k in self.buffer if k < step]:
             del self.buffer[k]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from aps_common import auth
 from aps_common.diagnostics import OK, WARN, Status
-from aps_common.graph_node import GraphNode
+from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
     ParamError,
@@ -59,8 +59,8 @@ def parse_limits(value: object, m: int) -> tuple[np.ndarray, np.ndarray] | None:
     return v[:m], v[m:]
 
 
-class PumpNode(GraphNode):
-    """The insulin pump."""
+class PumpNode(ManagedGraphNode):
+    """The insulin pump (a managed node: it accepts schedules only while ``active``)."""
 
     def __init__(self) -> None:
         super().__init__("pump", upstream=("controller", "cgm"))
@@ -86,6 +86,7 @@ class PumpNode(GraphNode):
         self.report_sequence = int(self.persisted.get("report_sequence", 0))
         self.t = self.resume_step or 0
         self.logic.next_step = self.t
+        self.logic.suspend()  # unconfigured until the supervisor activates it
         self.output(PUMP_DELIVERY, PumpDelivery)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.input(SCHEDULE, InsulinSchedule, self._on_schedule)
@@ -100,6 +101,12 @@ class PumpNode(GraphNode):
         self.publish(SAFETY_EVENTS, SafetyEvent(
             stamp=step_time(step, self.sample_time_min), step=step, source_node="pump",
             kind=kind, reason=reason))
+
+    def on_active(self) -> None:
+        self.logic.resume()
+
+    def on_inactive(self) -> None:
+        self.logic.suspend()
 
     def persist_extra(self) -> dict:
         return {"last_sequence": self.logic.last_sequence,

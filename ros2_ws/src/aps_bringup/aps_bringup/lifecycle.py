@@ -1,0 +1,124 @@
+"""The supervisor of the managed nodes: lifecycle transitions in a defined order.
+
+Bring-up (before the start signal): configure the pump, then the controller; activate the
+pump, then the controller, so that no schedule can reach a pump that would refuse it.
+Shut-down (after the last step): deactivate the controller, then the pump; clean both up.
+A node restarted mid-run (fault injection) comes back ``unconfigured`` and is configured and
+activated again, without blocking the run (:meth:`Supervisor.poll`). Every transition is
+recorded (``log``: node, transition, success, wall time since the supervisor started).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+
+#: The managed nodes, in bring-up order.
+MANAGED = ("pump", "controller")
+UP = [(n, "configure") for n in MANAGED] + [(n, "activate") for n in MANAGED]
+DOWN = [(n, "deactivate") for n in reversed(MANAGED)] + [(n, "cleanup") for n in reversed(MANAGED)]
+TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
+               "activate": Transition.TRANSITION_ACTIVATE,
+               "deactivate": Transition.TRANSITION_DEACTIVATE,
+               "cleanup": Transition.TRANSITION_CLEANUP}
+
+
+#: The state each transition leads to (lifecycle_msgs labels).
+AFTER = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+         "cleanup": "unconfigured"}
+RETRY_S = 1.0
+
+
+class LifecycleError(RuntimeError):
+    """A transition was refused or did not complete in time."""
+
+
+class Supervisor:
+    """Drives ``/<node>/change_state`` from the harness's monitor node."""
+
+    def __init__(self, node: Any, names: list[str]) -> None:
+        self.node = node
+        self.names = [n for n in MANAGED if n in names]
+        self.clients = {n: node.create_client(ChangeState, f"/{n}/change_state")
+                        for n in self.names}
+        self.state_clients = {n: node.create_client(GetState, f"/{n}/get_state")
+                              for n in self.names}
+        self.log: list[dict] = []
+        self._t0 = time.monotonic()
+        self._queue: list[tuple[str, str]] = []
+        self._pending: tuple | None = None
+
+    def _request(self, name: str, transition: str) -> Any:
+        req = ChangeState.Request()
+        req.transition.id = TRANSITIONS[transition]
+        return self.clients[name].call_async(req)
+
+    def _record(self, name: str, transition: str, ok: bool) -> None:
+        self.log.append({"node": name, "transition": transition, "success": ok,
+                         "t_s": round(time.monotonic() - self._t0, 3)})
+        if not ok:
+            raise LifecycleError(f"{name}: lifecycle transition '{transition}' refused")
+
+    def run(self, steps: list[tuple[str, str]], spin: Callable[[], None],
+            timeout_s: float = 30.0) -> None:
+        """Carry out ``steps`` (``UP`` or ``DOWN``) one after the other, spinning the node."""
+        for name, transition in steps:
+            if name not in self.clients:
+                continue
+            deadline = time.monotonic() + timeout_s
+            while not self.clients[name].service_is_ready():
+                if time.monotonic() > deadline:
+                    raise LifecycleError(f"{name}: no lifecycle service after {timeout_s:g} s")
+                spin()
+            fut = self._request(name, transition)
+            while not fut.done():
+                if time.monotonic() > deadline:
+                    raise LifecycleError(f"{name}: '{transition}' did not complete in "
+                                         f"{timeout_s:g} s")
+                spin()
+            self._record(name, transition, bool(fut.result().success))
+
+    def restarted(self, name: str) -> None:
+        """``name`` came back unconfigured: configure and activate it (see :meth:`poll`)."""
+        if name in self.clients:
+            self._queue += [(name, "configure"), (name, "activate")]
+
+    def poll(self) -> None:
+        """Advance queued transitions without blocking (called from the harness loop).
+
+        A restarted node's services appear while discovery may still hold the dead
+        process's, and a request sent before the new server is matched is lost: so each
+        request is checked against the node's own state (``get_state``, answered only by a
+        live process; asked again every :data:`RETRY_S` until it answers) when no reply has
+        come within :data:`RETRY_S`, and sent again if the state shows it was not carried
+        out.
+        """
+        now = time.monotonic()
+        if self._pending is None:
+            if not self._queue:
+                return
+            name, transition = self._queue[0]
+            self._pending = (name, transition, self._request(name, transition), now, None)
+            return
+        name, transition, fut, sent, probe = self._pending
+        if fut is not None and fut.done():
+            self._queue.pop(0)
+            self._pending = None
+            self._record(name, transition, bool(fut.result().success))
+            return
+        if probe is not None and probe.done():
+            label = probe.result().current_state.label
+            if label == AFTER[transition]:  # carried out; the reply was lost
+                self._queue.pop(0)
+                self._pending = None
+                self._record(name, transition, True)
+            else:  # not received: send again
+                self._pending = (name, transition, self._request(name, transition), now, None)
+            return
+        if now - sent > RETRY_S:  # no reply (nor to the last probe) for a while: ask again
+            self._pending = (name, transition, fut, now,
+                             self.state_clients[name].call_async(GetState.Request()))
