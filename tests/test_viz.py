@@ -1,7 +1,7 @@
 """Foxglove bridge, ``aps-bag serve``, /diagnostics and the 3-D scene (issue 13).
 
 The graph runs through ``aps-run`` (separate OS processes, a leased ROS_DOMAIN_ID); a
-Foxglove protocol client written for these tests (``foxglove_ws``, not the SDK) connects to
+Foxglove protocol client written from the protocol (``aps_viz.wsclient``, not the SDK) connects to
 the bridge. What it receives is decoded with rosbags' CDR decoder from the schema the server
 advertised and compared with the bag of the same run, read with mcap_ros2 (aps_bag's reader).
 Waits are on conditions with deadlines.
@@ -255,3 +255,84 @@ def test_layout_reads_what_the_bridge_serves(live) -> None:
             topic, fields = split_path(p)
             vals = evaluate(first[topic], fields)  # the path fits the message definition
             assert vals and all(np.isfinite(float(v)) for v in vals), p
+
+
+# ----- lifecycle ---------------------------------------------------------------------------
+def test_inactive_pump_logic_refuses_schedules_and_infuses_basal() -> None:
+    from aps_offline.system import load_system
+    from aps_pump.buffer import PumpLogic, ScheduleData
+
+    system = load_system(PAPER)
+    logic = PumpLogic(system.U, system.m)
+    sched = ScheduleData(0, 0, system.m, (1.0, 2.0, 3.0), 3, 1, "self-triggered", b"")
+    logic.suspend()
+    assert logic.offer(sched) == "pump not active: schedule refused"
+    d = logic.deliver(0)
+    assert d.fallback and np.all(d.u == 0)
+    logic.resume()
+    assert logic.offer(ScheduleData(1, 1, system.m, (1.0, 2.0), 3, 2, "self-triggered",
+                                    b"")) is None
+    assert not logic.deliver(1).fallback
+    logic.suspend()  # deactivated with a plan in the buffer: the plan is not delivered
+    d = logic.deliver(2)
+    assert d.fallback and np.all(d.u == 0)
+
+
+def test_pump_node_accepts_schedules_only_when_active() -> None:
+    import os
+
+    import rclpy
+    from aps_bringup.harness import DomainLease
+    from aps_msgs.msg import InsulinSchedule
+
+    lease = DomainLease()
+    os.environ.update(ROS_DOMAIN_ID=str(lease.domain_id),
+                      ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    rclpy.init(args=["--ros-args", "-p", f"system_file:={PAPER}"])
+    try:
+        from aps_pump.pump_node import PumpNode
+
+        node = PumpNode()
+        events: list[str] = []
+        node._event = lambda step, kind, reason: events.append(reason)
+
+        def offer(seq: int) -> None:
+            node._on_schedule(InsulinSchedule(step=0, start_step=0, input_dim=1,
+                                              inputs=[1.0, 1.0], next_transmission_step=2,
+                                              sequence=seq, policy="self-triggered"))
+        refused = "schedule rejected: pump not active: schedule refused"
+        assert node.lifecycle_state == "unconfigured"
+        offer(1)
+        node.trigger_configure()
+        assert node.lifecycle_state == "inactive"
+        offer(2)
+        assert events == [refused] * 2 and node.logic.buffer == {}
+        node.trigger_activate()
+        assert node.active
+        offer(3)
+        assert len(events) == 2 and sorted(node.logic.buffer) == [0, 1]
+        node.trigger_deactivate()
+        assert node.lifecycle_state == "inactive" and node.logic.buffer == {}
+        offer(4)
+        assert events == [refused] * 3
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        lease.release()
+
+
+def test_harness_drives_transitions_in_order(live) -> None:
+    import json
+
+    out, _ = live
+    log = json.loads((out / "summary.json").read_text())["lifecycle"]
+    assert [(e["node"], e["transition"]) for e in log] == [
+        ("pump", "configure"), ("controller", "configure"), ("pump", "activate"),
+        ("controller", "activate"), ("controller", "deactivate"), ("pump", "deactivate"),
+        ("controller", "cleanup"), ("pump", "cleanup")]
+    assert all(e["success"] for e in log)
+    for node in ("pump", "controller"):
+        lines = [ln.split("lifecycle: ")[1] for ln in
+                 (out / f"{node}.log").read_text().splitlines() if "lifecycle: " in ln]
+        assert lines == ["configure -> inactive", "activate -> active",
+                         "deactivate -> inactive", "cleanup -> unconfigured"], node
