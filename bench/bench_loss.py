@@ -121,14 +121,15 @@ def figure(med: dict, levels: list[float], path: Path) -> None:
     plt.close(fig)
 
 
-def replace_block(readme: Path, block: str) -> None:
-    """Put ``block`` between the README's loss-curve markers (which must exist)."""
+def replace_block(readme: Path, block: str, begin: str = BEGIN, end: str = END) -> None:
+    """Put ``block`` between the README's markers (the loss-curve ones by default; they must
+    exist)."""
     text = readme.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{readme}: no {BEGIN} ... {END} markers")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    readme.write_text(f"{head}{BEGIN}\n{block}{END}{tail}")
+    if begin not in text or end not in text:
+        raise SystemExit(f"{readme}: no {begin} ... {end} markers")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    readme.write_text(f"{head}{begin}\n{block}{end}{tail}")
 
 
 def parse_params(items: list[str]) -> dict[str, dict]:

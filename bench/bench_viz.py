@@ -4,19 +4,23 @@ Side by side in one run, alternating, ``--repeats`` times each (medians of ``run
 from the start signal to the last step):
 - ``plain``: the graph alone (with its recorder, as ``aps-run`` runs it);
 - ``bridge``: the same with the bridge (aps_viz) and no client connected;
-- ``bridge_client``: the bridge with one Foxglove protocol client subscribed to every channel
-  (the scene is rebuilt per message only then), connected before the start.
+- ``bridge_client``: the bridge with one Foxglove protocol client (``aps_viz.wsclient``, its
+  own process, as a viewer) subscribed to every channel, connected before the start.
 Target: ``bridge_client / plain <= 1.3``.
 
     .venv/bin/python bench/bench_viz.py [--json] [--repeats 3] [--steps 288]
+    .venv/bin/python bench/bench_viz.py --render bench/results/bench_viz.json --readme README.md
+
+``--readme`` replaces the table between the README's ``bench-viz`` markers with the figures
+(of this run, or of the results file ``--render`` names).
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -24,7 +28,6 @@ import time
 from pathlib import Path
 
 from aps_bringup.harness import RunConfig, run
-from aps_viz.wsclient import Client
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "offline/configs/paper.yaml"
@@ -32,22 +35,18 @@ DAY = ROOT / "scenarios/paper_day.yaml"
 
 
 def _client(port_file: Path, received: list[int]) -> None:
-    """Connect once the bridge has written its port; subscribe to everything; read until the
-    bridge closes."""
+    """A Foxglove protocol client in its own process (as a viewer would be): connect once the
+    bridge has written its port, subscribe to everything, read until the bridge closes."""
     deadline = time.monotonic() + 120
     while not port_file.is_file():
         if time.monotonic() > deadline:
             return
         time.sleep(0.05)  # polling a file another process writes (no notification to wait on)
-
-    async def session() -> None:
-        c = await Client.connect(f"ws://127.0.0.1:{int(port_file.read_text())}")
-        await c.wait_advertised([])
-        await c.receive_until(lambda g: len(g.channels) >= 2, timeout_s=30)
-        await c.subscribe(sorted(c.got.channels))
-        await c.receive_until(lambda g: False, timeout_s=600)
-        received.append(sum(len(v) for v in c.got.messages.values()))
-    asyncio.run(session())
+    p = subprocess.run([sys.executable, "-m", "aps_viz.wsclient",
+                        f"ws://127.0.0.1:{int(port_file.read_text())}"],
+                       capture_output=True, text=True, timeout=900, check=False)
+    if p.returncode == 0:
+        received.append(sum(json.loads(p.stdout).values()))
 
 
 def one(kind: str, steps: int, tmp: Path, k: int) -> dict:
@@ -66,12 +65,42 @@ def one(kind: str, steps: int, tmp: Path, k: int) -> dict:
     return {"run_s": s["run_s"], "client_messages": received[0] if received else None}
 
 
+BEGIN, END = "<!-- bench-viz:begin -->", "<!-- bench-viz:end -->"
+
+
+def table(res: dict) -> str:
+    """The README table of a result."""
+    rows = [("graph alone (with recorder)", res["plain_run_s_median"], 1.0),
+            ("+ bridge, no client", res["bridge_run_s_median"], res["ratio_bridge"]),
+            ("+ bridge, one client subscribed to every channel", res["bridge_client_run_s_median"],
+             res["ratio_bridge_client"])]
+    out = [f"| lockstep day ({res['steps']} steps), median of {res['repeats']} | run_s | ratio |",
+           "|---|---|---|"]
+    out += [f"| {name} | {v:.2f} | {r:.2f} |" for name, v, r in rows]
+    return "\n".join(out) + "\n"
+
+
+def replace_block(readme: Path, block: str) -> None:
+    """Replace the text between the bench-viz markers of ``readme`` with ``block``."""
+    from bench_loss import replace_block as replace
+
+    replace(readme, block, BEGIN, END)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=288)
+    ap.add_argument("--render", default=None, help="a results file to render (no runs)")
+    ap.add_argument("--readme", default=None, help="README whose bench-viz block to replace")
     args = ap.parse_args()
+    if args.render:
+        res = json.loads(Path(args.render).read_text())
+        if args.readme:
+            replace_block(Path(args.readme), table(res))
+        print(table(res), end="")
+        return 0
     kinds = ("plain", "bridge", "bridge_client")
     runs: dict[str, list[dict]] = {k: [] for k in kinds}
     with tempfile.TemporaryDirectory(prefix="bench_viz_") as d:
@@ -88,6 +117,8 @@ def main() -> int:
            "ratio_bridge_client": round(med["bridge_client"] / med["plain"], 3),
            "client_messages": [r["client_messages"] for r in runs["bridge_client"]],
            "target_ratio": 1.3}
+    if args.readme:
+        replace_block(Path(args.readme), table(res))
     if args.json:
         print(json.dumps(res, indent=2))
     else:

@@ -127,7 +127,10 @@ def test_bridge_scene_carries_the_invariant_set(live) -> None:
     assert got.channels["/viz/scene"]["schemaName"] == "foxglove.SceneUpdate"
     scenes = [json.loads(d) for _, d in got.messages["/viz/scene"]]
     assert len(scenes) >= STEPS + 1  # at least one per plant state
-    ents = {e["id"]: e for e in scenes[-1]["entities"]}
+    ents = {}  # what the viewer holds: the latest entity of each id
+    for sc in scenes:
+        ents.update({e["id"]: e for e in sc["entities"]})
+    assert "invariant_set" in {e["id"] for e in scenes[0]["entities"]}  # the first is full
     pts = np.array([[p["x"], p["y"], p["z"]] for p in ents["invariant_set"]["triangles"][0]["points"]])
     V = load_design(PAPER).C.vertices()
     # the scale is the one the state sphere tells: compare in model units through the state
@@ -143,8 +146,17 @@ def test_bridge_scene_carries_the_invariant_set(live) -> None:
         assert np.min(np.linalg.norm(mesh - v, axis=1)) < 1e-6
     for p in mesh:
         assert np.min(np.linalg.norm(V - p, axis=1)) < 1e-6
-    # one transmission marker per CGM transmission
-    assert len(ents["transmissions"]["spheres"]) == len(got.messages["/cgm/measurement"])
+    # one transmission mark per CGM transmission, at the state of its step; the path has a
+    # segment per step
+    tx_steps = sorted(int(k.split("/")[1]) for k in ents if k.startswith("tx/"))
+    cgm = [d for _, d in BagReader(out / "bag").decoded(["/cgm/measurement"])]
+    assert tx_steps == [int(d.step) for d in cgm]
+    for d in cgm:
+        mark = ents[f"tx/{d.step}"]["spheres"][0]["pose"]["position"]
+        assert np.allclose([mark["x"], mark["y"], mark["z"]],
+                           scale * np.array(states[int(d.step)].state[:3]))
+    assert sorted(int(k.split("/")[1]) for k in ents if k.startswith("path/")) == list(
+        range(1, STEPS + 1))
 
 
 def test_bag_serve_plays_every_measurement_with_recorded_times(live) -> None:

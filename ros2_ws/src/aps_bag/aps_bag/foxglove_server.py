@@ -46,10 +46,20 @@ class SubscriberCount:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._subs: dict[int, set[int]] = {}
+        self._new: set[int] = set()  # channels with a subscriber not yet served in full
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         with self._lock:
             self._subs.setdefault(client.id, set()).add(channel.id)
+            self._new.add(channel.id)
+
+    def new_subscriber(self, channel_id: int) -> bool:
+        """True once after a client subscribed to the channel (it needs a full state)."""
+        with self._lock:
+            if channel_id in self._new:
+                self._new.discard(channel_id)
+                return True
+            return False
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         with self._lock:

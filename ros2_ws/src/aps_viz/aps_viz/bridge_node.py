@@ -162,7 +162,9 @@ class BridgeNode(GraphNode):
         elif not self._truth:  # a plant without a model state (a patient): the estimate
             self.scene.on_state(int(msg.step), list(msg.state))
         if self.scene_channel.has_sinks():
-            self.scene_channel.log(json.dumps(self.scene.update(t)).encode(), log_time=t)
+            full = self.listeners.new_subscriber(self.scene_channel.id())
+            self.scene_channel.log(json.dumps(self.scene.update(t, full)).encode(),
+                                   log_time=t)
 
     def finish(self) -> None:
         """Stop the server (it sends what is queued first)."""

@@ -4,7 +4,8 @@ Plain functions and data (no ROS): :func:`triangles` turns a 3-D polytope into a
 (each facet of :func:`aps_offline.figures.faces` fanned from its first vertex);
 :class:`Scene` accumulates the states and transmission instants of a run and
 :meth:`Scene.update` builds a ``foxglove.SceneUpdate`` in its JSON form (the schema Foxglove's
-3-D panel draws). Coordinates are the model state [mg/dL] times ``scale`` [m per mg/dL], so
+3-D panel draws): in full for a new client, then only what changed (entities persist in the
+viewer by id), so that an update costs the same at the end of a day as at its start. Coordinates are the model state [mg/dL] times ``scale`` [m per mg/dL], so
 that a set of ±30 mg/dL is a few metres across in the viewer.
 """
 
@@ -94,42 +95,65 @@ class Scene:
         self.transmissions: list[np.ndarray] = []
         self._tx_steps: set[int] = set()
         self._states: dict[int, np.ndarray] = {}
+        self._tx_at: dict[int, np.ndarray] = {}
+        self._new_segments: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self._new_tx: list[tuple[int, np.ndarray]] = []
 
     def on_state(self, step: int, x: list[float]) -> None:
         """The state of ``step`` (empty: the plant has no model state; ignored)."""
         if len(x) < 3:
             return
         p = np.asarray(x[:3], dtype=float)
+        if self.state is not None:
+            self._new_segments.append((step, self.state, p))
         self.state = p
         self.path.append(p)
         self._states[step] = p
         if step in self._tx_steps:
-            self.transmissions.append(p)
+            self._mark(step, p)
 
     def on_transmission(self, step: int) -> None:
-        """A CGM transmission at ``step``: marked at the state of that step."""
+        """A CGM transmission at ``step``: marked at the state of that step (now, or once
+        that state arrives)."""
         if step in self._tx_steps:
             return
         self._tx_steps.add(step)
         if step in self._states:
-            self.transmissions.append(self._states[step])
+            self._mark(step, self._states[step])
 
-    def update(self, stamp_ns: int) -> dict:
-        """The SceneUpdate (JSON form) of the scene at ``stamp_ns``."""
+    def _mark(self, step: int, p: np.ndarray) -> None:
+        self.transmissions.append(p)
+        self._new_tx.append((step, p))
+        self._tx_at[step] = p
+
+    def update(self, stamp_ns: int, full: bool = False) -> dict:
+        """The SceneUpdate (JSON form) at ``stamp_ns``. Entities persist in the viewer until
+        replaced (same id), so an update carries only what changed since the previous one:
+        the state, the new path segments and transmission marks. ``full``: everything (the
+        mesh, the whole path as one line, every mark), for a client that just subscribed."""
         s = self.scale
-        ents = [_entity("invariant_set", stamp_ns,
-                        triangles=[{"pose": IDENTITY, "points": [_point(p, s) for p in self.mesh],
-                                    "color": _color(0.2, 0.45, 0.9, 0.25), "colors": [],
-                                    "indices": []}])]
-        if self.path:
-            ents.append(_entity("path", stamp_ns, lines=[{
-                "type": LINE_STRIP, "pose": IDENTITY, "thickness": 2.0,
-                "scale_invariant": True, "points": [_point(p, s) for p in self.path],
-                "color": _color(0.5, 0.5, 0.5, 0.8), "colors": [], "indices": []}]))
-        if self.transmissions:
-            ents.append(_entity("transmissions", stamp_ns, spheres=_spheres(
-                self.transmissions, 0.08, _color(1.0, 0.6, 0.0, 1.0), s)))
+        ents = []
+        if full:
+            ents.append(_entity("invariant_set", stamp_ns, triangles=[{
+                "pose": IDENTITY, "points": [_point(p, s) for p in self.mesh],
+                "color": _color(0.2, 0.45, 0.9, 0.25), "colors": [], "indices": []}]))
+            if len(self.path) > 1:
+                ents.append(self._line("path", stamp_ns, self.path))
+            marks = sorted(self._tx_at.items(), key=lambda kv: kv[0])
+            self._new_segments = []
+        else:
+            ents += [self._line(f"path/{k}", stamp_ns, [a, b]) for k, a, b in self._new_segments]
+            marks = self._new_tx
+        ents += [_entity(f"tx/{k}", stamp_ns, spheres=_spheres(
+            [p], 0.08, _color(1.0, 0.6, 0.0, 1.0), s)) for k, p in marks]
+        self._new_segments, self._new_tx = [], []
         if self.state is not None:
             ents.append(_entity("state", stamp_ns, spheres=_spheres(
                 [self.state], 0.15, _color(0.85, 0.1, 0.1, 1.0), s)))
         return {"deletions": [], "entities": ents}
+
+    def _line(self, eid: str, stamp_ns: int, points: list[np.ndarray]) -> dict:
+        return _entity(eid, stamp_ns, lines=[{
+            "type": LINE_STRIP, "pose": IDENTITY, "thickness": 2.0, "scale_invariant": True,
+            "points": [_point(p, self.scale) for p in points],
+            "color": _color(0.5, 0.5, 0.5, 0.8), "colors": [], "indices": []}])

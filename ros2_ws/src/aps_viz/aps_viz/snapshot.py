@@ -157,8 +157,9 @@ def snapshot(bag: str, layout_file: str, out: str, system_file: str) -> Path:
             ("\n".join(rows) if rows else "(none)") +
             "\n\nDiagnostics  [DiagnosticSummary panel, /diagnostics]\n\n" + "\n".join(diag),
             va="top", family="monospace", fontsize=8, transform=ax.transAxes)
+    where = Path(bag).resolve()
     fig.suptitle(f"Foxglove layout {Path(layout_file).name}, rendered with matplotlib from "
-                 f"{Path(bag).name}")
+                 f"{where.parent.name}/{where.name}")
     fig.tight_layout()
     out_p = Path(out)
     out_p.parent.mkdir(parents=True, exist_ok=True)

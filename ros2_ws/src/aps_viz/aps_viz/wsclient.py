@@ -115,3 +115,30 @@ class Client:
             self.got.playback.append({"status": STATUS.get(status, status), "time": now,
                                       "speed": speed, "did_seek": bool(seek),
                                       "request_id": rid})
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m aps_viz.wsclient URL``: subscribe to every channel, read until the server
+    closes, print the number of messages received per topic (JSON)."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
+    p.add_argument("url", help="ws://HOST:PORT")
+    p.add_argument("--timeout", type=float, default=3600.0, help="seconds to read at most")
+    args = p.parse_args(argv)
+
+    async def session() -> Received:
+        c = await Client.connect(args.url)
+        await c.wait_advertised([])
+        await c.receive_until(lambda g: bool(g.channels), timeout_s=30)
+        await c.subscribe(sorted(c.got.channels))
+        await c.receive_until(lambda g: False, timeout_s=args.timeout)
+        return c.got
+
+    got = asyncio.run(session())
+    print(json.dumps({t: len(v) for t, v in got.messages.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
