@@ -348,3 +348,20 @@ def test_harness_drives_transitions_in_order(live) -> None:
                  (out / f"{node}.log").read_text().splitlines() if "lifecycle: " in ln]
         assert lines == ["configure -> inactive", "activate -> active",
                          "deactivate -> inactive", "cleanup -> unconfigured"], node
+
+
+def test_bag_serve_bad_input_is_one_line_exit_2(live, tmp_path) -> None:
+    import socket
+
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    bag = live[0] / "bag"
+    cases = [[str(tmp_path / "nope")], [str(bag), "--port", "70000"],
+             [str(bag), "--speed", "0"], [str(bag), "--port", str(busy.getsockname()[1])]]
+    for args in cases:
+        p = subprocess.run([sys.executable, "-m", "aps_bag.cli", "serve", *args], check=False,
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2, (args, p.stderr)
+        assert p.stderr.startswith("aps-bag: error: ") and p.stderr.count("\n") == 1, p.stderr
+    busy.close()

@@ -43,7 +43,7 @@ import time
 from typing import Any
 
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
-from aps_common.node_main import drain_until_quiet
+from aps_common.node_main import drain_until_quiet, take_backlog
 from aps_common.params import ParamError, declare, require_choice, require_float, require_int
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
 from aps_msgs.msg import StepSync
@@ -163,16 +163,7 @@ class RecorderNode(GraphNode):
             record(data)
             # The executor hands over one message per wait; take the backlog of this topic
             # directly (a bounded batch, so that the other topics get their turn).
-            sub = self._subs.get(topic)
-            for _ in range(TAKE_BATCH if sub is not None else 0):
-                try:
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, True)
-                except Exception:  # noqa: BLE001 - destroyed handle (shutdown): stop taking
-                    break
-                if taken is None:
-                    break
-                record(taken[0])
+            take_backlog(self._subs.get(topic), record, TAKE_BATCH)
         return cb
 
     def _learn_qos(self, topic: str) -> None:

@@ -45,6 +45,24 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     return 0
 
 
+def take_backlog(sub: Any, callback: Callable[[Any], None], limit: int) -> int:
+    """Hand up to ``limit`` messages already waiting on the raw subscription ``sub`` to
+    ``callback`` (serialized bytes) without going back to the executor, which hands over one
+    message per wait. Returns how many were taken."""
+    n = 0
+    while sub is not None and n < limit:
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+        except Exception:  # noqa: BLE001 - destroyed handle (shutdown): stop taking
+            break
+        if taken is None:
+            break
+        callback(taken[0])
+        n += 1
+    return n
+
+
 def drain_until_quiet(executor: Any, count: Callable[[], int], quiet_s: float = 0.3,
                       max_s: float = 3.0) -> int:
     """Spin ``executor`` until ``count()`` has not changed for ``quiet_s`` (at most ``max_s``

@@ -5,6 +5,11 @@ controller has finished step t; ``realtime``: deliver half a step after the plan
 ``rate`` (realtime speed factor), ``auth_key_file`` (the pump's key: signs delivery reports;
 empty: an unauthenticated run), ``peer_key_files`` (``controller=PATH``: verifies schedules), ``infusion_limits`` (what the
 hardware can infuse, model units, ``lo,...,hi,...``; empty: all of U — a patient's pump).
+
+A managed (lifecycle) node (:mod:`aps_common.lifecycle`): until the supervisor has activated
+it, and again once deactivated, it refuses every schedule (a ``REJECTED_MESSAGE`` event) and
+infuses basal only, so a pump that is not active never delivers a scheduled bolus.
+Diagnostics on ``/diagnostics``: buffer depth, fallback state (WARN on fallback).
 """
 
 from __future__ import annotations

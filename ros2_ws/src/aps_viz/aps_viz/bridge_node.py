@@ -33,9 +33,9 @@ import sys
 from typing import Any
 
 from aps_bag import foxglove_server, msgdefs
-from aps_bag.recorder_node import RECORD_QOS, stamp_ns, starts_with_stamp
+from aps_bag.recorder_node import RECORD_QOS, TAKE_BATCH, stamp_ns, starts_with_stamp
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
-from aps_common.node_main import drain_until_quiet
+from aps_common.node_main import drain_until_quiet, take_backlog
 from aps_common.params import ParamError, declare, require_file, require_float, require_int
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -143,7 +143,7 @@ class BridgeNode(GraphNode):
         scene_input = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
                        ESTIMATE: StateEstimate}.get(topic)
 
-        def cb(data: bytes) -> None:
+        def forward(data: bytes) -> None:
             t = stamp_ns(data) if stamped else clock.now().nanoseconds
             channel.log(data, log_time=t)
             self.forwarded[topic] += 1
@@ -151,6 +151,11 @@ class BridgeNode(GraphNode):
                 self.server.broadcast_time(t)
             if scene_input is not None and self.scene is not None:
                 self._scene(topic, deserialize_message(data, scene_input), t)
+
+        def cb(data: bytes) -> None:
+            forward(data)
+            # as the recorder: the backlog of this topic at once, a bounded batch
+            take_backlog(self._subs.get(topic), forward, TAKE_BATCH)
         return cb
 
     def _scene(self, topic: str, msg: Any, t: int) -> None:
