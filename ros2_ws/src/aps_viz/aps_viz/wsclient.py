@@ -119,7 +119,7 @@ class Client:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m aps_viz.wsclient URL``: subscribe to every channel, read until the server
-    closes, print the number of messages received per topic (JSON)."""
+    closes, print the messages received per topic and this process's CPU seconds (JSON)."""
     import argparse
 
     p = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
@@ -135,8 +135,12 @@ def main(argv: list[str] | None = None) -> int:
         await c.receive_until(lambda g: False, timeout_s=args.timeout)
         return c.got
 
+    import resource
+
     got = asyncio.run(session())
-    print(json.dumps({t: len(v) for t, v in got.messages.items()}))
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    print(json.dumps({"messages": {t: len(v) for t, v in got.messages.items()},
+                      "cpu_s": ru.ru_utime + ru.ru_stime}))
     return 0
 
 
