@@ -38,7 +38,8 @@ import yaml
 from aps_common.design_file import clinical_design_info
 from aps_common.faults import FaultPlan, load_fault_plan
 
-from .monitor import GRAPH, RECORDER, Monitor
+from .lifecycle import DOWN, UP, LifecycleError, Supervisor
+from .monitor import BRIDGE, GRAPH, RECORDER, Monitor
 
 DOMAIN_IDS = range(1, 101)  # Fast DDS: ids up to 232 are valid; 1..100 leaves room for others
 LOCK_DIR = Path(tempfile.gettempdir()) / "aps_domain_locks"
@@ -73,6 +74,13 @@ class RunConfig:
     #: Every node in this process on the monitor's executor (aps_bringup.container) instead
     #: of one process per node; refused with a fault plan that kills nodes.
     composed: bool = False
+    #: Start the Foxglove bridge (aps_viz) with the graph, on viz_host:viz_port (0: any free
+    #: port; the port is written to <out>/bridge.port); the run starts once viz_wait_clients
+    #: Foxglove clients have subscribed.
+    viz: bool = False
+    viz_host: str = "127.0.0.1"
+    viz_port: int = 8765
+    viz_wait_clients: int = 0
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -154,6 +162,12 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
         params[RECORDER] = {"output": str(bag.resolve()), "overwrite": True,
                             "use_sim_time": True}
+    if cfg.viz:
+        params[BRIDGE] = {"host": cfg.viz_host, "port": cfg.viz_port,
+                          "port_file": str(((out_dir or Path(cfg.out_dir or ".")) /
+                                            "bridge.port").resolve()),
+                          "system_file": common["system_file"],
+                          "wait_for_clients": cfg.viz_wait_clients, "use_sim_time": True}
     plan = load_fault_plan(cfg.faults_file)
     if cfg.faults_file:
         faults = str(Path(cfg.faults_file).resolve())
@@ -209,7 +223,8 @@ def injector_roles(plan: FaultPlan) -> list[str]:
 
 NODE_MODULES = {"plant": "aps_plant.plant_node", "cgm": "aps_cgm.cgm_node",
                 "controller": "aps_controller.controller_node", "pump": "aps_pump.pump_node",
-                RECORDER: "aps_bag.recorder_node", "injector": "aps_bringup.injector",
+                RECORDER: "aps_bag.recorder_node", BRIDGE: "aps_viz.bridge_node",
+                "injector": "aps_bringup.injector",
                 "rogue": "aps_bringup.injector"}
 #: What a dead node's stand-in waits for before announcing step t: (upstream, offset) pairs,
 #: i.e. the upstream must have finished step t + offset (mirrors each node's own barrier).
@@ -298,10 +313,12 @@ class Graph:
     def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
         """SIGINT every node, then SIGTERM and SIGKILL those that do not exit in time.
 
-        The recorder is stopped last, once the others have exited, so that it drains.
+        The recorder and the bridge are stopped last, once the others have exited, so that
+        they drain.
         """
-        for group in ([p for n, p in self.procs.items() if n != RECORDER],
-                      [p for n, p in self.procs.items() if n == RECORDER]):
+        last = (RECORDER, BRIDGE)
+        for group in ([p for n, p in self.procs.items() if n not in last],
+                      [p for n, p in self.procs.items() if n in last]):
             self._stop(group, grace_s)
         return {name: p.poll() for name, p in self.procs.items()}
 
@@ -453,6 +470,7 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             raise HarnessError("a composed run cannot kill nodes (the fault plan has kills): "
                                "kills need separate processes")
         nodes = [n for n in GRAPH if n in NODE_MODULES] + ([RECORDER] if cfg.record else [])
+        nodes += [BRIDGE] if cfg.viz else []
         nodes += injector_roles(plan)
         if not cfg.composed:  # the processes start while this one builds its monitor
             graph = Graph(cfg, out, env, nodes)
@@ -466,6 +484,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                 raise HarnessError(f"graph not connected after {cfg.connect_timeout_s:g} s: "
                                    f"{monitor.unmatched(nodes)}")
             monitor.spin_once(0.05)
+        supervisor = Supervisor(monitor.node, nodes)
+        supervisor.run(UP, lambda: (_check(graph), monitor.spin_once(0.05)))
         t_start = time.monotonic()
         connect_s = t_start - wall0
         monitor.start_run()
@@ -476,10 +496,11 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         deadline = t_start + budget
         last, last_progress = -1, t_start
         first_step_s = None
-        killer = Killer(plan, graph, monitor, out)
+        killer = Killer(plan, graph, monitor, out, supervisor)
         probe = MemoryProbe(cfg.steps)
         while not monitor.finished():
             killer.step()
+            supervisor.poll()
             _check(graph, {k["node"] for k in killer.pending})
             now = time.monotonic()
             if now > deadline:
@@ -499,7 +520,10 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         run_s = time.monotonic() - t_start
         if cfg.record:  # stop the publishers only once the recorder has it all
             _wait_for_recorder(monitor, graph)
+        if cfg.viz:  # and the bridge
+            _wait_for_recorder(monitor, graph, done=monitor.bridge_caught_up)
         memory = probe.final(graph, monitor.plant_step)
+        supervisor.run(DOWN, lambda: monitor.spin_once(0.05))
         codes = graph.stop()
         graph = None
         if cfg.record:
@@ -512,7 +536,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                        domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
                        node_restarts=sum(killer.restarts.values()),
                        node_restarts_by_node=dict(killer.restarts),
-                       recorder_down_steps=killer.recorder_down_steps, memory=memory)
+                       recorder_down_steps=killer.recorder_down_steps, memory=memory,
+                       lifecycle=supervisor.log)
         kills = len(plan.kills) - len(killer.pending)
         if kills:
             summary["faults_injected_by_kind"]["node_kill"] = kills
@@ -523,6 +548,8 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         (out / "trace.json").write_text(json.dumps(monitor.trace()))
         summary["out_dir"] = str(out)
         return summary
+    except LifecycleError as exc:
+        raise HarnessError(str(exc)) from None
     finally:
         if graph is not None:
             graph.stop(grace_s=5.0)
@@ -540,8 +567,10 @@ class Killer:
     counts and its own saved state (sequence numbers); its buffers are gone.
     """
 
-    def __init__(self, plan: FaultPlan, graph: Graph, monitor: Monitor, out: Path) -> None:
+    def __init__(self, plan: FaultPlan, graph: Graph, monitor: Monitor, out: Path,
+                 supervisor: Supervisor | None = None) -> None:
         self.plan, self.graph, self.monitor, self.out = plan, graph, monitor, out
+        self.supervisor = supervisor
         self.pending = sorted(plan.kills, key=lambda k: k["at_step"])
         self.dead: dict[str, dict] = {}  # node -> {"until": plant step, "last": StepSync}
         self.restarts: dict[str, int] = {}
@@ -594,14 +623,19 @@ class Killer:
                          ready_matches=self.monitor.expected_without(name, self.graph.down))
             f.write_text(json.dumps(state))
         self.graph.start(name)
+        if self.supervisor is not None:  # a managed node restarts unconfigured
+            self.supervisor.restarted(name)
         self.restarts[name] = self.restarts.get(name, 0) + 1
 
 
-def _wait_for_recorder(monitor: Monitor, graph: Graph, timeout_s: float = 60.0) -> None:
-    """Spin until the recorder reports every published message written (bounded: a recorder
-    that cannot keep up shows as ``bag_messages_lost`` in the summary)."""
+def _wait_for_recorder(monitor: Monitor, graph: Graph, timeout_s: float = 60.0,
+                       done: Callable[[], bool] | None = None) -> None:
+    """Spin until the recorder (or ``done``: the bridge) reports every published message
+    written (bounded: a recorder that cannot keep up shows as ``bag_messages_lost`` in the
+    summary)."""
+    done = done or monitor.recorder_caught_up
     deadline = time.monotonic() + timeout_s
-    while not monitor.recorder_caught_up() and time.monotonic() < deadline:
+    while not done() and time.monotonic() < deadline:
         _check(graph)
         monitor.spin_once(0.05)
 

@@ -43,3 +43,39 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def take_backlog(sub: Any, callback: Callable[[Any], None], limit: int) -> int:
+    """Hand up to ``limit`` messages already waiting on the raw subscription ``sub`` to
+    ``callback`` (serialized bytes) without going back to the executor, which hands over one
+    message per wait. Returns how many were taken."""
+    n = 0
+    while sub is not None and n < limit:
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+        except Exception:  # noqa: BLE001 - destroyed handle (shutdown): stop taking
+            break
+        if taken is None:
+            break
+        callback(taken[0])
+        n += 1
+    return n
+
+
+def drain_until_quiet(executor: Any, count: Callable[[], int], quiet_s: float = 0.3,
+                      max_s: float = 3.0) -> int:
+    """Spin ``executor`` until ``count()`` has not changed for ``quiet_s`` (at most ``max_s``
+    wall seconds): take what DDS has already delivered before shutting down. Returns how much
+    ``count()`` grew."""
+    import time
+
+    first = last = count()
+    quiet_since = deadline = time.monotonic()
+    deadline += max_s
+    while time.monotonic() - quiet_since < quiet_s and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        n = count()
+        if n != last:
+            last, quiet_since = n, time.monotonic()
+    return last - first

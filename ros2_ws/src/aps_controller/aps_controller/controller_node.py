@@ -32,13 +32,15 @@ above basal], bolus [U] at the first step) to the pump.
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from aps_common import auth
 from aps_common.design_file import clinical_design_info
-from aps_common.graph_node import GraphNode
+from aps_common.diagnostics import ERROR, OK, Status
+from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
     ParamError,
@@ -106,8 +108,9 @@ def parse_initial_state(value: object, n: int) -> list[float]:
 CLINICAL_POLICIES = ("periodic", "self-triggered", "adaptive")
 
 
-class ControllerNode(GraphNode):
-    """The controller of the artificial pancreas."""
+class ControllerNode(ManagedGraphNode):
+    """The controller of the artificial pancreas (a managed node: it starts the run only once
+    ``active``)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", upstream=("cgm", "pump", "plant"), **kwargs)
@@ -174,6 +177,7 @@ class ControllerNode(GraphNode):
         self.t = self.resume_step or 0
         self.pending: dict[int, CgmMeasurement] = {}
         self.last_decision: Decision | None = None  # only the last: no growth per step
+        self.latency_ms: list[float] = []  # decision latencies since the last diagnostics
         # Build and warm the QPs before the run so the first decision is as fast as the rest.
         x0 = np.zeros(design.system.n)
         self.ctrl.decide(0, x0)  # the problem this policy solves inside C∞
@@ -182,6 +186,7 @@ class ControllerNode(GraphNode):
         self.output(TRANSMISSION_REQUEST, TransmissionRequest)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.output(ESTIMATE, StateEstimate)
+        self.enable_diagnostics(self._status, self.mode)
         self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement)
         # Reports from before a restart are still wanted: the estimate resumes where its
         # saved state left off, which may be steps before this process started.
@@ -238,6 +243,8 @@ class ControllerNode(GraphNode):
         self.input(CGM_MEASUREMENT, CgmMeasurement, self._on_measurement)
         self.input(PUMP_DELIVERY, PumpDelivery, self._on_delivery)
         self.input(MEAL_ANNOUNCEMENT, MealAnnouncement, self._on_announcement)
+        self.latency_ms: list[float] = []  # decision latencies since the last diagnostics
+        self.enable_diagnostics(self._status, self.mode)
         self.get_logger().info(f"clinical controller for {des.patient}: policy {policy}, "
                                f"alpha {design.alpha}, C∞ with {design.C.n_constraints} facets")
 
@@ -274,7 +281,9 @@ class ControllerNode(GraphNode):
     def _handle_clinical(self, msg: CgmMeasurement) -> None:
         loop = self.clinical
         self._advance_clinical(msg.step)
+        t0 = time.perf_counter()
         plan = loop.decide(msg.step, self.samples[msg.step])
+        self.latency_ms.append((time.perf_counter() - t0) * 1e3)
         self.expected_step = plan.next_transmission_step
         self.last_decision = plan
         u = [float(v) for v in plan.inputs]
@@ -289,6 +298,11 @@ class ControllerNode(GraphNode):
             self._event(msg.step, SafetyEvent.STATE_OUTSIDE_INVARIANT,
                         "robust state outside C∞: transmitting every step until back inside")
         self._send(msg, inputs, 2, plan.next_transmission_step, 1)
+
+    def _status(self) -> list[Status]:
+        out = controller_status(self.ctrl.policy, self.last_decision, self.latency_ms)
+        self.latency_ms = []
+        return out
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(
@@ -376,7 +390,9 @@ class ControllerNode(GraphNode):
             self._handle_clinical(msg)
             return
         x = self.observer.estimate(msg.step)
+        t0 = time.perf_counter()
         d = self.ctrl.decide(msg.step, x)
+        self.latency_ms.append((time.perf_counter() - t0) * 1e3)
         self.observer.add_plan(msg.step, d.inputs)
         self.expected_step = d.next_transmission_step
         self.last_decision = d
@@ -459,6 +475,22 @@ class ControllerNode(GraphNode):
                 return step not in self.observer.delivered
             before = prev.get(PUMP_DELIVERY, 0)
         return now == before
+
+
+def controller_status(policy: str, last: Decision | None,
+                      latency_ms: list[float]) -> list[Status]:
+    """The controller's diagnostics: policy, the last decision's inside-C∞ flag (ERROR when
+    the estimate is outside: the guarantee does not hold there) and the decision latency
+    [ms] of the decisions since the previous report."""
+    inside = last is None or bool(last.inside_invariant)
+    values: dict = {"policy": policy, "inside_invariant": inside,
+                    "decisions": len(latency_ms)}
+    if latency_ms:
+        values.update(latency_ms_last=latency_ms[-1], latency_ms_max=max(latency_ms))
+    if last is not None:
+        values["next_transmission_step"] = last.next_transmission_step
+    return [Status("controller: decision", OK if inside else ERROR,
+                   "state inside C∞" if inside else "estimated state outside C∞", values)]
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,6 +11,11 @@ design's simglucose pump (:class:`aps_pump.pump_model.PumpModel`, default Insule
 step's input has two channels: temp-basal deviation [U/h above the design's basal] (within U)
 and bolus [U] (0 .. the pump's largest 5-min bolus); it delivers both quantized by the pump's
 increments and reports what it delivered.
+
+A managed (lifecycle) node (:mod:`aps_common.lifecycle`): until the supervisor has activated
+it, and again once deactivated, it refuses every schedule (a ``REJECTED_MESSAGE`` event) and
+infuses basal only, so a pump that is not active never delivers a scheduled bolus.
+Diagnostics on ``/diagnostics``: buffer depth, fallback state (WARN on fallback).
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ from typing import Any
 import numpy as np
 from aps_common import auth
 from aps_common.design_file import clinical_design_info
-from aps_common.graph_node import GraphNode
+from aps_common.diagnostics import OK, WARN, Status
+from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
     ParamError,
@@ -38,7 +44,7 @@ from aps_msgs.msg import InsulinSchedule, PlantState, PumpDelivery, SafetyEvent
 from aps_offline.system import ConfigError, load_system
 from rclpy.clock import Clock, ClockType
 
-from .buffer import PumpLogic, ScheduleData
+from .buffer import Delivery, PumpLogic, ScheduleData
 from .pump_model import PumpModel, clinical_input_set
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
@@ -68,8 +74,8 @@ def parse_limits(value: object, m: int) -> tuple[np.ndarray, np.ndarray] | None:
     return v[:m], v[m:]
 
 
-class PumpNode(GraphNode):
-    """The insulin pump."""
+class PumpNode(ManagedGraphNode):
+    """The insulin pump (a managed node: it accepts schedules only while ``active``)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("pump", upstream=("controller", "cgm"), **kwargs)
@@ -107,16 +113,27 @@ class PumpNode(GraphNode):
         self.report_sequence = int(self.persisted.get("report_sequence", 0))
         self.t = self.resume_step or 0
         self.logic.next_step = self.t
+        self.logic.suspend()  # unconfigured until the supervisor activates it
         self.output(PUMP_DELIVERY, PumpDelivery)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.input(SCHEDULE, InsulinSchedule, self._on_schedule)
         if self.mode == "realtime":
             self.input(PLANT_STATE, PlantState, self._on_state, counted=False)
+        self.last_delivery: Delivery | None = None
+        self.fallback_steps = 0
+        self.enable_diagnostics(lambda: pump_status(self.logic, self.last_delivery,
+                                                    self.fallback_steps), self.mode)
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(
             stamp=step_time(step, self.sample_time_min), step=step, source_node="pump",
             kind=kind, reason=reason))
+
+    def on_active(self) -> None:
+        self.logic.resume()
+
+    def on_inactive(self) -> None:
+        self.logic.suspend()
 
     def persist_extra(self) -> dict:
         return {"last_sequence": self.logic.last_sequence,
@@ -141,6 +158,8 @@ class PumpNode(GraphNode):
 
     def _deliver(self, t: int) -> None:
         d = self.logic.deliver(t)
+        self.last_delivery = d
+        self.fallback_steps += int(d.fallback)
         u = d.u.tolist()
         if self.clinical is not None:
             pump, basal = self.clinical
@@ -190,6 +209,20 @@ class PumpNode(GraphNode):
             self._deliver(step)
 
         timer = self.create_timer(half, fire, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def pump_status(logic: PumpLogic, last: Delivery | None, fallback_steps: int) -> list[Status]:
+    """The pump's diagnostics: schedule buffer depth (steps of inputs held) and the
+    fallback state; WARN while the last delivery was the basal fallback (safe, but not the
+    controller's plan)."""
+    on_fallback = last is not None and last.fallback
+    return [Status("pump: delivery", WARN if on_fallback else OK,
+                   "basal fallback: schedule buffer empty" if on_fallback
+                   else "delivering the schedule",
+                   {"buffer_depth_steps": len(logic.buffer), "fallback": on_fallback,
+                    "fallback_steps": fallback_steps,
+                    "last_step": -1 if last is None else last.step,
+                    "last_schedule_sequence": logic.last_accepted_sequence})]
 
 
 def main(args: list[str] | None = None) -> int:
