@@ -851,3 +851,71 @@ def test_plant_starts_at_zero_and_does_not_alias_x0():
     plant.advance(np.array([1.0]))
     np.testing.assert_array_equal(x0, [1.0, 2.0, 3.0])
     np.testing.assert_allclose(plant.x, A @ x0 + B @ [1.0])
+
+
+@pytest.mark.parametrize("when", ["at once", "node up"])
+def test_nodes_exit_when_the_harness_dies(when: str) -> None:
+    """A harness killed with SIGKILL must not leave its nodes running (they spin, and hold
+    the domain): each node asks for SIGTERM at its parent's death (aps_common.node_main).
+    ``at once``: killed before the node can ask (the APS_PARENT_PID check); ``node up``:
+    killed once the node has rclpy loaded (the kernel's parent-death signal)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from aps_bringup.harness import DomainLease, ros_env
+
+    paper = Path(__file__).resolve().parents[1] / "offline/configs/paper.yaml"
+    lease = DomainLease()
+    try:
+        env = ros_env(lease.domain_id)
+        # A stand-in harness: starts a pump node, prints its pid, waits to be killed.
+        parent = subprocess.Popen(
+            [sys.executable, "-c", (
+                "import os, subprocess, sys, time\n"
+                "os.environ['APS_PARENT_PID'] = str(os.getpid())  # as ros_env does\n"
+                "p = subprocess.Popen([sys.executable, '-m', 'aps_pump.pump_node', '--ros-args',"
+                f" '-p', 'system_file:={paper}'], start_new_session=True)\n"
+                "print(p.pid, flush=True)\n"
+                "time.sleep(600)\n")],
+            env=env, stdout=subprocess.PIPE, text=True)
+        child = int(parent.stdout.readline())
+        if when == "node up":
+            deadline = time.monotonic() + 60.0
+            while "_rclpy_pybind11" not in Path(f"/proc/{child}/maps").read_text():
+                assert time.monotonic() < deadline, "the node never loaded rclpy"
+                time.sleep(0.05)  # polling the child's state
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(timeout=10)
+        deadline = time.monotonic() + 30.0  # bounded: rclpy shutdown on SIGTERM is fast
+        while _running(child):
+            if time.monotonic() > deadline:
+                os.kill(child, signal.SIGKILL)
+                raise AssertionError("the pump node outlived its killed parent by 30 s")
+            time.sleep(0.1)  # polling a pid's state, not standing in for synchronization
+    finally:
+        lease.release()
+
+
+def _running(pid: int) -> bool:
+    """Is ``pid`` a live process (not gone, not a zombie waiting for its reaper)?"""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+    return state != "Z"
+
+
+def test_node_params_types_are_what_the_nodes_declare() -> None:
+    """An integer rate (RunConfig(rate=3000)) must reach the nodes as a double: a ROS
+    parameter declared as a double refuses an integer value."""
+    from aps_bringup.harness import RunConfig, node_params
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = RunConfig(system_file=str(root / "offline/configs/paper.yaml"),
+                    scenario_file=str(root / "scenarios/paper_day.yaml"), rate=3000)
+    params = node_params(cfg, None)
+    for node in ("plant", "pump"):
+        assert isinstance(params[node]["ros__parameters"]["rate"], float)

@@ -203,6 +203,7 @@ class RecorderNode(GraphNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run aps_bag recorder``, ``aps-recorder``)."""
     import rclpy
+    from aps_common.node_main import die_with_parent
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -211,6 +212,7 @@ def main(args: list[str] | None = None) -> int:
     stop: list[int] = []
     signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
     signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
+    die_with_parent()  # a killed harness: drain and close the bag/server, then exit
     try:
         node = RecorderNode()
     except ParamError as exc:

@@ -37,6 +37,7 @@ from typing import Any
 import yaml
 from aps_common.design_file import clinical_design_info
 from aps_common.faults import FaultPlan, load_fault_plan
+from aps_common.node_main import PARENT_PID_ENV
 
 from .lifecycle import DOWN, UP, LifecycleError, Supervisor
 from .monitor import BRIDGE, GRAPH, RECORDER, Monitor
@@ -150,13 +151,13 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
     params = {
         "plant": {**common, "peer_key_files": auth("plant")["peer_key_files"],
                   "scenario_file": str(Path(cfg.scenario_file).resolve()),
-                  "seed": cfg.seed, "rate": cfg.rate,
+                  "seed": cfg.seed, "rate": float(cfg.rate),
                   "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl)},
         "cgm": {**common, **auth("cgm"), "use_sim_time": True},
         "controller": {**common, **auth("controller"), "policy": cfg.policy, "schedule": list(cfg.schedule),
                        "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl),
                        "use_sim_time": True},
-        "pump": {**common, **auth("pump"), "rate": cfg.rate, "use_sim_time": True},
+        "pump": {**common, **auth("pump"), "rate": float(cfg.rate), "use_sim_time": True},
     }
     if cfg.record:
         bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
@@ -242,6 +243,7 @@ def ros_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
+    env[PARENT_PID_ENV] = str(os.getpid())  # the nodes die with this process
     env.pop("ROS_LOCALHOST_ONLY", None)
     if DISCOVERY_PROFILE.is_file():
         env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(DISCOVERY_PROFILE))

@@ -10,20 +10,52 @@ from typing import Any
 from .params import ParamError
 
 EXIT_BAD_PARAMS = 2
+#: Linux prctl option: the signal this process gets when its parent dies.
+PR_SET_PDEATHSIG = 1
+
+
+#: Set by the harness to its pid: lets a node tell that its parent died before it asked to
+#: be told (the race at start-up).
+PARENT_PID_ENV = "APS_PARENT_PID"
+
+
+def die_with_parent() -> None:
+    """Ask the kernel for SIGTERM when the parent process (the harness, a launcher) dies, so
+    a harness that is killed leaves no orphaned node spinning. A parent that died before the
+    call (the harness's pid in ``APS_PARENT_PID`` is no longer the parent) is a SIGTERM now.
+    No-op where prctl does not exist."""
+    import ctypes
+    import os
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            return
+    except (OSError, AttributeError):
+        return
+    want = os.environ.get(PARENT_PID_ENV, "")
+    if want.isdigit() and os.getppid() != int(want):
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = None) -> int:
     """Create the node from ``factory`` and spin it until shutdown.
 
     A :class:`ParamError` during construction is logged as one line and exits with 2.
-    SIGTERM is turned into a clean shutdown like SIGINT, and ``node.finish()`` (if defined)
+    SIGTERM is a clean shutdown like SIGINT (rclpy's handlers), as is the parent's death
+    (:func:`die_with_parent`), and ``node.finish()`` (if defined)
     runs before the context is torn down.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    # rclpy's own handlers for SIGINT and SIGTERM wake the executor's wait from C; a Python
+    # handler would only run once the wait returns, which an idle node (no timer, only
+    # matched events) never does.
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.ALL)
+    die_with_parent()  # after the handlers: the parent's death is a clean shutdown
     try:
         node = factory()
     except ParamError as exc:

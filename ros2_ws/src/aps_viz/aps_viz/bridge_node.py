@@ -179,6 +179,7 @@ class BridgeNode(GraphNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run aps_viz bridge``, ``aps-viz-bridge``)."""
     import rclpy
+    from aps_common.node_main import die_with_parent
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -187,6 +188,7 @@ def main(args: list[str] | None = None) -> int:
     stop: list[int] = []
     signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
     signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
+    die_with_parent()  # a killed harness: drain and close the bag/server, then exit
     try:
         node = BridgeNode()
     except ParamError as exc:
