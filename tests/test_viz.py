@@ -365,3 +365,46 @@ def test_bag_serve_bad_input_is_one_line_exit_2(live, tmp_path) -> None:
         assert p.returncode == 2, (args, p.stderr)
         assert p.stderr.startswith("aps-bag: error: ") and p.stderr.count("\n") == 1, p.stderr
     busy.close()
+
+
+def test_controller_node_plans_only_when_active() -> None:
+    """Deactivated mid-run, the controller sends no schedule and no request (the pump then
+    runs out of plan and infuses basal); active again, it plans."""
+    import os
+
+    import rclpy
+    from aps_bringup.harness import DomainLease
+    from aps_msgs.msg import CgmMeasurement, CgmSample
+
+    lease = DomainLease()
+    os.environ.update(ROS_DOMAIN_ID=str(lease.domain_id),
+                      ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    rclpy.init(args=["--ros-args", "-p", f"system_file:={PAPER}", "-p", "mode:=realtime"])
+    try:
+        from aps_common.topics import SCHEDULE, TRANSMISSION_REQUEST
+        from aps_controller.controller_node import ControllerNode
+
+        node = ControllerNode()
+        events: list[str] = []
+        node._event = lambda step, kind, reason: events.append(reason)
+
+        def measure(step: int, seq: int) -> None:
+            node._on_measurement(CgmMeasurement(
+                step=step, sequence=seq,
+                samples=[CgmSample(step=k, glucose_mg_dl=110.0) for k in range(step + 1)]))
+
+        node.trigger_configure()
+        node.trigger_activate()
+        measure(0, 0)
+        assert node.counts[SCHEDULE] == 1 and node.counts[TRANSMISSION_REQUEST] == 1
+        node.trigger_deactivate()
+        measure(1, 1)
+        assert node.counts[SCHEDULE] == 1 and node.counts[TRANSMISSION_REQUEST] == 1
+        assert events == ["controller not active: no schedule planned"]
+        node.trigger_activate()
+        measure(2, 2)
+        assert node.counts[SCHEDULE] == 2
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        lease.release()

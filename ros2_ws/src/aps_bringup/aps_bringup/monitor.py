@@ -95,6 +95,7 @@ REJECT_CATEGORIES = (
     ("last sample is of step", "wrong_last_sample"), ("stale or repeated", "stale_or_repeated"),
     ("already past", "past_start"), ("outside U", "outside_U"), ("input_dim", "wrong_input_dim"),
     ("arrived at step", "late"), ("acknowledges", "unexpected_ack"), ("malformed", "malformed"),
+    ("not active", "node_not_active"),
 )
 
 

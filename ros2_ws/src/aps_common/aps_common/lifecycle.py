@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from lifecycle_msgs.msg import State
+from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 
 from .graph_node import GraphNode
@@ -46,7 +47,17 @@ class ManagedGraphNode(LifecycleNodeMixin, GraphNode):
 
     def on_activate(self, state: Any) -> TransitionCallbackReturn:
         self.on_active()
-        return self._transition("activate", "active")  # the heartbeat then starts the run
+        # A restarted node has its RunInfo and its matches before it is activated, and no
+        # matched event need follow: check the start again once the state machine is in
+        # ``active`` (after this callback returns), on a one-shot timer.
+        self._after_activate = self.create_timer(
+            0.0, self._start_when_active, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return self._transition("activate", "active")
+
+    def _start_when_active(self) -> None:
+        self._after_activate.cancel()
+        self.destroy_timer(self._after_activate)
+        self._start_if_matched()
 
     def on_deactivate(self, state: Any) -> TransitionCallbackReturn:
         self.on_inactive()

@@ -110,7 +110,7 @@ CLINICAL_POLICIES = ("periodic", "self-triggered", "adaptive")
 
 class ControllerNode(ManagedGraphNode):
     """The controller of the artificial pancreas (a managed node: it starts the run only once
-    ``active``)."""
+    ``active``, and plans only while active)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", upstream=("cgm", "pump", "plant"), **kwargs)
@@ -386,6 +386,12 @@ class ControllerNode(ManagedGraphNode):
         return True
 
     def _handle(self, msg: CgmMeasurement) -> None:
+        if not self.active:
+            # Deactivated mid-run: no plan and no request (the CGM retransmits, the pump
+            # runs out of plan and infuses basal); the samples still feed the estimate.
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        "controller not active: no schedule planned")
+            return
         if self.clinical is not None:
             self._handle_clinical(msg)
             return
