@@ -408,3 +408,58 @@ def test_controller_node_plans_only_when_active() -> None:
     finally:
         rclpy.try_shutdown()
         lease.release()
+
+
+def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> None:
+    """`--viz-wait-clients`: the harness starts the run when the bridge's ready report counts
+    the clients. A client subscribing is no DDS event, so the bridge must report it on its
+    own: here nothing matches after the client subscribes, and the report must still come
+    (it did not: the run waited for its 600 s connect timeout, the client for 180 s)."""
+    import os
+    import threading
+
+    import rclpy
+    from aps_bringup.harness import DomainLease
+    from aps_common.graph_node import READY_STEP
+    from aps_common.topics import DATA_QOS, sync_topic
+    from aps_msgs.msg import StepSync
+    from aps_viz.bridge_node import CLIENTS_KEY, BridgeNode
+    from rclpy.executors import SingleThreadedExecutor
+
+    lease = DomainLease()
+    os.environ.update(ROS_DOMAIN_ID=str(lease.domain_id),
+                      ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    port_file = tmp_path / "bridge.port"
+    rclpy.init(args=["--ros-args", "-p", "port:=0", "-p", f"port_file:={port_file}",
+                     "-p", "wait_for_clients:=1"])
+    beats: list[int] = []
+    lock = threading.Lock()
+    executor = SingleThreadedExecutor()
+    try:
+        node = BridgeNode()
+        probe = rclpy.create_node("probe")
+
+        def on_sync(msg: StepSync) -> None:
+            if msg.step == READY_STEP:
+                with lock:
+                    beats.append(dict(zip(msg.topics, msg.published_counts))[CLIENTS_KEY])
+        probe.create_subscription(StepSync, sync_topic("bridge"), on_sync, DATA_QOS)
+        executor.add_node(node)
+        executor.add_node(probe)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        # Our own subscription matching the bridge's sync topic is the last DDS event.
+        wait_for(lambda: bool(beats), 30, "the bridge's report of our subscription")
+        assert beats[-1] == 0
+
+        async def client() -> None:
+            c = await Client.connect(f"ws://127.0.0.1:{int(port_file.read_text())}")
+            await c.wait_advertised(["/cgm/measurement"])
+            await c.subscribe(["/cgm/measurement"])
+            wait_for(lambda: beats[-1] == 1, 20, "a report counting the client")
+            await c.close()
+        asyncio.run(client())
+    finally:
+        executor.shutdown()
+        rclpy.try_shutdown()
+        lease.release()

@@ -9,7 +9,7 @@ foxglove_bridge advertise), so Foxglove decodes them without any ROS installatio
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -43,15 +43,19 @@ class SubscriberCount:
     """Which clients are subscribed to which channels (the SDK's listener callbacks run on
     its own thread, hence the lock)."""
 
-    def __init__(self) -> None:
+    def __init__(self, on_change: Callable[[], None] | None = None) -> None:
+        """``on_change``: called (on the SDK's thread) after every subscribe/unsubscribe."""
         self._lock = threading.Lock()
         self._subs: dict[int, set[int]] = {}
         self._new: set[int] = set()  # channels with a subscriber not yet served in full
+        self._on_change = on_change
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         with self._lock:
             self._subs.setdefault(client.id, set()).add(channel.id)
             self._new.add(channel.id)
+        if self._on_change is not None:
+            self._on_change()
 
     def new_subscriber(self, channel_id: int) -> bool:
         """True once after a client subscribed to the channel (it needs a full state)."""
@@ -67,6 +71,8 @@ class SubscriberCount:
             s.discard(channel.id)
             if not s:
                 self._subs.pop(client.id, None)
+        if self._on_change is not None:
+            self._on_change()
 
     def clients(self) -> int:
         """Clients subscribed to at least one channel."""

@@ -90,7 +90,12 @@ class BridgeNode(GraphNode):
         from foxglove.websocket import Capability
 
         self.fox_context = foxglove.Context()
-        self.listeners = foxglove_server.SubscriberCount()
+        # A Foxglove client subscribing is no DDS event: without a report of its own the
+        # harness (waiting for wait_for_clients) would hear of it only if some endpoint
+        # matched afterwards. The SDK's thread triggers a guard condition; the executor
+        # reports (a ready beat) on this node's thread.
+        self._clients_changed = self.create_guard_condition(self._on_clients_changed)
+        self.listeners = foxglove_server.SubscriberCount(self._clients_changed.trigger)
         self.channels = foxglove_server.cdr_channels(
             self.fox_context, [(t, typ) for t, typ, _ in GRAPH_TOPICS])
         self.scene_channel = foxglove.Channel(
@@ -118,6 +123,10 @@ class BridgeNode(GraphNode):
         out = super()._matches()
         out[CLIENTS_KEY] = self.listeners.clients()
         return out
+
+    def _on_clients_changed(self) -> None:
+        if self._ready_reports:
+            self._beat()
 
     def _start_if_matched(self) -> None:
         if self.listeners.clients() < self.wait_for_clients:
