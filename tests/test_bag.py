@@ -316,6 +316,12 @@ def test_replay_reproduces_insulin_schedules(runs, tmp_path):
         _wait(lambda: beats.get("pub:/controller/schedule", 0) >= 1 or proc.poll() is not None,
               120, lambda: ex.spin_once(timeout_sec=0.05), "the controller")
         assert proc.poll() is None, (tmp_path / "controller.log").read_text()
+        # A managed node plans only once active (as a lifecycle manager would bring it up).
+        from aps_bringup.lifecycle import Supervisor
+
+        Supervisor(node, ["controller"]).run(
+            [("controller", "configure"), ("controller", "activate")],
+            lambda: ex.spin_once(timeout_sec=0.05))
         rp = subprocess.Popen([sys.executable, "-m", "aps_bag.cli", "replay", _bag(s),
                                "--topics", "/cgm/measurement", "/run/info", "--rate", "0",
                                "--wait-for-subscribers", "60"], env=env,
