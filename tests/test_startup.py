@@ -174,3 +174,38 @@ def test_composed_node_refusing_its_parameters_fails_the_run(tmp_path):
     with pytest.raises(HarnessError, match="node 'controller' refused to start: .*policy"):
         run(RunConfig(system_file=PAPER, scenario_file=DAY, steps=6, out_dir=str(tmp_path),
                       composed=True, extra_params={"controller": {"policy": "bogus"}}))
+
+
+def _config_systems():
+    import glob
+
+    for f in sorted(glob.glob(str(ROOT / "offline/configs/*.yaml"))
+                    + glob.glob(str(ROOT / "designs/*.yaml"))):
+        try:
+            yield f, load_system(f)
+        except ValueError:
+            continue  # not a system file (designs/summary files and the like)
+
+
+def test_start_up_shortcuts_give_what_the_general_path_gives():
+    """The box shortcuts taken at start-up (no LP, no Qhull) against the general methods, on
+    every system of the repository: an interval's vertices against its support LPs, a box
+    W's bounds (the plant's disturbance box) against its vertices."""
+    from aps_offline.polytope import Polytope
+    from aps_plant.scenario import _box
+
+    n_interval = n_box = 0
+    for f, s in _config_systems():
+        for P in (s.X, s.U, s.W):
+            if P.dim == 1:
+                fresh = Polytope(P.H, P.h)
+                lp = np.array([[-fresh.support(np.array([-1.0]))],
+                               [fresh.support(np.array([1.0]))]])
+                assert np.array_equal(Polytope(P.H, P.h).vertices(), lp), f
+                n_interval += 1
+        if s.W.box() is not None:
+            V = Polytope(s.W.H, s.W.h).vertices()  # Qhull, or the interval checked above
+            lo, up = _box(Polytope(s.W.H, s.W.h))
+            assert np.array_equal(lo, V.min(axis=0)) and np.array_equal(up, V.max(axis=0)), f
+            n_box += 1
+    assert n_interval >= 10 and n_box >= 10
