@@ -36,14 +36,12 @@ A SIGKILL leaves the chunks flushed so far; ``aps-bag reindex`` recovers them.
 
 from __future__ import annotations
 
-import signal
 import struct
-import sys
 import time
 from typing import Any
 
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
-from aps_common.node_main import drain_until_quiet, take_backlog
+from aps_common.node_main import drain_until_quiet, run_draining_node, take_backlog
 from aps_common.params import ParamError, declare, require_choice, require_float, require_int
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
 from aps_msgs.msg import StepSync
@@ -202,35 +200,7 @@ class RecorderNode(GraphNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run aps_bag recorder``, ``aps-recorder``)."""
-    import rclpy
-    from aps_common.node_main import die_with_parent
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args if args is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
-    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
-    die_with_parent()  # a killed harness: drain and close the bag/server, then exit
-    try:
-        node = RecorderNode()
-    except ParamError as exc:
-        rclpy.logging.get_logger("recorder").fatal(f"refusing to start: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
-    finally:
-        node.finish()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_draining_node(RecorderNode, "recorder", args)
 
 
 if __name__ == "__main__":

@@ -77,6 +77,42 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     return 0
 
 
+def run_draining_node(factory: Callable[[], Any], name: str,
+                      argv: list[str] | None = None) -> int:
+    """:func:`run_node` for a node that must not lose what DDS has already delivered when it
+    is told to stop (the recorder, the bridge): SIGINT, SIGTERM and the parent's death only
+    end the spin loop; then ``node.drain(executor)`` takes the backlog and ``node.finish()``
+    closes its output, before the context is torn down."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
+    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
+    die_with_parent()  # a killed harness: drain and close, then exit
+    try:
+        node = factory()
+    except ParamError as exc:
+        rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
+        rclpy.try_shutdown()
+        return EXIT_BAD_PARAMS
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        node.drain(executor)
+    finally:
+        node.finish()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
 def take_backlog(sub: Any, callback: Callable[[Any], None], limit: int) -> int:
     """Hand up to ``limit`` messages already waiting on the raw subscription ``sub`` to
     ``callback`` (serialized bytes) without going back to the executor, which hands over one

@@ -28,14 +28,12 @@ already delivered is forwarded, then the server stops (it sends what it has queu
 from __future__ import annotations
 
 import json
-import signal
-import sys
 from typing import Any
 
 from aps_bag import foxglove_server, msgdefs
 from aps_bag.recorder_node import RECORD_QOS, TAKE_BATCH, stamp_ns, starts_with_stamp
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
-from aps_common.node_main import drain_until_quiet, take_backlog
+from aps_common.node_main import drain_until_quiet, run_draining_node, take_backlog
 from aps_common.params import ParamError, declare, require_file, require_float, require_int
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -180,6 +178,12 @@ class BridgeNode(GraphNode):
             self.scene_channel.log(json.dumps(self.scene.update(t, full)).encode(),
                                    log_time=t)
 
+    def drain(self, executor: Any) -> None:
+        """Forward what DDS has already delivered: spin until nothing arrives for a while."""
+        self._ready_reports = False
+        n = drain_until_quiet(executor, lambda: sum(self.forwarded.values()))
+        self.get_logger().info(f"stopping: forwarded {n} messages after the stop signal")
+
     def finish(self) -> None:
         """Stop the server (it sends what is queued first)."""
         self.server.stop()
@@ -187,37 +191,7 @@ class BridgeNode(GraphNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run aps_viz bridge``, ``aps-viz-bridge``)."""
-    import rclpy
-    from aps_common.node_main import die_with_parent
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args if args is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
-    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
-    die_with_parent()  # a killed harness: drain and close the bag/server, then exit
-    try:
-        node = BridgeNode()
-    except ParamError as exc:
-        rclpy.logging.get_logger(NAME).fatal(f"refusing to start: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node._heartbeat.cancel()
-        n = drain_until_quiet(executor, lambda: sum(node.forwarded.values()))
-        node.get_logger().info(f"stopping: forwarded {n} messages after the stop signal")
-    finally:
-        node.finish()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_draining_node(BridgeNode, NAME, args)
 
 
 if __name__ == "__main__":
