@@ -919,3 +919,60 @@ def test_node_params_types_are_what_the_nodes_declare() -> None:
     params = node_params(cfg, None)
     for node in ("plant", "pump"):
         assert isinstance(params[node]["ros__parameters"]["rate"], float)
+
+
+_BUSY_NODE = """
+import sys
+from rclpy.node import Node
+from std_msgs.msg import String
+from aps_common.node_main import run_node
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__("busy")
+        self.pubs = [self.create_publisher(String, f"/busy{i}", 10) for i in range(4)]
+        self.subs = [self.create_subscription(String, f"/busy{i}", lambda m: None, 10)
+                     for i in range(4)]
+        self.create_timer(0.001, self.tick)
+        self.ticks = 0
+
+    def tick(self):
+        for p in self.pubs:
+            p.publish(String(data="x" * 100))
+        self.ticks += 1
+        if self.ticks == 20:
+            print("spinning", flush=True)
+
+sys.exit(run_node(Busy, "busy", []))
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
+    """SIGINT/SIGTERM while a node is publishing from its callbacks: exit 0, no traceback.
+    rclpy's own handlers shut the context down from their signal thread while this thread
+    was still publishing ("publisher's context is invalid", exit 1, in most runs; rarely a
+    node that survived SIGTERM until SIGKILL); aps_common.node_main's StopRequest ends the
+    spin between two callbacks instead. Ten stops, each at a random point of the publishing."""
+    import signal
+    import subprocess
+    import sys
+
+    from aps_bringup.harness import DomainLease, ros_env
+
+    lease = DomainLease()
+    try:
+        env = ros_env(lease.domain_id)
+        for _ in range(10):
+            p = subprocess.Popen([sys.executable, "-c", _BUSY_NODE], env=env, text=True,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            assert p.stdout.readline().strip() == "spinning", p.stderr.read()
+            p.send_signal(getattr(signal, sig))
+            try:
+                _, err = p.communicate(timeout=30.0)  # bounded: a clean stop takes < 1 s
+            except subprocess.TimeoutExpired:
+                p.kill()
+                raise AssertionError(f"the node outlived {sig} by 30 s") from None
+            assert p.returncode == 0 and "Traceback" not in err, (p.returncode, err[-800:])
+    finally:
+        lease.release()

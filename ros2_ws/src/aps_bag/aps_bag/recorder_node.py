@@ -41,7 +41,7 @@ import time
 from typing import Any
 
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
-from aps_common.node_main import drain_until_quiet, run_draining_node, take_backlog
+from aps_common.node_main import drain_until_quiet, run_node, take_backlog
 from aps_common.params import ParamError, declare, require_choice, require_float, require_int
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
 from aps_msgs.msg import StepSync
@@ -200,7 +200,7 @@ class RecorderNode(GraphNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run aps_bag recorder``, ``aps-recorder``)."""
-    return run_draining_node(RecorderNode, "recorder", args)
+    return run_node(RecorderNode, "recorder", args)
 
 
 if __name__ == "__main__":

@@ -38,23 +38,66 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+class StopRequest:
+    """SIGINT and SIGTERM as a flag that wakes the executor (no polling, no rclpy handler).
+
+    A Python signal handler runs only between bytecodes of the main thread, never while it
+    waits inside ``rcl_wait``. So the handler only records the signal; the C-level part of
+    Python's signal module also writes the signal number to a pipe (``set_wakeup_fd``), and a
+    small thread blocked on that pipe triggers a guard condition of the node, which ends the
+    wait. Install before the node exists (a signal during start-up is kept), call
+    :meth:`attach` once it does.
+    """
+
+    def __init__(self) -> None:
+        import os
+
+        self.signals: list[int] = []
+        self._r, w = os.pipe()
+        os.set_blocking(w, False)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda s, _f: self.signals.append(s))
+
+    def attach(self, node: Any) -> None:
+        """Wake ``node``'s executor when a signal arrives (now, if one came already)."""
+        import os
+        import threading
+
+        guard = node.create_guard_condition(lambda: None)
+
+        def wake() -> None:
+            os.read(self._r, 1)  # blocks, GIL released, until the first signal
+            guard.trigger()
+
+        threading.Thread(target=wake, name="stop-request", daemon=True).start()
+
+    def __bool__(self) -> bool:
+        return bool(self.signals)
+
+
 def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = None) -> int:
-    """Create the node from ``factory`` and spin it until shutdown.
+    """Create the node from ``factory`` and spin it until it is told to stop.
 
     A :class:`ParamError` during construction is logged as one line and exits with 2.
-    SIGTERM is a clean shutdown like SIGINT (rclpy's handlers), as is the parent's death
-    (:func:`die_with_parent`), and ``node.finish()`` (if defined)
-    runs before the context is torn down.
+    SIGINT, SIGTERM and the parent's death (:func:`die_with_parent`) end the spin loop
+    between two callbacks (:class:`StopRequest`); then ``node.drain(executor)`` (if defined:
+    the recorder and the bridge take what DDS has already delivered) and ``node.finish()`` (if
+    defined) run, and only then is the context torn down, all on this thread.
+
+    Why not rclpy's own handlers (``SignalHandlerOptions.ALL``): on SIGINT they raise
+    KeyboardInterrupt in this thread *and* call ``rcl_shutdown`` on the context from rclpy's
+    signal thread, concurrently with this thread's ``finish``/``destroy_node``; a node
+    stopped that way was seen, rarely and under load, to survive SIGINT and SIGTERM until the
+    harness's SIGKILL. Here a callback is never cut in half and one thread shuts down.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    # rclpy's own handlers for SIGINT and SIGTERM wake the executor's wait from C; a Python
-    # handler would only run once the wait returns, which an idle node (no timer, only
-    # matched events) never does.
     rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.ALL)
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
     die_with_parent()  # after the handlers: the parent's death is a clean shutdown
     try:
         node = factory()
@@ -62,51 +105,21 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
+    stop.attach(node)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop and rclpy.ok():
+            executor.spin_once()
+        drain = getattr(node, "drain", None)
+        if drain is not None:
+            drain(executor)
+    except ExternalShutdownException:
         pass
     finally:
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def run_draining_node(factory: Callable[[], Any], name: str,
-                      argv: list[str] | None = None) -> int:
-    """:func:`run_node` for a node that must not lose what DDS has already delivered when it
-    is told to stop (the recorder, the bridge): SIGINT, SIGTERM and the parent's death only
-    end the spin loop; then ``node.drain(executor)`` takes the backlog and ``node.finish()``
-    closes its output, before the context is torn down."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
-    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
-    die_with_parent()  # a killed harness: drain and close, then exit
-    try:
-        node = factory()
-    except ParamError as exc:
-        rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
-        rclpy.try_shutdown()
-        return EXIT_BAD_PARAMS
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
-    finally:
-        node.finish()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -33,7 +33,7 @@ from typing import Any
 from aps_bag import foxglove_server, msgdefs
 from aps_bag.recorder_node import RECORD_QOS, TAKE_BATCH, stamp_ns, starts_with_stamp
 from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
-from aps_common.node_main import drain_until_quiet, run_draining_node, take_backlog
+from aps_common.node_main import drain_until_quiet, run_node, take_backlog
 from aps_common.params import ParamError, declare, require_file, require_float, require_int
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -191,7 +191,7 @@ class BridgeNode(GraphNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point (``ros2 run aps_viz bridge``, ``aps-viz-bridge``)."""
-    return run_draining_node(BridgeNode, NAME, args)
+    return run_node(BridgeNode, NAME, args)
 
 
 if __name__ == "__main__":
