@@ -46,13 +46,18 @@ class StopRequest:
     Python's signal module also writes the signal number to a pipe (``set_wakeup_fd``), and a
     small thread blocked on that pipe triggers a guard condition of the node, which ends the
     wait. Install before the node exists (a signal during start-up is kept), call
-    :meth:`attach` once it does.
+    :meth:`attach` once it does, and :meth:`detach` before the node is destroyed.
     """
 
     def __init__(self) -> None:
         import os
+        import threading
 
         self.signals: list[int] = []
+        # The thread must not trigger a guard condition the main thread is destroying (a
+        # busy node sees the flag and tears down before the thread wakes).
+        self._lock = threading.Lock()
+        self._guard: Any = None
         self._r, w = os.pipe()
         os.set_blocking(w, False)
         signal.set_wakeup_fd(w, warn_on_full_buffer=False)
@@ -64,13 +69,20 @@ class StopRequest:
         import os
         import threading
 
-        guard = node.create_guard_condition(lambda: None)
+        self._guard = node.create_guard_condition(lambda: None)
 
         def wake() -> None:
             os.read(self._r, 1)  # blocks, GIL released, until the first signal
-            guard.trigger()
+            with self._lock:
+                if self._guard is not None:
+                    self._guard.trigger()
 
         threading.Thread(target=wake, name="stop-request", daemon=True).start()
+
+    def detach(self) -> None:
+        """No more wake-ups: the node is about to be destroyed."""
+        with self._lock:
+            self._guard = None
 
     def __bool__(self) -> bool:
         return bool(self.signals)
@@ -117,6 +129,7 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     except ExternalShutdownException:
         pass
     finally:
+        stop.detach()
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
