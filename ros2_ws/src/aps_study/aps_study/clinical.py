@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .paired import by_patient
+
 POLICIES = ("periodic", "self-triggered", "adaptive", "bb", "basal")
 CONTROLLED = ("periodic", "self-triggered", "adaptive")
 COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct",
@@ -43,9 +45,8 @@ COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct"
            "reduction_pct", "outside_cinf_steps", "residual_exit_steps",
            "outside_unexplained_steps", "plgs_decisions", "insulin_u_per_day",
            "bolus_u_per_day", "decisions", "min_bg_mg_dl")
-OUTCOMES = (("tir_70_180_pct", np.less), ("below_70_pct", np.greater),
-            ("below_54_pct", np.greater), ("above_250_pct", np.greater),
-            ("transmissions", None))
+OUTCOMES = ("tir_70_180_pct", "below_70_pct", "below_54_pct", "above_250_pct",
+            "transmissions")
 STEPS_PER_DAY = 288
 
 
@@ -199,22 +200,7 @@ def medians(rows: list[dict], policies: list[str]) -> dict:
 
 def paired(rows: list[dict], policies: list[str], base: str) -> dict:
     """Per policy: median over patients of (policy - base), and patients worse/better."""
-    by = {(r["patient"], r["policy"]): r for r in rows}
-    pats = list(dict.fromkeys(r["patient"] for r in rows))
-    out = {}
-    if base not in policies:
-        return out
-    for pol in policies:
-        if pol == base:
-            continue
-        d = {}
-        for c, worse in OUTCOMES:
-            diff = np.array([by[(p, pol)][c] - by[(p, base)][c] for p in pats])
-            d[c] = {"median_diff": float(np.median(diff)),
-                    "worse": None if worse is None else int(np.sum(worse(diff, 0.0))),
-                    "better": None if worse is None else int(np.sum(worse(-diff, 0.0)))}
-        out[pol] = d
-    return out
+    return by_patient(rows, policies, base, OUTCOMES)
 
 
 def _f(v) -> str:
@@ -242,7 +228,7 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
     for base, pr in pair.items():
         if not pr:
             continue
-        keys = [c for c, _ in OUTCOMES]
+        keys = list(OUTCOMES)
         L += ["", (f"## Paired with {base} (median over patients of policy - {base}; "
                    "patients worse/better)"), "", "| policy | " + " | ".join(keys) + " |",
               "|---|" + "---|" * len(keys)]

@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 from aps_common.glycemia import consensus_metrics
 
+from .paired import by_patient
+
 POLICIES = ("periodic", "self-triggered", "loss-tolerant")
 #: Columns of the table, in order (the issue's list first, then the honest-reporting extras).
 COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct",
@@ -132,24 +134,9 @@ def metrics(trace: dict, design) -> dict:
 def paired(rows: list[dict], policies: list[str], base: str = "periodic") -> dict:
     """Per policy other than ``base``: the median over patients of (policy - base) and how
     many patients did worse, for the glucose outcomes."""
-    by = {(r["patient"], r["policy"]): r for r in rows}
-    patients = list(dict.fromkeys(r["patient"] for r in rows))
-    out: dict = {}
-    if base not in policies:
-        return out
-    for pol in policies:
-        if pol == base:
-            continue
-        d = {}
-        for c, worse in (("tir_70_180_pct", np.less), ("below_70_pct", np.greater),
-                         ("below_54_pct", np.greater), ("above_250_pct", np.greater),
-                         ("mean_bg_mg_dl", None), ("transmissions", None)):
-            diff = np.array([by[(p, pol)][c] - by[(p, base)][c] for p in patients])
-            d[c] = {"median_diff": float(np.median(diff)),
-                    "worse": None if worse is None else int(np.sum(worse(diff, 0.0))),
-                    "better": None if worse is None else int(np.sum(worse(-diff, 0.0)))}
-        out[pol] = d
-    return out
+    return by_patient(rows, policies, base, ("tir_70_180_pct", "below_70_pct", "below_54_pct",
+                                             "above_250_pct", "mean_bg_mg_dl",
+                                             "transmissions"))
 
 
 def medians(rows: list[dict], policies: list[str]) -> dict[str, dict[str, float]]:

@@ -24,15 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .paired import WORSE, difference
 from .store import Dataset, is_run_column
 
 #: Columns that identify a task but are not study axes (replicates or bookkeeping).
 ID_COLUMNS = ("key", "study", "model", "graph", "policy", "patient", "seed", "steps",
               "code_version")
-#: Direction of the outcomes whose paired difference counts worse/better: +1 higher is worse.
-WORSE = {"tir_70_180_pct": -1, "below_70_pct": 1, "below_54_pct": 1, "above_180_pct": 1,
-         "above_250_pct": 1, "outside_cinf_steps": 1, "fallback_steps": 1,
-         "outside_unexplained_steps": 1, "guaranteed_percent": -1, "inside_w_guaranteed": 1}
 #: Metrics drawn as figures, the first three present.
 FIGURE_METRICS = ("tir_70_180_pct", "guaranteed_percent", "transmissions",
                   "outside_cinf_steps", "below_70_pct", "fallback_steps")
@@ -100,14 +97,10 @@ def analyse(rows: list[dict], baseline: str, order: list[str] | None = None) -> 
                                                              policies.index(kv[0][1]))):
         d = {"group": dict(zip(axes, g)), "policy": p, "n": len(prs)}
         for m in metrics:
-            diff = np.array([r[m] - b[m] for r, b in prs
-                             if r.get(m) is not None and b.get(m) is not None], dtype=float)
-            if diff.size == 0:
-                continue
-            d[m] = {"median_diff": float(np.median(diff))}
-            if m in WORSE:
-                d[m]["worse"] = int(np.sum(WORSE[m] * diff > 0))
-                d[m]["better"] = int(np.sum(WORSE[m] * diff < 0))
+            diff = [r[m] - b[m] for r, b in prs
+                    if r.get(m) is not None and b.get(m) is not None]
+            if diff:
+                d[m] = difference(diff, m)
         paired.append(d)
     per_group = []
     if any(r.get("patient") for r in ok):
@@ -144,7 +137,7 @@ def markdown(a: dict, name: str, command: str) -> str:
         L += _table(axes + ["policy", "pairs"] + keys, [
             [d["group"][x] for x in axes] + [d["policy"], d["n"]] + [
                 (f"{d[k]['median_diff']:+.2f}" + (f" ({d[k]['worse']}, {d[k]['better']})"
-                                                  if "worse" in d[k] else "")) if k in d else ""
+                                                  if d[k]["worse"] is not None else "")) if k in d else ""
                 for k in keys] for d in a["paired"]])
     if a["per_group"]:
         L += ["", "## Per patient group", ""]
