@@ -42,11 +42,12 @@ class StopRequest:
     """SIGINT and SIGTERM as a flag that wakes the executor (no polling, no rclpy handler).
 
     A Python signal handler runs only between bytecodes of the main thread, never while it
-    waits inside ``rcl_wait``. So the handler only records the signal; the C-level part of
+    waits inside the executor. So the handler only records the signal; the C-level part of
     Python's signal module also writes the signal number to a pipe (``set_wakeup_fd``), and a
-    small thread blocked on that pipe triggers a guard condition of the node, which ends the
-    wait. Install before the node exists (a signal during start-up is kept), call
-    :meth:`attach` once it does, and :meth:`detach` before the node is destroyed.
+    small thread blocked on that pipe hands the executor an empty task (``create_task`` is
+    thread-safe and wakes any rclpy executor, the events executor too), which ends the wait.
+    Install before the node exists (a signal during start-up is kept), :meth:`attach` the
+    executor once it exists, :meth:`detach` before it is shut down.
     """
 
     def __init__(self) -> None:
@@ -54,35 +55,35 @@ class StopRequest:
         import threading
 
         self.signals: list[int] = []
-        # The thread must not trigger a guard condition the main thread is destroying (a
-        # busy node sees the flag and tears down before the thread wakes).
+        # The thread must not wake an executor the main thread is shutting down (a busy
+        # node sees the flag and tears down before the thread wakes).
         self._lock = threading.Lock()
-        self._guard: Any = None
+        self._executor: Any = None
         self._r, w = os.pipe()
         os.set_blocking(w, False)
         signal.set_wakeup_fd(w, warn_on_full_buffer=False)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda s, _f: self.signals.append(s))
 
-    def attach(self, node: Any) -> None:
-        """Wake ``node``'s executor when a signal arrives (now, if one came already)."""
+    def attach(self, executor: Any) -> None:
+        """Wake ``executor`` when a signal arrives (now, if one came already)."""
         import os
         import threading
 
-        self._guard = node.create_guard_condition(lambda: None)
+        self._executor = executor
 
         def wake() -> None:
             os.read(self._r, 1)  # blocks, GIL released, until the first signal
             with self._lock:
-                if self._guard is not None:
-                    self._guard.trigger()
+                if self._executor is not None:
+                    self._executor.create_task(lambda: None)
 
         threading.Thread(target=wake, name="stop-request", daemon=True).start()
 
     def detach(self) -> None:
-        """No more wake-ups: the node is about to be destroyed."""
+        """No more wake-ups: the executor is about to be shut down."""
         with self._lock:
-            self._guard = None
+            self._executor = None
 
     def __bool__(self) -> bool:
         return bool(self.signals)
@@ -117,9 +118,9 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
-    stop.attach(node)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    stop.attach(executor)
     try:
         while not stop and rclpy.ok():
             executor.spin_once()
