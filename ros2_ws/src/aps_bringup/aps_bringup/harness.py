@@ -511,7 +511,10 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             if now - last_progress > stall_s:
                 raise HarnessError(f"run stalled: no step for {stall_s:g} s "
                                    f"(plant at step {monitor.plant_step} of {cfg.steps})")
-            monitor.spin_once(0.05)
+            if killer.dead or not supervisor.idle:
+                monitor.spin_once(0.05)  # a stand-in or a lifecycle transition to drive
+            else:
+                monitor.spin_until_step(0.05)
             if monitor.plant_step != last:
                 last, last_progress = monitor.plant_step, time.monotonic()
                 if first_step_s is None and last >= 1:

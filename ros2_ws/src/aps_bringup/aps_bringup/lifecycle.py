@@ -87,6 +87,11 @@ class Supervisor:
         if name in self.clients:
             self._queue += [(name, "configure"), (name, "activate")]
 
+    @property
+    def idle(self) -> bool:
+        """No transition queued or waiting for its reply."""
+        return self._pending is None and not self._queue
+
     def poll(self) -> None:
         """Advance queued transitions without blocking (called from the harness loop).
 

@@ -50,18 +50,15 @@ from aps_offline.design import load_design
 from aps_offline.schedule import gaps as schedule_gaps
 from aps_offline.schedule import reduction_percent
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
 
 
-def make_executor(context: Any, events: bool) -> Any:
-    """The executor of this process's nodes: rclpy's C++ events executor when ``events``
-    (a composed graph: its per-wait rebuild of the wait set over every entity of every node
-    cost about 4 ms a step in Python), else the single-threaded executor."""
-    if events:
-        from rclpy.experimental import EventsExecutor
+def make_executor(context: Any) -> Any:
+    """The executor of this process's nodes: rclpy's C++ events executor (the single-threaded
+    executor's per-wait rebuild of the wait set over every entity of every node cost about
+    4 ms a step in Python in a composed graph; the monitor alone has some 30 entities)."""
+    from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 #: Which node publishes and subscribes what (counted data topics and the lockstep topics).
 GRAPH: dict[str, dict[str, list[str]]] = {
@@ -207,7 +204,7 @@ class Monitor:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("monitor", context=self.context)
-        self.executor = make_executor(self.context, getattr(cfg, "composed", False))
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         graph = {k: {"pub": list(v["pub"]), "sub": list(v["sub"])} for k, v in GRAPH.items()}
         if cfg.mode == "realtime":
@@ -232,6 +229,7 @@ class Monitor:
         self.heartbeats: dict[str, dict[str, int]] = {}
         self.received: Counter = Counter()
         self.syncs: dict[str, StepSync] = {}
+        self._step_future: Any = None  # completed by the next StepSync (spin_until_step)
         # What the summary and the trace need, reduced on arrival (not the messages: the
         # harness must not grow by a message object per step). Per step: the true state, the
         # disturbance and the glucose; the delivered input, whether it was a fallback and the
@@ -311,6 +309,9 @@ class Monitor:
                     self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
                     return
                 self.syncs[msg.node] = msg
+                if self._step_future is not None:
+                    self._step_future.set_result(msg.node)
+                    self._step_future = None
             self.received[topic] += 1
             if topic == PLANT_STATE:
                 self._on_state(msg)
@@ -401,6 +402,19 @@ class Monitor:
     def spin_once(self, timeout_s: float) -> None:
         """Process pending callbacks (waits at most ``timeout_s`` for one)."""
         self.executor.spin_once(timeout_sec=timeout_s)
+
+    def spin_until_step(self, timeout_s: float) -> None:
+        """Process callbacks until some node announces a step (a StepSync of the run), at
+        most ``timeout_s``. One call runs every callback up to it inside the executor: the
+        harness loop then wakes a few times a step instead of once per callback (about 20 a
+        step, each with the loop's own checks, a tenth of a composed day)."""
+        from rclpy.task import Future
+
+        self._step_future = Future()
+        try:
+            self.executor.spin_until_future_complete(self._step_future, timeout_sec=timeout_s)
+        finally:
+            self._step_future = None
 
     def unmatched(self, nodes: list[str]) -> dict[str, dict[str, str]]:
         """Endpoints not yet matched, per node (for error messages)."""

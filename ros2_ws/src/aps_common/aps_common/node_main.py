@@ -47,7 +47,8 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     runs before the context is torn down.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     # rclpy's own handlers for SIGINT and SIGTERM wake the executor's wait from C; a Python
@@ -62,10 +63,15 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
-    executor = SingleThreadedExecutor()
+    # rclpy's C++ events executor: the wait-set executors rebuild their wait set over every
+    # entity of the node (services, timers, subscriptions) at each wait, which was most of a
+    # node's CPU per lockstep step. Its spin() busy-loops without running callbacks in this
+    # rclpy (Jazzy), so spin_once in a loop; a signal's shutdown wakes the wait.
+    executor = EventsExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
