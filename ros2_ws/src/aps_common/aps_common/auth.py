@@ -14,7 +14,6 @@ DDS Security; on a full ROS install SROS2 enclaves are the transport-level answe
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 import os
 import secrets
@@ -101,7 +100,7 @@ class Verifier:
 
 def sign(key: bytes, content: bytes) -> bytes:
     """HMAC-SHA256 tag of ``content``."""
-    return hmac.new(key, content, hashlib.sha256).digest()
+    return hmac.digest(key, content, "sha256")  # one-shot (OpenSSL): no HMAC object per tag
 
 
 def verify(key: bytes, content: bytes, tag: bytes) -> bool:

@@ -58,6 +58,22 @@ def to_message(stamp: Any, statuses: list[Status]) -> Any:
         for s in statuses])
 
 
+def _shape(statuses: list[Status]) -> tuple:
+    """What fixes a DiagnosticArray's structure: names, hardware ids and value keys."""
+    return tuple((st.name, st.hardware_id, tuple(st.values)) for st in statuses)
+
+
+def update_message(msg: Any, stamp: Any, statuses: list[Status]) -> None:
+    """Set ``msg`` (built by :func:`to_message` from statuses of the same :func:`_shape`)
+    to what ``to_message(stamp, statuses)`` would build, in place."""
+    msg.header.stamp = stamp
+    for out, st in zip(msg.status, statuses):
+        out.level = bytes([st.level])
+        out.message = st.message
+        for kv, v in zip(out.values, st.values.values()):
+            kv.value = _text(v)
+
+
 class DiagnosticsPublisher:
     """Publishes ``collect()`` on ``/diagnostics`` through the node's counted outputs."""
 
@@ -65,10 +81,17 @@ class DiagnosticsPublisher:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock, ClockType
 
+        from .stamp import step_time
         from .topics import DIAGNOSTICS
 
         self.node, self.collect, self.mode = node, collect, mode
         self.last_step = -1
+        self._topic, self._step_time = DIAGNOSTICS, step_time
+        # The last array published and its shape: a node's statuses keep their structure
+        # from step to step, so only the values change (a fresh array of nested messages
+        # per node and step was a tenth of a composed lockstep day).
+        self._msg: Any = None
+        self._shape: tuple = ()
         node.output(DIAGNOSTICS, DiagnosticArray)
         self._timer = None
         if mode == "realtime":
@@ -86,8 +109,11 @@ class DiagnosticsPublisher:
             self._publish(self.last_step)
 
     def _publish(self, step: int) -> None:
-        from .stamp import step_time
-        from .topics import DIAGNOSTICS
-
-        self.node.publish(DIAGNOSTICS, to_message(
-            step_time(step, self.node.sample_time_min), self.collect()))
+        stamp = self._step_time(step, self.node.sample_time_min)
+        statuses = self.collect()
+        shape = _shape(statuses)
+        if self._msg is not None and shape == self._shape:
+            update_message(self._msg, stamp, statuses)
+        else:
+            self._msg, self._shape = to_message(stamp, statuses), shape
+        self.node.publish(self._topic, self._msg)
