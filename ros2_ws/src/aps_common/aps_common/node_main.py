@@ -90,7 +90,7 @@ def run_draining_node(factory: Callable[[], Any], name: str,
     end the spin loop; then ``node.drain(executor)`` takes the backlog and ``node.finish()``
     closes its output, before the context is torn down."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=argv if argv is not None else sys.argv,
@@ -105,7 +105,10 @@ def run_draining_node(factory: Callable[[], Any], name: str,
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
-    executor = SingleThreadedExecutor()
+    # The events executor, as run_node (these nodes subscribe to every topic: a wait-set
+    # executor's per-wait rebuild over ~20 entities was most of their CPU); it supports no
+    # guard conditions: a node wakes itself from another thread with create_task.
+    executor = EventsExecutor()
     executor.add_node(node)
     try:
         while not stop and rclpy.ok():

@@ -90,10 +90,11 @@ class BridgeNode(GraphNode):
         self.fox_context = foxglove.Context()
         # A Foxglove client subscribing is no DDS event: without a report of its own the
         # harness (waiting for wait_for_clients) would hear of it only if some endpoint
-        # matched afterwards. The SDK's thread triggers a guard condition; the executor
-        # reports (a ready beat) on this node's thread.
-        self._clients_changed = self.create_guard_condition(self._on_clients_changed)
-        self.listeners = foxglove_server.SubscriberCount(self._clients_changed.trigger)
+        # matched afterwards. The SDK's thread hands the report (a ready beat) to the
+        # executor as a task, run on this node's thread (the events executor has no guard
+        # conditions). Before the node is on an executor there is nothing to hand it to, and
+        # no need: every beat reads the count afresh, and the first come after that.
+        self.listeners = foxglove_server.SubscriberCount(self._clients_changed)
         self.channels = foxglove_server.cdr_channels(
             self.fox_context, [(t, typ) for t, typ, _ in GRAPH_TOPICS])
         self.scene_channel = foxglove.Channel(
@@ -121,6 +122,12 @@ class BridgeNode(GraphNode):
         out = super()._matches()
         out[CLIENTS_KEY] = self.listeners.clients()
         return out
+
+    def _clients_changed(self) -> None:
+        """On the SDK's thread: schedule the report on the node's executor."""
+        executor = self.executor
+        if executor is not None:
+            executor.create_task(self._on_clients_changed)
 
     def _on_clients_changed(self) -> None:
         if self._ready_reports:
