@@ -424,7 +424,7 @@ def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> No
     from aps_common.topics import DATA_QOS, sync_topic
     from aps_msgs.msg import StepSync
     from aps_viz.bridge_node import CLIENTS_KEY, BridgeNode
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
 
     lease = DomainLease()
     os.environ.update(ROS_DOMAIN_ID=str(lease.domain_id),
@@ -434,7 +434,13 @@ def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> No
                      "-p", "wait_for_clients:=1"])
     beats: list[int] = []
     lock = threading.Lock()
-    executor = SingleThreadedExecutor()
+    executor = EventsExecutor()  # as the bridge runs (aps_common.node_main.run_draining_node)
+    stop = threading.Event()
+    spinner = None
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     try:
         node = BridgeNode()
         probe = rclpy.create_node("probe")
@@ -446,7 +452,7 @@ def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> No
         probe.create_subscription(StepSync, sync_topic("bridge"), on_sync, DATA_QOS)
         executor.add_node(node)
         executor.add_node(probe)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner = threading.Thread(target=spin, daemon=True)
         spinner.start()
         # Our own subscription matching the bridge's sync topic is the last DDS event.
         wait_for(lambda: bool(beats), 30, "the bridge's report of our subscription")
@@ -460,6 +466,9 @@ def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> No
             await c.close()
         asyncio.run(client())
     finally:
+        stop.set()
+        if spinner is not None:
+            spinner.join(timeout=10)
         executor.shutdown()
         rclpy.try_shutdown()
         lease.release()

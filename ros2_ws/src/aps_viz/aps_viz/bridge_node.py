@@ -48,6 +48,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 
+from .cdr import leading_state, leading_step
 from .scene import JSON_SCHEMA, SCENE_TOPIC, SCHEMA_NAME, Scene
 
 NAME = "bridge"
@@ -164,7 +165,7 @@ class BridgeNode(GraphNode):
             if topic == CLOCK:
                 self.server.broadcast_time(t)
             if scene_input is not None and self.scene is not None:
-                self._scene(topic, deserialize_message(data, scene_input), t)
+                self._scene(topic, data, scene_input, t)
 
         def cb(data: bytes) -> None:
             forward(data)
@@ -172,14 +173,21 @@ class BridgeNode(GraphNode):
             take_backlog(self._subs.get(topic), forward, TAKE_BATCH)
         return cb
 
-    def _scene(self, topic: str, msg: Any, t: int) -> None:
+    def _scene(self, topic: str, data: bytes, msg_type: type, t: int) -> None:
+        """Feed the scene the step (and the state) of a message, read from its bytes
+        (:mod:`aps_viz.cdr`; deserialized only if they are not plain CDR)."""
+        got = leading_step(data) if topic == CGM_MEASUREMENT else leading_state(data)
+        if got is None:
+            msg = deserialize_message(data, msg_type)
+            got = int(msg.step) if topic == CGM_MEASUREMENT else (int(msg.step),
+                                                                 list(msg.state)[:3])
         if topic == CGM_MEASUREMENT:
-            self.scene.on_transmission(int(msg.step))
+            self.scene.on_transmission(got)
         elif topic == PLANT_STATE:
-            self._truth = self._truth or len(msg.state) > 0
-            self.scene.on_state(int(msg.step), list(msg.state))
+            self._truth = self._truth or len(got[1]) > 0
+            self.scene.on_state(*got)
         elif not self._truth:  # a plant without a model state (a patient): the estimate
-            self.scene.on_state(int(msg.step), list(msg.state))
+            self.scene.on_state(*got)
         if self.scene_channel.has_sinks():
             full = self.listeners.new_subscriber(self.scene_channel.id())
             self.scene_channel.log(json.dumps(self.scene.update(t, full)).encode(),
