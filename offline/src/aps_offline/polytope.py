@@ -223,7 +223,13 @@ class Polytope:
     def contains_point(self, x: np.ndarray, rtol: float = DEFAULT_RTOL) -> bool:
         """True if ``H x <= h + tol``."""
         P = self.normalized()
-        return bool(np.all(P.H @ np.asarray(x, dtype=float) <= P.h + P.tol(rtol)))
+        # h + tol, asked for at every step of a run; tol follows scale(), which changes
+        # once the vertices are known
+        key = ("contains_bound", rtol, "vertices" in P._cache)
+        bound = P._cache.get(key)
+        if bound is None:
+            bound = P._cache[key] = P.h + P.tol(rtol)
+        return bool(np.all(P.H @ np.asarray(x, dtype=float) <= bound))
 
     def violation(self, x: np.ndarray) -> float:
         """Largest ``H_i x - h_i`` over normalized rows (``<= 0`` inside)."""

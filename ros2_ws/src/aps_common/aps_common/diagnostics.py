@@ -87,11 +87,10 @@ class DiagnosticsPublisher:
         self.node, self.collect, self.mode = node, collect, mode
         self.last_step = -1
         self._topic, self._step_time = DIAGNOSTICS, step_time
-        # The last array published and its shape: a node's statuses keep their structure
-        # from step to step, so only the values change (a fresh array of nested messages
-        # per node and step was a tenth of a composed lockstep day).
-        self._msg: Any = None
-        self._shape: tuple = ()
+        # The arrays published, by shape: a node's statuses keep their structure from step
+        # to step, so only the values change (a fresh array of nested messages per node and
+        # step was a tenth of a composed lockstep day).
+        self._msgs: dict[tuple, Any] = {}  # shape -> the array last published in it
         node.output(DIAGNOSTICS, DiagnosticArray)
         self._timer = None
         if mode == "realtime":
@@ -112,8 +111,9 @@ class DiagnosticsPublisher:
         stamp = self._step_time(step, self.node.sample_time_min)
         statuses = self.collect()
         shape = _shape(statuses)
-        if self._msg is not None and shape == self._shape:
-            update_message(self._msg, stamp, statuses)
-        else:
-            self._msg, self._shape = to_message(stamp, statuses), shape
-        self.node.publish(self._topic, self._msg)
+        msg = self._msgs.get(shape)
+        if msg is not None:
+            update_message(msg, stamp, statuses)
+        else:  # a node has a few shapes (the controller's with and without decisions)
+            msg = self._msgs[shape] = to_message(stamp, statuses)
+        self.node.publish(self._topic, msg)

@@ -106,6 +106,9 @@ class GraphNode(Node):
             self.persisted = json.loads(self.state_file.read_text())
         self.resume_step: int | None = self.persisted.get("resume_step")
         self.barrier.resume_step = self.resume_step
+        # Looked up once, not at every step's StepSync.
+        self._name = self.get_name()
+        self._kill_steps = {k["at_step"] for k in self.faults.kills if k["node"] == self._name}
 
     def _pub_events(self) -> PublisherEventCallbacks:
         return PublisherEventCallbacks(matched=self._on_matched)
@@ -138,14 +141,12 @@ class GraphNode(Node):
         """Announce that this node has finished ``step`` (and what it has published)."""
         if self.diagnostics is not None:
             self.diagnostics.on_step(step)
-        topics = list(self.counts)
         if self.state_file is not None:
             self._persist(step)
         self._sync_pub.publish(StepSync(
-            stamp=step_time(step, self.sample_time_min), step=step, node=self.get_name(),
-            topics=topics, published_counts=[self.counts[t] for t in topics]))
-        if self.resume_step is None and any(
-                k["node"] == self.get_name() and k["at_step"] == step for k in self.faults.kills):
+            stamp=step_time(step, self.sample_time_min), step=step, node=self._name,
+            topics=list(self.counts), published_counts=list(self.counts.values())))
+        if self.resume_step is None and step in self._kill_steps:
             self._die()
 
     def enable_diagnostics(self, collect: Callable[[], list], mode: str) -> None:
