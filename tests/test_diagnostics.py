@@ -1,28 +1,38 @@
-"""/diagnostics arrays: the publisher's in-place update equals a freshly built array."""
+"""/diagnostics arrays: the bytes the nodes publish decode to the array, with rclpy's layout
+(same length; rclpy's alignment padding is uninitialized memory, so bytes are not compared)."""
 
 from __future__ import annotations
 
-from aps_common.diagnostics import ERROR, OK, WARN, Status, _shape, to_message, update_message
+import pytest
+from aps_common.diagnostics import ERROR, OK, WARN, Status, serialize, to_message
 from aps_common.stamp import step_time
-from rclpy.serialization import serialize_message
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message, serialize_message
 
 
 def statuses(step: int, level: int, flag: bool) -> list[Status]:
-    return [Status("pump: delivery", level, f"message {step}",
-                   {"buffer_depth_steps": step % 4, "fallback": flag, "ratio": step / 7}),
-            Status("pump: other", OK, "", {"n": step}, hardware_id="hw")]
+    return [Status("pump: delivery", level, f"message {step}" * (step % 3),
+                   {"buffer_depth_steps": step % 4, "fallback": flag, "ratio": step / 7,
+                    "ünïcode µ": "C∞"}),
+            Status("pump: other", OK, "", {}, hardware_id="hw" * step),
+            Status("c", STALE_LEVEL, "x" * step, {"k" * step: "v"})]
 
 
-def test_update_in_place_serializes_as_a_fresh_array() -> None:
-    msg = to_message(step_time(0), statuses(0, OK, False))
-    for step, level, flag in [(1, WARN, True), (2, ERROR, False), (3, OK, True)]:
-        new = statuses(step, level, flag)
-        assert _shape(new) == _shape(statuses(0, OK, False))
-        update_message(msg, step_time(step), new)
-        assert serialize_message(msg) == serialize_message(to_message(step_time(step), new))
+STALE_LEVEL = 3
 
 
-def test_shape_tells_a_changed_structure() -> None:
-    a = [Status("controller: decision", OK, "", {"policy": "x"})]
-    b = [Status("controller: decision", OK, "", {"policy": "x", "latency_ms_last": 0.1})]
-    assert _shape(a) != _shape(b)
+@pytest.mark.parametrize("step", range(8))
+@pytest.mark.parametrize("level", [OK, WARN, ERROR])
+def test_serialize_equals_rclpy(step: int, level: int) -> None:
+    st = statuses(step, level, step % 2 == 0)
+    check(step, st)
+
+
+def check(step: int, st: list[Status]) -> None:
+    ours, want = serialize(step_time(step), st), to_message(step_time(step), st)
+    assert deserialize_message(ours, DiagnosticArray) == want
+    assert len(ours) == len(serialize_message(want))
+
+
+def test_empty_array() -> None:
+    check(5, [])

@@ -9,6 +9,7 @@ a pump on basal fallback), ERROR (the guarantee is at stake, e.g. a state outsid
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -58,20 +59,36 @@ def to_message(stamp: Any, statuses: list[Status]) -> Any:
         for s in statuses])
 
 
-def _shape(statuses: list[Status]) -> tuple:
-    """What fixes a DiagnosticArray's structure: names, hardware ids and value keys."""
-    return tuple((st.name, st.hardware_id, tuple(st.values)) for st in statuses)
+def _cdr_string(out: bytearray, text: str) -> None:
+    """Append a CDR string: 4-aligned uint32 length (with the NUL), the bytes, a NUL."""
+    b = text.encode()
+    out += b"\0" * (-len(out) % 4)  # the 4-byte encapsulation keeps offsets 4-aligned
+    out += struct.pack("<I", len(b) + 1)
+    out += b
+    out += b"\0"
 
 
-def update_message(msg: Any, stamp: Any, statuses: list[Status]) -> None:
-    """Set ``msg`` (built by :func:`to_message` from statuses of the same :func:`_shape`)
-    to what ``to_message(stamp, statuses)`` would build, in place."""
-    msg.header.stamp = stamp
-    for out, st in zip(msg.status, statuses):
-        out.level = bytes([st.level])
-        out.message = st.message
-        for kv, v in zip(out.values, st.values.values()):
-            kv.value = _text(v)
+def serialize(stamp: Any, statuses: list[Status]) -> bytes:
+    """The CDR bytes (little-endian, as rmw_fastrtps writes them) of
+    ``to_message(stamp, statuses)``: published as they are, without building the nested
+    messages rclpy would convert and serialize at every step (most of what a node's
+    diagnostics cost per step). Alignment padding is zero (rmw leaves it uninitialized)."""
+    out = bytearray(b"\0\x01\0\0")
+    out += struct.pack("<iI", stamp.sec, stamp.nanosec)
+    _cdr_string(out, "")  # header.frame_id
+    out += b"\0" * (-len(out) % 4)
+    out += struct.pack("<I", len(statuses))
+    for st in statuses:
+        out.append(st.level)
+        _cdr_string(out, st.name)
+        _cdr_string(out, st.message)
+        _cdr_string(out, st.hardware_id)
+        out += b"\0" * (-len(out) % 4)
+        out += struct.pack("<I", len(st.values))
+        for k, v in st.values.items():
+            _cdr_string(out, k)
+            _cdr_string(out, _text(v))
+    return bytes(out)
 
 
 class DiagnosticsPublisher:
@@ -87,10 +104,6 @@ class DiagnosticsPublisher:
         self.node, self.collect, self.mode = node, collect, mode
         self.last_step = -1
         self._topic, self._step_time = DIAGNOSTICS, step_time
-        # The arrays published, by shape: a node's statuses keep their structure from step
-        # to step, so only the values change (a fresh array of nested messages per node and
-        # step was a tenth of a composed lockstep day).
-        self._msgs: dict[tuple, Any] = {}  # shape -> the array last published in it
         node.output(DIAGNOSTICS, DiagnosticArray)
         self._timer = None
         if mode == "realtime":
@@ -108,12 +121,5 @@ class DiagnosticsPublisher:
             self._publish(self.last_step)
 
     def _publish(self, step: int) -> None:
-        stamp = self._step_time(step, self.node.sample_time_min)
-        statuses = self.collect()
-        shape = _shape(statuses)
-        msg = self._msgs.get(shape)
-        if msg is not None:
-            update_message(msg, stamp, statuses)
-        else:  # a node has a few shapes (the controller's with and without decisions)
-            msg = self._msgs[shape] = to_message(stamp, statuses)
-        self.node.publish(self._topic, msg)
+        self.node.publish(self._topic, serialize(
+            self._step_time(step, self.node.sample_time_min), self.collect()))
