@@ -34,7 +34,6 @@ from aps_msgs.msg import (
     InsulinSchedule,
     PlantState,
     PumpDelivery,
-    StepSync,
     TransmissionRequest,
 )
 
@@ -132,12 +131,11 @@ class InjectorNode(GraphNode):
                 math.isfinite(q.glucose_mg_dl) for q in msg.samples):
             self.last = msg
 
-    def _on_sync(self, msg: StepSync) -> None:
-        super()._on_sync(msg)
-        if msg.step < 0 or msg.step in self.done or self.run_info is None:
+    def _on_sync(self, step: int, node: str, topics: list[str], counts: list[int]) -> None:
+        super()._on_sync(step, node, topics, counts)
+        if step < 0 or step in self.done or self.run_info is None:
             return
-        self.done.add(msg.step)
-        step = msg.step
+        self.done.add(step)
         if self.role == "injector":
             for m in self.faults.malformed:
                 if m["step"] == step:

@@ -33,7 +33,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 
 from .faults import FaultError, load_fault_plan
-from .lockstep import Barrier
+from .lockstep import Barrier, decode_sync
 from .params import ParamError
 from .stamp import step_time
 from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
@@ -82,9 +82,11 @@ class GraphNode(Node):
         self._ready_reports = True  # until the run starts (see the module docstring)
         self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS,
                                                event_callbacks=self._pub_events())
+        # Raw: the barrier reads what it needs from the bytes (lockstep.decode_sync).
         self._sync_subs = {
-            sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
-                                                    DATA_QOS, event_callbacks=self._sub_events())
+            sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync_data,
+                                                    DATA_QOS, raw=True,
+                                                    event_callbacks=self._sub_events())
             for u in upstream}
         self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
                                  event_callbacks=self._sub_events())
@@ -227,10 +229,19 @@ class GraphNode(Node):
         tmp.write_text(json.dumps(state))
         os.replace(tmp, self.state_file)
 
-    def _on_sync(self, msg: StepSync) -> None:
-        if msg.step == READY_STEP:
+    def _on_sync_data(self, data: bytes) -> None:
+        sync = decode_sync(data)
+        if sync is None:  # not little-endian CDR: rclpy reads it
+            from rclpy.serialization import deserialize_message
+
+            m = deserialize_message(data, StepSync)
+            sync = (m.step, m.node, list(m.topics), list(m.published_counts))
+        self._on_sync(*sync)
+
+    def _on_sync(self, step: int, node: str, topics: list[str], counts: list[int]) -> None:
+        if step == READY_STEP:
             return
-        self.barrier.on_sync(msg.node, msg.step, list(msg.topics), list(msg.published_counts))
+        self.barrier.on_sync(node, step, topics, counts)
         if self.run_info is not None:
             self.progress()
 

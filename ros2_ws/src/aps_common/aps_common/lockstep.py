@@ -10,7 +10,43 @@ counted, so a lost message cannot deadlock the barrier.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
+
+
+def decode_sync(data: bytes) -> tuple[int, str, list[str], list[int]] | None:
+    """(step, node, topics, published_counts) of a StepSync's CDR bytes, read directly: the
+    StepSyncs are most of a lockstep step's messages, and rclpy's deserialization into a
+    message object cost more than the barrier's own work on them. Layout (XCDR1
+    little-endian, offsets from the 4-byte encapsulation header): stamp 0..8, int64 step
+    8..16, then string node, string[] topics, uint64[] published_counts (strings and
+    lengths 4-aligned, the uint64 elements 8-aligned). None if ``data`` is not
+    little-endian CDR or is too short (the caller deserializes it then)."""
+    if len(data) < 24 or data[0] != 0 or data[1] != 1:
+        return None
+    try:
+        unpack = struct.unpack_from
+        step = unpack("<q", data, 12)[0]
+        n = unpack("<I", data, 20)[0]
+        node = data[24:23 + n].decode()
+        pos = 24 + n
+        pos += -pos % 4  # the header is 4 bytes: buffer and payload offsets align alike
+        k = unpack("<I", data, pos)[0]
+        pos += 4
+        topics = []
+        for _ in range(k):
+            pos += -pos % 4
+            n = unpack("<I", data, pos)[0]
+            topics.append(data[pos + 4:pos + 3 + n].decode())
+            pos += 4 + n
+        pos += -pos % 4
+        c = unpack("<I", data, pos)[0]
+        pos += 4
+        pos += -(pos - 4) % 8
+        counts = list(unpack(f"<{c}Q", data, pos))
+    except (struct.error, UnicodeDecodeError):
+        return None
+    return step, node, topics, counts
 
 
 @dataclass
