@@ -407,7 +407,7 @@ class Monitor:
         """Process callbacks until some node announces a step (a StepSync of the run), at
         most ``timeout_s``. One call runs every callback up to it inside the executor: the
         harness loop then wakes a few times a step instead of once per callback (about 20 a
-        step, each with the loop's own checks, a tenth of a composed day)."""
+        step, each followed by the loop's own checks)."""
         from rclpy.task import Future
 
         self._step_future = Future()

@@ -38,24 +38,35 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+#: Longest wait of a node's spin loop [s]: how soon a signal's Python handler runs.
+SPIN_TIMEOUT_S = 0.1
+
+
 def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = None) -> int:
-    """Create the node from ``factory`` and spin it until shutdown.
+    """Create the node from ``factory`` and spin it until SIGINT, SIGTERM or the parent's
+    death (:func:`die_with_parent`).
 
     A :class:`ParamError` during construction is logged as one line and exits with 2.
-    SIGTERM is a clean shutdown like SIGINT (rclpy's handlers), as is the parent's death
-    (:func:`die_with_parent`), and ``node.finish()`` (if defined)
-    runs before the context is torn down.
+    ``node.finish()`` (if defined) runs before the context is torn down.
+
+    rclpy's C++ events executor: the wait-set executors rebuild their wait set over every
+    entity of the node (services, timers, subscriptions) at each wait, about half of a
+    node's CPU per lockstep step. Its ``spin()`` busy-loops without running callbacks in this
+    rclpy (Jazzy), so ``spin_once`` in a loop, which also lets Python signal handlers stop
+    it: with rclpy's own handlers, the KeyboardInterrupt reached this thread before rclpy's
+    signal thread had shut the context down, and the two shutdowns raced (a node exited 1
+    with "rcl_shutdown already called"). Here this thread alone shuts it down.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    # rclpy's own handlers for SIGINT and SIGTERM wake the executor's wait from C; a Python
-    # handler would only run once the wait returns, which an idle node (no timer, only
-    # matched events) never does.
     rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.ALL)
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
+    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
     die_with_parent()  # after the handlers: the parent's death is a clean shutdown
     try:
         node = factory()
@@ -63,21 +74,18 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
-    # rclpy's C++ events executor: the wait-set executors rebuild their wait set over every
-    # entity of the node (services, timers, subscriptions) at each wait, which was most of a
-    # node's CPU per lockstep step. Its spin() busy-loops without running callbacks in this
-    # rclpy (Jazzy), so spin_once in a loop; a signal's shutdown wakes the wait.
     executor = EventsExecutor()
     executor.add_node(node)
     try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=1.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+    except ExternalShutdownException:
         pass
     finally:
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
@@ -106,13 +114,13 @@ def run_draining_node(factory: Callable[[], Any], name: str,
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
     # The events executor, as run_node (these nodes subscribe to every topic: a wait-set
-    # executor's per-wait rebuild over ~20 entities was most of their CPU); it supports no
+    # executor's per-wait rebuild over ~20 entities was half of their CPU); it supports no
     # guard conditions: a node wakes itself from another thread with create_task.
     executor = EventsExecutor()
     executor.add_node(node)
     try:
         while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         node.drain(executor)
     finally:
         node.finish()
