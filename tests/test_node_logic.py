@@ -954,6 +954,7 @@ def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
     was still publishing ("publisher's context is invalid", exit 1, in most runs; rarely a
     node that survived SIGTERM until SIGKILL); aps_common.node_main's StopRequest ends the
     spin between two callbacks instead. Ten stops, each at a random point of the publishing."""
+    import select
     import signal
     import subprocess
     import sys
@@ -966,6 +967,10 @@ def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
         for _ in range(10):
             p = subprocess.Popen([sys.executable, "-c", _BUSY_NODE], env=env, text=True,
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            ready, _, _ = select.select([p.stdout], [], [], 60.0)  # bounded: a hung start
+            if not ready:
+                p.kill()
+                raise AssertionError("the busy node ran no callbacks for 60 s")
             assert p.stdout.readline().strip() == "spinning", p.stderr.read()
             p.send_signal(getattr(signal, sig))
             try:

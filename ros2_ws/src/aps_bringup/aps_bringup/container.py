@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import signal
 import sys
 from collections.abc import Iterable
 from typing import Any
@@ -97,6 +96,7 @@ def destroy_nodes(nodes: dict[str, Any], executor: Any | None = None) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-container``: build the listed nodes, spin until SIGINT/SIGTERM."""
     import rclpy
+    from aps_common.node_main import StopRequest
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -113,22 +113,22 @@ def main(argv: list[str] | None = None) -> int:
               f"choose from {', '.join(NODE_CLASSES)}", file=sys.stderr)
         return 2
     rclpy.init(args=[argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    signal.signal(signal.SIGINT, lambda sig, _f: stop.append(sig))
-    signal.signal(signal.SIGTERM, lambda sig, _f: stop.append(sig))
+    stop = StopRequest()  # as a node process stops (aps_common.node_main.run_node)
     executor = SingleThreadedExecutor()
+    stop.attach(executor)
     nodes: dict[str, Any] = {}
     code = 0
     try:
         build_nodes(names, executor, nodes)
         while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once()
         if "recorder" in nodes:
             nodes["recorder"].drain(executor)
     except ComposeError as exc:
         print(f"aps-container: error: {exc}", file=sys.stderr)
         code = 2
     finally:
+        stop.detach()
         stop_nodes(nodes, executor)
         executor.shutdown()
         destroy_nodes(nodes)

@@ -9,6 +9,7 @@ a pump on basal fallback), ERROR (the guarantee is at stake, e.g. a state outsid
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -58,6 +59,38 @@ def to_message(stamp: Any, statuses: list[Status]) -> Any:
         for s in statuses])
 
 
+def _cdr_string(out: bytearray, text: str) -> None:
+    """Append a CDR string: 4-aligned uint32 length (with the NUL), the bytes, a NUL."""
+    b = text.encode()
+    out += b"\0" * (-len(out) % 4)  # the 4-byte encapsulation keeps offsets 4-aligned
+    out += struct.pack("<I", len(b) + 1)
+    out += b
+    out += b"\0"
+
+
+def serialize(stamp: Any, statuses: list[Status]) -> bytes:
+    """The CDR bytes (little-endian, as rmw_fastrtps writes them) of
+    ``to_message(stamp, statuses)``: published as they are, without building the nested
+    messages rclpy would convert and serialize at every step (most of what a node's
+    diagnostics cost per step). Alignment padding is zero (rmw leaves it uninitialized)."""
+    out = bytearray(b"\0\x01\0\0")
+    out += struct.pack("<iI", stamp.sec, stamp.nanosec)
+    _cdr_string(out, "")  # header.frame_id
+    out += b"\0" * (-len(out) % 4)
+    out += struct.pack("<I", len(statuses))
+    for st in statuses:
+        out.append(st.level)
+        _cdr_string(out, st.name)
+        _cdr_string(out, st.message)
+        _cdr_string(out, st.hardware_id)
+        out += b"\0" * (-len(out) % 4)
+        out += struct.pack("<I", len(st.values))
+        for k, v in st.values.items():
+            _cdr_string(out, k)
+            _cdr_string(out, _text(v))
+    return bytes(out)
+
+
 class DiagnosticsPublisher:
     """Publishes ``collect()`` on ``/diagnostics`` through the node's counted outputs."""
 
@@ -65,10 +98,12 @@ class DiagnosticsPublisher:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock, ClockType
 
+        from .stamp import step_time
         from .topics import DIAGNOSTICS
 
         self.node, self.collect, self.mode = node, collect, mode
         self.last_step = -1
+        self._topic, self._step_time = DIAGNOSTICS, step_time
         node.output(DIAGNOSTICS, DiagnosticArray)
         self._timer = None
         if mode == "realtime":
@@ -86,8 +121,5 @@ class DiagnosticsPublisher:
             self._publish(self.last_step)
 
     def _publish(self, step: int) -> None:
-        from .stamp import step_time
-        from .topics import DIAGNOSTICS
-
-        self.node.publish(DIAGNOSTICS, to_message(
-            step_time(step, self.node.sample_time_min), self.collect()))
+        self.node.publish(self._topic, serialize(
+            self._step_time(step, self.node.sample_time_min), self.collect()))

@@ -33,7 +33,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 
 from .faults import FaultError, load_fault_plan
-from .lockstep import Barrier
+from .lockstep import Barrier, decode_sync
 from .params import ParamError
 from .stamp import step_time
 from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
@@ -82,9 +82,11 @@ class GraphNode(Node):
         self._ready_reports = True  # until the run starts (see the module docstring)
         self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS,
                                                event_callbacks=self._pub_events())
+        # Raw: the barrier reads what it needs from the bytes (lockstep.decode_sync).
         self._sync_subs = {
-            sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync,
-                                                    DATA_QOS, event_callbacks=self._sub_events())
+            sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync_data,
+                                                    DATA_QOS, raw=True,
+                                                    event_callbacks=self._sub_events())
             for u in upstream}
         self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
                                  event_callbacks=self._sub_events())
@@ -106,6 +108,9 @@ class GraphNode(Node):
             self.persisted = json.loads(self.state_file.read_text())
         self.resume_step: int | None = self.persisted.get("resume_step")
         self.barrier.resume_step = self.resume_step
+        # Looked up once, not at every step's StepSync.
+        self._name = self.get_name()
+        self._kill_steps = {k["at_step"] for k in self.faults.kills if k["node"] == self._name}
 
     def _pub_events(self) -> PublisherEventCallbacks:
         return PublisherEventCallbacks(matched=self._on_matched)
@@ -138,14 +143,12 @@ class GraphNode(Node):
         """Announce that this node has finished ``step`` (and what it has published)."""
         if self.diagnostics is not None:
             self.diagnostics.on_step(step)
-        topics = list(self.counts)
         if self.state_file is not None:
             self._persist(step)
         self._sync_pub.publish(StepSync(
-            stamp=step_time(step, self.sample_time_min), step=step, node=self.get_name(),
-            topics=topics, published_counts=[self.counts[t] for t in topics]))
-        if self.resume_step is None and any(
-                k["node"] == self.get_name() and k["at_step"] == step for k in self.faults.kills):
+            stamp=step_time(step, self.sample_time_min), step=step, node=self._name,
+            topics=list(self.counts), published_counts=list(self.counts.values())))
+        if self.resume_step is None and step in self._kill_steps:
             self._die()
 
     def enable_diagnostics(self, collect: Callable[[], list], mode: str) -> None:
@@ -226,10 +229,19 @@ class GraphNode(Node):
         tmp.write_text(json.dumps(state))
         os.replace(tmp, self.state_file)
 
-    def _on_sync(self, msg: StepSync) -> None:
-        if msg.step == READY_STEP:
+    def _on_sync_data(self, data: bytes) -> None:
+        sync = decode_sync(data)
+        if sync is None:  # not little-endian CDR: rclpy reads it
+            from rclpy.serialization import deserialize_message
+
+            m = deserialize_message(data, StepSync)
+            sync = (m.step, m.node, list(m.topics), list(m.published_counts))
+        self._on_sync(*sync)
+
+    def _on_sync(self, step: int, node: str, topics: list[str], counts: list[int]) -> None:
+        if step == READY_STEP:
             return
-        self.barrier.on_sync(msg.node, msg.step, list(msg.topics), list(msg.published_counts))
+        self.barrier.on_sync(node, step, topics, counts)
         if self.run_info is not None:
             self.progress()
 

@@ -89,6 +89,10 @@ class StopRequest:
         return bool(self.signals)
 
 
+#: Longest single wait of a node's spin loop [s] (see run_node: a work-around, not a poll).
+SPIN_TIMEOUT_S = 1.0
+
+
 def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = None) -> int:
     """Create the node from ``factory`` and spin it until it is told to stop.
 
@@ -105,7 +109,8 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     harness's SIGKILL. Here a callback is never cut in half and one thread shuts down.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=argv if argv is not None else sys.argv,
@@ -118,12 +123,18 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMS
-    executor = SingleThreadedExecutor()
+    # rclpy's C++ events executor: the wait-set executors rebuild their wait set over every
+    # entity of the node at each wait, about half of a node's CPU per lockstep step (the
+    # recorder and bridge subscribe to every topic: more). Its spin(), and spin_once()
+    # without a timeout, busy-loop without running callbacks in this rclpy (Jazzy), hence
+    # spin_once with a timeout in a loop; the timeout is not how a stop is seen (the
+    # StopRequest's task wakes the executor at once), so it can be long.
+    executor = EventsExecutor()
     executor.add_node(node)
     stop.attach(executor)
     try:
         while not stop and rclpy.ok():
-            executor.spin_once()
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         drain = getattr(node, "drain", None)
         if drain is not None:
             drain(executor)
