@@ -8,9 +8,14 @@ controller keeps from the 5-min CGM samples and the delivered insulin.
   only when the residual left W.
 * :class:`Predictor`, a steady-state Kalman filter on the identified model (insulin channel
   ``K z^-3/((1-p1 z^-1)(1-p2 z^-1)^2)`` driven by all insulin above basal including boluses, meal
-  channel ``Km z^-d/((1-q1 z^-1)(1-q2 z^-1))`` driven by the announced carbohydrate). Its state
-  carries the insulin and carbohydrate on board, so its free response is the glucose they
-  will still cause; the controller's long-horizon cost uses it.
+  channel ``Km z^-d/((1-q1 z^-1)(1-q2 z^-1))`` driven by the announced carbohydrate) plus an
+  output disturbance ``δ`` with a damped trend ``s`` (``δ⁺ = δ + s``, ``s⁺ = φ s + η``, a
+  random walk on δ too). Its state carries the insulin and carbohydrate on board, so its free
+  response is the glucose they will still cause plus the current offset and a trend that
+  dies out (at most ``φ/(1-φ)`` steps of it); the controller's long-horizon cost uses it.
+  The process noise enters only δ and s, never the insulin and meal chains: those are driven
+  by the known inputs alone (noise there, through poles near 1, turned CGM noise into
+  predicted swings of hundreds of mg/dL over 3 h and the plan dosed insulin into lows).
 
 Like today's estimator (``aps_plant.estimator``), these are updated at every CGM sample.
 """
@@ -23,9 +28,12 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-#: Measurement noise [mg/dL] (simglucose GuardianRT, as aps_plant.estimator) and process noise.
+#: Measurement noise [mg/dL] (simglucose GuardianRT, as aps_plant.estimator).
 SIGMA_V = 11.7
-SIGMA_P = (1.0, 0.0, 1.0)
+#: Process noise [mg/dL per step] of the output offset δ and of its trend s, and the trend's
+#: damping φ per step (a trend seen now is extrapolated for about 1/(1-φ) steps, not 3 h).
+SIGMA_P = (1.0, 0.5)
+TREND_DAMPING = 0.9
 
 
 @dataclass(frozen=True)
@@ -76,9 +84,11 @@ class PatientDesign:
 
         return system_from_dict(self.doc, self.path)
 
-    def predictor_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A, B, C) of the predictor: state (insulin 3, meal max(2, d)), inputs (insulin above
-        basal [U/h], carbohydrate [g/step]), output glucose deviation from Gb [mg/dL]."""
+    def predictor_matrices(self, phi: float = TREND_DAMPING
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, C) of the predictor: state (insulin 3, meal max(2, d), offset δ, trend s),
+        inputs (insulin above basal [U/h], carbohydrate [g/step]), output glucose deviation
+        from Gb [mg/dL] (insulin and meal channels plus δ)."""
         den = np.polymul([1.0, -self.p1], np.polymul([1.0, -self.p2], [1.0, -self.p2]))
         Ai = np.array([-den[1:], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         nm = max(2, self.d)
@@ -86,13 +96,14 @@ class PatientDesign:
         Am = np.zeros((nm, nm))
         Am[0, :2] = -dm[1:]
         Am[1:, :-1] = np.eye(nm - 1)
-        n = 3 + nm
+        n = 3 + nm + 2
         A = np.zeros((n, n))
-        A[:3, :3], A[3:, 3:] = Ai, Am
+        A[:3, :3], A[3:3 + nm, 3:3 + nm] = Ai, Am
+        A[-2, -2], A[-2, -1], A[-1, -1] = 1.0, 1.0, float(phi)
         B = np.zeros((n, 2))
         B[0, 0], B[3, 1] = self.K, 1.0
         C = np.zeros((1, n))
-        C[0, 2], C[0, 3 + self.d - 1] = 1.0, self.Km
+        C[0, 2], C[0, 3 + self.d - 1], C[0, -2] = 1.0, self.Km, 1.0
         return A, B, C
 
 
@@ -121,19 +132,18 @@ class Predictor:
     """Steady-state Kalman filter on the identified insulin + meal model."""
 
     def __init__(self, des: PatientDesign, cgm0: float, sigma_v: float = SIGMA_V,
-                 sigma_p: tuple[float, float, float] = SIGMA_P) -> None:
+                 sigma_p: tuple[float, float] = SIGMA_P) -> None:
         self.A, self.B, self.C = des.predictor_matrices()
         n = self.A.shape[0]
         Q = np.zeros((n, n))
-        Q[:3, :3] = np.diag(np.square(sigma_p))
+        Q[-2:, -2:] = np.diag(np.square(sigma_p))  # only the offset and its trend
         P = solve_discrete_are(self.A.T, self.C.T, Q, np.atleast_2d(sigma_v ** 2))
         S = float((self.C @ P @ self.C.T)[0, 0]) + sigma_v ** 2
         self.L = (P @ self.C.T)[:, 0] / S
         self.gb = des.gb
-        # Start at the sample: the glucose offset as the insulin channel's steady state.
-        y0 = float(cgm0) - des.gb
+        # Start at the sample: nothing on board (steady state on basal), the offset δ = y0.
         self.x = np.zeros(n)
-        self.x[:3] = y0
+        self.x[-2] = float(cgm0) - des.gb
 
     def update(self, insulin_u_per_h: float, carbs_g: float, cgm: float) -> np.ndarray:
         """One step with the delivered insulin above basal (boluses included, U/h) and the
