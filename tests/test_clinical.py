@@ -342,3 +342,85 @@ def test_adaptive_horizon_without_lps_equals_tau() -> None:
     for z in [*pts, *V]:
         j, _ = tau(des.system(), C, z, j_max=ctrl.cfg.adaptive_max)
         assert ctrl.planned_horizon(z) == max(j, 1)
+
+
+# ----- the fixes of the per-patient lows (issue 10, target: < 54 mg/dL <= 1 % for everyone) ------
+
+def test_run_to_run_factor_reduces_the_bolus_after_a_low_only() -> None:
+    from aps_controller.bolus import FACTOR_MIN, NADIR_MG_DL, NADIR_WINDOW_STEPS, R2R_GAIN
+
+    cr, cf = 10.0, 40.0
+    calc = BolusCalculator(cr, cf)
+    b = calc.bolus(60.0, 120.0)
+    assert b == pytest.approx(6.0)
+    calc.meal_bolus_given(b)
+    for k in range(NADIR_WINDOW_STEPS[1]):      # in range all the time: no change
+        calc.record(0.0, 100.0)
+    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0)
+    calc.meal_bolus_given(6.0)
+    nadir = 50.0
+    for k in range(NADIR_WINDOW_STEPS[1]):
+        # a low inside the first hour is not the bolus's; the later one is
+        g = 40.0 if k < NADIR_WINDOW_STEPS[0] - 1 else (nadir if k == 30 else 110.0)
+        calc.record(0.0, g)
+    # By hand: 6 U had (90 - 50) / 40 = 1 U too much; f = 1 - 0.5 * 1 / 6.
+    excess = (NADIR_MG_DL - nadir) / cf
+    f = 1.0 - R2R_GAIN * excess / 6.0
+    assert calc.factor == pytest.approx(f) and f < 1.0
+    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0 * f)
+    # A high nadir after a meal never raises the dose (the temp basal corrects highs).
+    calc.meal_bolus_given(6.0 * f)
+    for _ in range(NADIR_WINDOW_STEPS[1]):
+        calc.record(0.0, 250.0)
+    assert calc.factor == pytest.approx(f)
+    # The next meal bolus closes a window early; repeated lows stop at FACTOR_MIN.
+    for _ in range(20):
+        calc.meal_bolus_given(5.0)
+        for _ in range(NADIR_WINDOW_STEPS[0] + 1):
+            calc.record(0.0, 20.0)
+    calc.meal_bolus_given(0.0)
+    assert calc.factor == pytest.approx(FACTOR_MIN)
+
+
+def test_predictor_does_not_extrapolate_cgm_noise() -> None:
+    """With no insulin and no meal, CGM noise around Gb must not make the predictor expect
+    large excursions 3 h ahead (the earlier filter, process noise through the insulin chain's
+    poles near 1, predicted swings of hundreds of mg/dL)."""
+    from aps_controller.clinical_model import SIGMA_V, Predictor
+
+    for f in (DESIGNS[0], DESIGNS[22], DESIGNS[27]):
+        des = PatientDesign.load(f)
+        pred = Predictor(des, des.gb)
+        A36 = np.linalg.matrix_power(pred.A, 36)
+        rng = np.random.default_rng(3)
+        worst = 0.0
+        for _ in range(600):
+            pred.update(0.0, 0.0, des.gb + rng.normal(0.0, SIGMA_V))
+            worst = max(worst, abs(float((pred.C @ A36 @ pred.x)[0])))
+        assert worst < 3 * SIGMA_V, (f.stem, worst)
+
+
+def test_no_temp_basal_above_basal_when_glucose_is_low() -> None:
+    """At a filtered glucose below 90 mg/dL with 60 g of carbohydrate announced and no bolus,
+    the QP's plan adds insulin (checked with the rule switched off); the decision does not."""
+    from aps_controller.decision import ClinicalSettings
+
+    des = PatientDesign.load(DESIGNS[0])
+    s = des.system()
+    C = max_rci(s).set.minimal()
+    alpha = safe_time(s, C, j_max=6).alpha
+    z = C.vertices().mean(axis=0)
+    on = ClinicalController(des, C, alpha, "self-triggered")
+    off = ClinicalController(des, C, alpha, "self-triggered",
+                             ClinicalSettings(no_high_temp_mg_dl=0.0))
+    for glucose in (85.0, 200.0):
+        x = np.zeros(on.Ap.shape[0])
+        x[-2] = glucose - des.gb          # the offset: filtered glucose = ``glucose``
+        assert des.gb + float((on.Cp @ x)[0]) == pytest.approx(glucose)
+        d_off = off.decide(0, z, x, (0.0, 60.0))
+        d_on = on.decide(0, z, x, (0.0, 60.0))
+        assert np.max(d_off.inputs) > 0.0, "the QP doses for the meal"
+        if glucose < on.cfg.no_high_temp_mg_dl:
+            assert np.all(d_on.inputs <= 1e-12) and d_on.status == "no-high-temp"
+        else:
+            assert np.allclose(d_on.inputs, d_off.inputs)

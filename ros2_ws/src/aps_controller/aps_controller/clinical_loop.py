@@ -13,7 +13,10 @@ the same logic.
    announced meal (the patient's announcement wakes the loop; the carbohydrate itself never
    passes through the CGM).
 3. **Bolus**: an announced meal gets a bolus from the patient's CR and CF, minus insulin on
-   board, within the pump's bolus limits and increments (:mod:`aps_controller.bolus`).
+   board, times the patient's run-to-run dose factor (learnt from the filtered glucose's
+   nadir after earlier meal boluses), within the pump's bolus limits and increments
+   (:mod:`aps_controller.bolus`); its correction uses the lower of the CGM now and the
+   predictor's glucose in 30 min (so a falling glucose gets less insulin).
 4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
    deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
    announced carbohydrate of this step; it sets the next transmission.
@@ -110,7 +113,7 @@ class ClinicalLoop:
         rate = rate_basal_u_per_min + rate_bolus_u_per_min
         w = self.zst.update((rate_basal_u_per_min - self.basal) * 60.0, cgm_next)
         self.pred.update((rate - self.basal) * 60.0, self.announced.get(k, 0.0), cgm_next)
-        self.calc.record((rate - self.basal) * 5.0)
+        self.calc.record((rate - self.basal) * 5.0, self.pred.glucose())
         self.step = k + 1
         return w
 
@@ -121,7 +124,14 @@ class ClinicalLoop:
         if step != self.step:
             raise ValueError(f"decision at step {step} but the states are at step {self.step}")
         carbs = self.announced.get(step, 0.0)
-        bolus = self.calc.bolus(carbs, cgm) if step in self.announced else 0.0
+        bolus = 0.0
+        if step in self.announced:
+            # Dose for the lower of the glucose now and the one predicted in 30 min (insulin
+            # and carbohydrate on board, the trend): a falling glucose gets less insulin,
+            # a rising one no more than now.
+            g30 = float(self.ctrl.predicted(self.pred.x, np.zeros(6))[-1])
+            bolus = self.calc.bolus(carbs, min(cgm, g30))
+            self.calc.meal_bolus_given(bolus)
         d = self.ctrl.decide(step, self.zst.z, self.pred.x, (12.0 * bolus, carbs))
         self.next_transmission_step = d.next_transmission_step
         return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),

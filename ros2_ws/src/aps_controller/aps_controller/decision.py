@@ -46,6 +46,10 @@ see :mod:`aps_controller.clinical_model`). At a transmission at step t:
 7. **Predictive low-glucose suspend** (last line): if ŷ with the plan falls below ``plgs_mg_dl``
    (80) within ``plgs_steps`` (6 steps, 30 min), the first j inputs become the suspension u_min
    = -basal, if that sequence satisfies the robust rows (otherwise the QP's plan stays; counted).
+   Otherwise, while the filtered glucose now is below ``no_high_temp_mg_dl`` (90), no input of
+   the first j exceeds basal (status ``no-high-temp``): insulin given into a low cannot be
+   taken back, and a rebound the identified model predicts (e.g. from a long suspension)
+   is not a reason to dose (OpenAPS's rule too), again only if the robust rows hold.
 """
 
 from __future__ import annotations
@@ -324,6 +328,8 @@ class Controller:
 ZONE_MG_DL = (90.0, 140.0)
 PLGS_MG_DL = 80.0
 PLGS_STEPS = 6
+#: Below this filtered glucose [mg/dL] no temp basal above basal (step 7).
+NO_HIGH_TEMP_MG_DL = 90.0
 
 
 @dataclass(frozen=True)
@@ -338,6 +344,7 @@ class ClinicalSettings:
     rho: float = 200.0
     plgs_mg_dl: float = PLGS_MG_DL
     plgs_steps: int = PLGS_STEPS
+    no_high_temp_mg_dl: float = NO_HIGH_TEMP_MG_DL
     adaptive_max: int = 12
 
 
@@ -561,6 +568,12 @@ class ClinicalController:
                 self.plgs_count += 1
             else:
                 self.plgs_blocked += 1
+        elif (self.des.gb + float((self.Cp @ np.asarray(xhat, dtype=float))[0])
+              < self.cfg.no_high_temp_mg_dl and np.any(u[:n_plan] > 0.0)):
+            capped = u.copy()
+            capped[:n_plan] = np.minimum(capped[:n_plan], 0.0)
+            if not inside or self._robust_ok(z, capped, n_plan):
+                u, status = capped, "no-high-temp"
         nxt = step + (j if inside else 1)
         return Decision(step, u[:n_plan].reshape(-1, 1), j if inside else 1, nxt, inside,
                         status, time.perf_counter() - t0)
