@@ -347,7 +347,7 @@ def test_adaptive_horizon_without_lps_equals_tau() -> None:
 # ----- the fixes of the per-patient lows (issue 10, target: < 54 mg/dL <= 1 % for everyone) ------
 
 def test_run_to_run_factor_reduces_the_bolus_after_a_low_only() -> None:
-    from aps_controller.bolus import FACTOR_MIN, NADIR_MG_DL, NADIR_WINDOW_STEPS, R2R_GAIN
+    from aps_controller.bolus import FACTOR_MIN, NADIR_MG_DL, NADIR_WINDOW_STEPS
 
     cr, cf = 10.0, 40.0
     calc = BolusCalculator(cr, cf)
@@ -363,9 +363,9 @@ def test_run_to_run_factor_reduces_the_bolus_after_a_low_only() -> None:
         # a low inside the first hour is not the bolus's; the later one is
         g = 40.0 if k < NADIR_WINDOW_STEPS[0] - 1 else (nadir if k == 30 else 110.0)
         calc.record(0.0, g)
-    # By hand: 6 U had (90 - 50) / 40 = 1 U too much; f = 1 - 0.5 * 1 / 6.
+    # By hand: 6 U had (90 - 50) / 40 = 1 U too much; f = 1 - 1 / 6.
     excess = (NADIR_MG_DL - nadir) / cf
-    f = 1.0 - R2R_GAIN * excess / 6.0
+    f = 1.0 - excess / 6.0
     assert calc.factor == pytest.approx(f) and f < 1.0
     assert calc.bolus(60.0, 120.0) == pytest.approx(6.0 * f)
     # A high nadir after a meal never raises the dose (the temp basal corrects highs).
@@ -373,6 +373,19 @@ def test_run_to_run_factor_reduces_the_bolus_after_a_low_only() -> None:
     for _ in range(NADIR_WINDOW_STEPS[1]):
         calc.record(0.0, 250.0)
     assert calc.factor == pytest.approx(f)
+    # A nadir between LOW (80) and 90 is not a low: no change.
+    calc.meal_bolus_given(5.0)
+    for _ in range(NADIR_WINDOW_STEPS[1]):
+        calc.record(0.0, 85.0)
+    assert calc.factor == pytest.approx(f)
+    # The insulin on board shares the blame: 2 U on board + 2 U bolus, 1 U too much.
+    on_board = BolusCalculator(cr, cf)
+    on_board.record(2.0 / iob_fraction(5.0))     # leaves exactly 2 U on board
+    assert on_board.iob() == pytest.approx(2.0)
+    on_board.meal_bolus_given(2.0)
+    for _ in range(NADIR_WINDOW_STEPS[1]):
+        on_board.record(0.0, 50.0)
+    assert on_board.factor == pytest.approx(1.0 - 1.0 / 4.0)
     # The next meal bolus closes a window early; repeated lows stop at FACTOR_MIN.
     for _ in range(20):
         calc.meal_bolus_given(5.0)

@@ -20,8 +20,8 @@ clinical loop passes the lower of the CGM and the glucose predicted in 30 min):
    meal bolus ``B`` (>= 1 U, given with ``I`` U on board) the filtered glucose from 1 h to
    the end of insulin action (DIA) is watched, until then or the next meal bolus; a nadir
    ``N`` below 80 mg/dL says the insulin had ``X = (90 - N) / CF`` U too much (90: the
-   controller's zone), and ``f ← max(f_min, f · (1 - g · min(1, X / (B + I))))``
-   (g = 0.5, f_min = 0.4). f only decreases: a bolus cannot be taken back, while a meal left
+   controller's zone), and ``f ← max(f_min, f · (1 - min(1, X / (B + I))))`` (the whole
+   estimated excess, as a fraction of that insulin; f_min = 0.4). f only decreases: a bolus cannot be taken back, while a meal left
    high is the controller's to correct with temp basal (so never more than the prescribed
    dose, and at least 40 % of it).
 
@@ -45,11 +45,10 @@ REVERSE_BELOW_MG_DL = 100.0
 STEP_MIN = 5.0
 #: Run-to-run dose factor (step 6): a nadir below LOW counts, X is measured from NADIR
 #: [mg/dL], window [steps after the bolus: 1 h to
-#: DIA], gain, lower bound of f, and the smallest bolus [U] whose nadir is attributed to it.
+#: DIA], lower bound of f, and the smallest bolus [U] whose nadir is attributed to it.
 LOW_MG_DL = 80.0
 NADIR_MG_DL = 90.0
 NADIR_WINDOW_STEPS = (12, math.ceil(DIA_MIN / STEP_MIN))
-R2R_GAIN = 0.5
 FACTOR_MIN = 0.4
 R2R_MIN_BOLUS_U = 1.0
 
@@ -122,7 +121,7 @@ class BolusCalculator:
         if w is None or not w[2] < LOW_MG_DL:
             return
         excess = (NADIR_MG_DL - w[2]) / self.cf
-        self.factor = max(FACTOR_MIN, self.factor * (1.0 - R2R_GAIN * min(1.0, excess / w[0])))
+        self.factor = max(FACTOR_MIN, self.factor * (1.0 - min(1.0, excess / w[0])))
 
     def iob(self) -> float:
         """Insulin on board [U] now (after the recorded steps)."""
