@@ -239,10 +239,18 @@ def test_study_two_patients_one_day(tmp_path: Path) -> None:
     # Determinism: the same command gives the same table.
     again = _study(tmp_path / "b", "periodic,self-triggered,bb,basal")
     assert again == rows
-    # Unannounced: no bolus from our controller.
+    # Unannounced: no meal bolus; only unannounced-meal corrections, each at a transmission
+    # and at least UAM_GAP_STEPS after the last.
+    from aps_controller.clinical_loop import UAM_GAP_STEPS
+
     un = _study(tmp_path / "c", "self-triggered", ["--no-announce"])
-    t = json.loads((tmp_path / "c" / "traces" / "adult001_self-triggered.json").read_text())
-    assert sum(t["bolus_u"]) == 0.0 and un[0]["policy"] == "self-triggered"
+    assert un[0]["policy"] == "self-triggered"
+    for p in ("adult001", "child002"):
+        t = json.loads((tmp_path / "c" / "traces" / f"{p}_self-triggered.json").read_text())
+        assert t["announced"] == []
+        given = [k for k, b in enumerate(t["bolus_u"]) if b > 0]
+        assert set(given) <= set(t["transmissions"])
+        assert all(b - a >= UAM_GAP_STEPS for a, b in itertools.pairwise(given))
 
 
 @pytest.mark.parametrize("cmd", [
@@ -437,3 +445,37 @@ def test_no_temp_basal_above_basal_when_glucose_is_low() -> None:
             assert np.all(d_on.inputs <= 1e-12) and d_on.status == "no-high-temp"
         else:
             assert np.allclose(d_on.inputs, d_off.inputs)
+
+
+def test_unannounced_rise_gets_a_partial_correction_once() -> None:
+    from aps_controller.clinical_loop import (
+        UAM_FRACTION,
+        UAM_GAP_STEPS,
+        ClinicalLoop,
+        load_clinical,
+    )
+
+    des, C, alpha = load_clinical(DESIGNS[0])
+    basal = des.basal_u_per_h / 60.0
+
+    def run(glucose: list[float]) -> tuple[ClinicalLoop, list[float]]:
+        loop = ClinicalLoop(des, C, alpha, "periodic", cgm0=glucose[0],
+                            pump=PumpModel.named(des.pump))
+        boluses = []
+        for k, g in enumerate(glucose[1:]):
+            expect = UAM_FRACTION * loop.calc.bolus(0.0, loop.pred.glucose())
+            plan = loop.decide(k, glucose[k])
+            boluses.append(plan.bolus_u)
+            if plan.bolus_u > 0:
+                assert plan.bolus_u == pytest.approx(expect) and expect > 0
+            loop.advance(basal, plan.bolus_u / 5.0, g)
+        return loop, boluses
+
+    flat = [240.0] * 60
+    _, b_flat = run(flat)
+    assert sum(b_flat) == 0.0, "high but not rising: no meal"
+    rising = [150.0 + 10.0 * k for k in range(12)] + [270.0] * 60
+    _, b_rise = run(rising)
+    given = [k for k, b in enumerate(b_rise) if b > 0]
+    assert given, "a 10 mg/dL per 5 min rise above 180 is a meal"
+    assert all(b - a >= UAM_GAP_STEPS for a, b in itertools.pairwise(given))

@@ -16,7 +16,11 @@ the same logic.
    board, times the patient's run-to-run dose factor (learnt from the filtered glucose's
    nadir after earlier meal boluses), within the pump's bolus limits and increments
    (:mod:`aps_controller.bolus`); its correction uses the lower of the CGM now and the
-   predictor's glucose in 30 min (so a falling glucose gets less insulin).
+   predictor's glucose in 30 min (so a falling glucose gets less insulin). Without an
+   announcement, a rise that looks like an unannounced meal (filtered glucose above 180 mg/dL,
+   up by 30 mg/dL in 30 min, no bolus for 3 h) gets 30 % of the calculator's correction
+   (IOB-aware, dose factor included; it does not teach the dose factor, which learns from
+   meal boluses).
 4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
    deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
    announced carbohydrate of this step; it sets the next transmission.
@@ -26,6 +30,7 @@ the same logic.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +39,14 @@ import numpy as np
 from .bolus import BolusCalculator
 from .clinical_model import PatientDesign, Predictor, RobustState
 from .decision import ClinicalController, ClinicalSettings
+
+#: Unannounced-meal correction (step 3): glucose above [mg/dL], rise [mg/dL] over steps, no
+#: bolus within [steps], and the fraction of the calculator's correction given.
+UAM_ABOVE_MG_DL = 180.0
+UAM_RISE_MG_DL = 30.0
+UAM_RISE_STEPS = 6
+UAM_GAP_STEPS = 36
+UAM_FRACTION = 0.3
 
 
 def load_clinical(path: str | Path):
@@ -83,6 +96,9 @@ class ClinicalLoop:
         self.next_transmission_step = 0
         #: The step whose CGM sample the states have taken last.
         self.step = 0
+        #: Filtered glucose of the last UAM_RISE_STEPS + 1 steps, and the last bolus's step.
+        self._recent: deque[float] = deque(maxlen=UAM_RISE_STEPS + 1)
+        self._last_bolus_step = -10 ** 9
 
     def start(self, cgm0: float) -> None:
         """The states from the first CGM sample (step 0): steady state on basal assumed."""
@@ -113,7 +129,9 @@ class ClinicalLoop:
         rate = rate_basal_u_per_min + rate_bolus_u_per_min
         w = self.zst.update((rate_basal_u_per_min - self.basal) * 60.0, cgm_next)
         self.pred.update((rate - self.basal) * 60.0, self.announced.get(k, 0.0), cgm_next)
-        self.calc.record((rate - self.basal) * 5.0, self.pred.glucose())
+        g = self.pred.glucose()
+        self.calc.record((rate - self.basal) * 5.0, g)
+        self._recent.append(g)
         self.step = k + 1
         return w
 
@@ -131,12 +149,28 @@ class ClinicalLoop:
             # a rising one no more than now.
             g30 = float(self.ctrl.predicted(self.pred.x, np.zeros(6))[-1])
             bolus = self.calc.bolus(carbs, min(cgm, g30))
+        elif self.unannounced_meal(step):
+            # A fraction of the correction only: the rise may be near the meal's peak, and a
+            # larger one (50 %) took children below 54 mg/dL in unannounced runs.
+            bolus = UAM_FRACTION * self.calc.bolus(0.0, self.pred.glucose())
+        if step in self.announced:
             self.calc.meal_bolus_given(bolus)
+        if bolus > 0.0:
+            self._last_bolus_step = step
         d = self.ctrl.decide(step, self.zst.z, self.pred.x, (12.0 * bolus, carbs))
         self.next_transmission_step = d.next_transmission_step
         return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),
                             d.next_transmission_step, d.inside_invariant, d.status,
                             d.solve_time_s)
+
+    def unannounced_meal(self, step: int) -> bool:
+        """Step 3 without an announcement: does the filtered glucose look like an unannounced
+        meal at ``step`` (above UAM_ABOVE_MG_DL, risen by more than UAM_RISE_MG_DL over the
+        last UAM_RISE_STEPS steps, no bolus within UAM_GAP_STEPS)?"""
+        if step - self._last_bolus_step < UAM_GAP_STEPS or len(self._recent) <= UAM_RISE_STEPS:
+            return False
+        return (self._recent[-1] > UAM_ABOVE_MG_DL
+                and self._recent[-1] - self._recent[0] > UAM_RISE_MG_DL)
 
     def forget_before(self, step: int) -> None:
         """Drop announcements of steps before ``step`` (bounded memory on long runs)."""
