@@ -451,6 +451,7 @@ def test_unannounced_rise_gets_a_partial_correction_once() -> None:
     from aps_controller.clinical_loop import (
         UAM_FRACTION,
         UAM_GAP_STEPS,
+        UAM_MEAL_GAP_STEPS,
         ClinicalLoop,
         load_clinical,
     )
@@ -458,15 +459,18 @@ def test_unannounced_rise_gets_a_partial_correction_once() -> None:
     des, C, alpha = load_clinical(DESIGNS[0])
     basal = des.basal_u_per_h / 60.0
 
-    def run(glucose: list[float]) -> tuple[ClinicalLoop, list[float]]:
+    def run(glucose: list[float], meal_at: int | None = None
+            ) -> tuple[ClinicalLoop, list[float]]:
         loop = ClinicalLoop(des, C, alpha, "periodic", cgm0=glucose[0],
                             pump=PumpModel.named(des.pump))
+        if meal_at is not None:
+            loop.announce(meal_at, 40.0)
         boluses = []
         for k, g in enumerate(glucose[1:]):
             expect = UAM_FRACTION * loop.calc.bolus(0.0, loop.pred.glucose())
             plan = loop.decide(k, glucose[k])
             boluses.append(plan.bolus_u)
-            if plan.bolus_u > 0:
+            if plan.bolus_u > 0 and k != meal_at:
                 assert plan.bolus_u == pytest.approx(expect) and expect > 0
             loop.advance(basal, plan.bolus_u / 5.0, g)
         return loop, boluses
@@ -479,3 +483,10 @@ def test_unannounced_rise_gets_a_partial_correction_once() -> None:
     given = [k for k, b in enumerate(b_rise) if b > 0]
     assert given, "a 10 mg/dL per 5 min rise above 180 is a meal"
     assert all(b - a >= UAM_GAP_STEPS for a, b in itertools.pairwise(given))
+    # The same rise after an announced meal's bolus is that meal's: no correction within DIA.
+    late = [150.0] * 20 + rising
+    _, b_meal = run(late, meal_at=0)
+    assert b_meal[0] > 0.0
+    dia_steps = int(np.ceil(DIA_MIN / 5.0))
+    assert UAM_MEAL_GAP_STEPS == dia_steps
+    assert all(b == 0.0 for b in b_meal[1:dia_steps])

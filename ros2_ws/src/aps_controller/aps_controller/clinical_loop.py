@@ -18,7 +18,8 @@ the same logic.
    (:mod:`aps_controller.bolus`); its correction uses the lower of the CGM now and the
    predictor's glucose in 30 min (so a falling glucose gets less insulin). Without an
    announcement, a rise that looks like an unannounced meal (filtered glucose above 180 mg/dL,
-   up by 30 mg/dL in 30 min, no bolus for 3 h) gets 30 % of the calculator's correction
+   up by 30 mg/dL in 30 min, no such correction for 3 h and no meal bolus within the insulin's
+   duration of action: a late rise then is that meal's) gets 30 % of the calculator's correction
    (IOB-aware, dose factor included; it does not teach the dose factor, which learns from
    meal boluses).
 4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
@@ -30,22 +31,25 @@ the same logic.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .bolus import BolusCalculator
+from .bolus import DIA_MIN, BolusCalculator
 from .clinical_model import PatientDesign, Predictor, RobustState
 from .decision import ClinicalController, ClinicalSettings
 
 #: Unannounced-meal correction (step 3): glucose above [mg/dL], rise [mg/dL] over steps, no
-#: bolus within [steps], and the fraction of the calculator's correction given.
+#: such correction within UAM_GAP_STEPS nor a meal bolus within UAM_MEAL_GAP_STEPS (DIA),
+#: and the fraction of the calculator's correction given.
 UAM_ABOVE_MG_DL = 180.0
 UAM_RISE_MG_DL = 30.0
 UAM_RISE_STEPS = 6
 UAM_GAP_STEPS = 36
+UAM_MEAL_GAP_STEPS = math.ceil(DIA_MIN / 5.0)
 UAM_FRACTION = 0.3
 
 
@@ -96,9 +100,10 @@ class ClinicalLoop:
         self.next_transmission_step = 0
         #: The step whose CGM sample the states have taken last.
         self.step = 0
-        #: Filtered glucose of the last UAM_RISE_STEPS + 1 steps, and the last bolus's step.
+        #: Filtered glucose of the last UAM_RISE_STEPS + 1 steps; the steps of the last
+        #: unannounced-meal correction and of the last meal bolus.
         self._recent: deque[float] = deque(maxlen=UAM_RISE_STEPS + 1)
-        self._last_bolus_step = -10 ** 9
+        self._last_uam_step = self._last_meal_step = -10 ** 9
 
     def start(self, cgm0: float) -> None:
         """The states from the first CGM sample (step 0): steady state on basal assumed."""
@@ -155,8 +160,10 @@ class ClinicalLoop:
             bolus = UAM_FRACTION * self.calc.bolus(0.0, self.pred.glucose())
         if step in self.announced:
             self.calc.meal_bolus_given(bolus)
-        if bolus > 0.0:
-            self._last_bolus_step = step
+            if bolus > 0.0:
+                self._last_meal_step = step
+        elif bolus > 0.0:
+            self._last_uam_step = step
         d = self.ctrl.decide(step, self.zst.z, self.pred.x, (12.0 * bolus, carbs))
         self.next_transmission_step = d.next_transmission_step
         return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),
@@ -166,8 +173,11 @@ class ClinicalLoop:
     def unannounced_meal(self, step: int) -> bool:
         """Step 3 without an announcement: does the filtered glucose look like an unannounced
         meal at ``step`` (above UAM_ABOVE_MG_DL, risen by more than UAM_RISE_MG_DL over the
-        last UAM_RISE_STEPS steps, no bolus within UAM_GAP_STEPS)?"""
-        if step - self._last_bolus_step < UAM_GAP_STEPS or len(self._recent) <= UAM_RISE_STEPS:
+        last UAM_RISE_STEPS steps, no such correction within UAM_GAP_STEPS, no meal bolus
+        within UAM_MEAL_GAP_STEPS)?"""
+        if (step - self._last_uam_step < UAM_GAP_STEPS
+                or step - self._last_meal_step < UAM_MEAL_GAP_STEPS
+                or len(self._recent) <= UAM_RISE_STEPS):
             return False
         return (self._recent[-1] > UAM_ABOVE_MG_DL
                 and self._recent[-1] - self._recent[0] > UAM_RISE_MG_DL)
