@@ -239,10 +239,18 @@ def test_study_two_patients_one_day(tmp_path: Path) -> None:
     # Determinism: the same command gives the same table.
     again = _study(tmp_path / "b", "periodic,self-triggered,bb,basal")
     assert again == rows
-    # Unannounced: no bolus from our controller.
+    # Unannounced: no meal bolus; only unannounced-meal corrections, each at a transmission
+    # and at least UAM_GAP_STEPS after the last.
+    from aps_controller.clinical_loop import UAM_GAP_STEPS
+
     un = _study(tmp_path / "c", "self-triggered", ["--no-announce"])
-    t = json.loads((tmp_path / "c" / "traces" / "adult001_self-triggered.json").read_text())
-    assert sum(t["bolus_u"]) == 0.0 and un[0]["policy"] == "self-triggered"
+    assert un[0]["policy"] == "self-triggered"
+    for p in ("adult001", "child002"):
+        t = json.loads((tmp_path / "c" / "traces" / f"{p}_self-triggered.json").read_text())
+        assert t["announced"] == []
+        given = [k for k, b in enumerate(t["bolus_u"]) if b > 0]
+        assert set(given) <= set(t["transmissions"])
+        assert all(b - a >= UAM_GAP_STEPS for a, b in itertools.pairwise(given))
 
 
 @pytest.mark.parametrize("cmd", [
@@ -342,3 +350,143 @@ def test_adaptive_horizon_without_lps_equals_tau() -> None:
     for z in [*pts, *V]:
         j, _ = tau(des.system(), C, z, j_max=ctrl.cfg.adaptive_max)
         assert ctrl.planned_horizon(z) == max(j, 1)
+
+
+# ----- the fixes of the per-patient lows (issue 10, target: < 54 mg/dL <= 1 % for everyone) ------
+
+def test_run_to_run_factor_reduces_the_bolus_after_a_low_only() -> None:
+    from aps_controller.bolus import FACTOR_MIN, NADIR_MG_DL, NADIR_WINDOW_STEPS
+
+    cr, cf = 10.0, 40.0
+    calc = BolusCalculator(cr, cf)
+    b = calc.bolus(60.0, 120.0)
+    assert b == pytest.approx(6.0)
+    calc.meal_bolus_given(b)
+    for k in range(NADIR_WINDOW_STEPS[1]):      # in range all the time: no change
+        calc.record(0.0, 100.0)
+    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0)
+    calc.meal_bolus_given(6.0)
+    nadir = 50.0
+    for k in range(NADIR_WINDOW_STEPS[1]):
+        # a low inside the first hour is not the bolus's; the later one is
+        g = 40.0 if k < NADIR_WINDOW_STEPS[0] - 1 else (nadir if k == 30 else 110.0)
+        calc.record(0.0, g)
+    # By hand: 6 U had (90 - 50) / 40 = 1 U too much; f = 1 - 1 / 6.
+    excess = (NADIR_MG_DL - nadir) / cf
+    f = 1.0 - excess / 6.0
+    assert calc.factor == pytest.approx(f) and f < 1.0
+    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0 * f)
+    # A high nadir after a meal never raises the dose (the temp basal corrects highs).
+    calc.meal_bolus_given(6.0 * f)
+    for _ in range(NADIR_WINDOW_STEPS[1]):
+        calc.record(0.0, 250.0)
+    assert calc.factor == pytest.approx(f)
+    # A nadir between LOW (80) and 90 is not a low: no change.
+    calc.meal_bolus_given(5.0)
+    for _ in range(NADIR_WINDOW_STEPS[1]):
+        calc.record(0.0, 85.0)
+    assert calc.factor == pytest.approx(f)
+    # The insulin on board shares the blame: 2 U on board + 2 U bolus, 1 U too much.
+    on_board = BolusCalculator(cr, cf)
+    on_board.record(2.0 / iob_fraction(5.0))     # leaves exactly 2 U on board
+    assert on_board.iob() == pytest.approx(2.0)
+    on_board.meal_bolus_given(2.0)
+    for _ in range(NADIR_WINDOW_STEPS[1]):
+        on_board.record(0.0, 50.0)
+    assert on_board.factor == pytest.approx(1.0 - 1.0 / 4.0)
+    # The next meal bolus closes a window early; repeated lows stop at FACTOR_MIN.
+    for _ in range(20):
+        calc.meal_bolus_given(5.0)
+        for _ in range(NADIR_WINDOW_STEPS[0] + 1):
+            calc.record(0.0, 20.0)
+    calc.meal_bolus_given(0.0)
+    assert calc.factor == pytest.approx(FACTOR_MIN)
+
+
+def test_predictor_does_not_extrapolate_cgm_noise() -> None:
+    """With no insulin and no meal, CGM noise around Gb must not make the predictor expect
+    large excursions 3 h ahead (the earlier filter, process noise through the insulin chain's
+    poles near 1, predicted swings of hundreds of mg/dL)."""
+    from aps_controller.clinical_model import SIGMA_V, Predictor
+
+    for f in (DESIGNS[0], DESIGNS[22], DESIGNS[27]):
+        des = PatientDesign.load(f)
+        pred = Predictor(des, des.gb)
+        A36 = np.linalg.matrix_power(pred.A, 36)
+        rng = np.random.default_rng(3)
+        worst = 0.0
+        for _ in range(600):
+            pred.update(0.0, 0.0, des.gb + rng.normal(0.0, SIGMA_V))
+            worst = max(worst, abs(float((pred.C @ A36 @ pred.x)[0])))
+        assert worst < 3 * SIGMA_V, (f.stem, worst)
+
+
+def test_no_temp_basal_above_basal_when_glucose_is_low() -> None:
+    """At a filtered glucose below 90 mg/dL with 60 g of carbohydrate announced and no bolus,
+    the QP's plan adds insulin (checked with the rule switched off); the decision does not."""
+    from aps_controller.decision import ClinicalSettings
+
+    des = PatientDesign.load(DESIGNS[0])
+    s = des.system()
+    C = max_rci(s).set.minimal()
+    alpha = safe_time(s, C, j_max=6).alpha
+    z = C.vertices().mean(axis=0)
+    on = ClinicalController(des, C, alpha, "self-triggered")
+    off = ClinicalController(des, C, alpha, "self-triggered",
+                             ClinicalSettings(no_high_temp_mg_dl=0.0))
+    for glucose in (85.0, 200.0):
+        x = np.zeros(on.Ap.shape[0])
+        x[-2] = glucose - des.gb          # the offset: filtered glucose = ``glucose``
+        assert des.gb + float((on.Cp @ x)[0]) == pytest.approx(glucose)
+        d_off = off.decide(0, z, x, (0.0, 60.0))
+        d_on = on.decide(0, z, x, (0.0, 60.0))
+        assert np.max(d_off.inputs) > 0.0, "the QP doses for the meal"
+        if glucose < on.cfg.no_high_temp_mg_dl:
+            assert np.all(d_on.inputs <= 1e-12) and d_on.status == "no-high-temp"
+        else:
+            assert np.allclose(d_on.inputs, d_off.inputs)
+
+
+def test_unannounced_rise_gets_a_partial_correction_once() -> None:
+    from aps_controller.clinical_loop import (
+        UAM_FRACTION,
+        UAM_GAP_STEPS,
+        UAM_MEAL_GAP_STEPS,
+        ClinicalLoop,
+        load_clinical,
+    )
+
+    des, C, alpha = load_clinical(DESIGNS[0])
+    basal = des.basal_u_per_h / 60.0
+
+    def run(glucose: list[float], meal_at: int | None = None
+            ) -> tuple[ClinicalLoop, list[float]]:
+        loop = ClinicalLoop(des, C, alpha, "periodic", cgm0=glucose[0],
+                            pump=PumpModel.named(des.pump))
+        if meal_at is not None:
+            loop.announce(meal_at, 40.0)
+        boluses = []
+        for k, g in enumerate(glucose[1:]):
+            expect = UAM_FRACTION * loop.calc.bolus(0.0, loop.pred.glucose())
+            plan = loop.decide(k, glucose[k])
+            boluses.append(plan.bolus_u)
+            if plan.bolus_u > 0 and k != meal_at:
+                assert plan.bolus_u == pytest.approx(expect) and expect > 0
+            loop.advance(basal, plan.bolus_u / 5.0, g)
+        return loop, boluses
+
+    flat = [240.0] * 60
+    _, b_flat = run(flat)
+    assert sum(b_flat) == 0.0, "high but not rising: no meal"
+    rising = [150.0 + 10.0 * k for k in range(12)] + [270.0] * 60
+    _, b_rise = run(rising)
+    given = [k for k, b in enumerate(b_rise) if b > 0]
+    assert given, "a 10 mg/dL per 5 min rise above 180 is a meal"
+    assert all(b - a >= UAM_GAP_STEPS for a, b in itertools.pairwise(given))
+    # The same rise after an announced meal's bolus is that meal's: no correction within DIA.
+    late = [150.0] * 20 + rising
+    _, b_meal = run(late, meal_at=0)
+    assert b_meal[0] > 0.0
+    dia_steps = int(np.ceil(DIA_MIN / 5.0))
+    assert UAM_MEAL_GAP_STEPS == dia_steps
+    assert all(b == 0.0 for b in b_meal[1:dia_steps])
