@@ -981,3 +981,34 @@ def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
             assert p.returncode == 0 and "Traceback" not in err, (p.returncode, err[-800:])
     finally:
         lease.release()
+
+
+def test_a_node_deaf_to_stop_signals_leaves_its_stacks_in_its_log(tmp_path) -> None:
+    """The harness's stop escalates SIGINT -> SIGTERM -> SIGKILL; before the SIGKILL it asks
+    the node for every thread's stack (faulthandler on DUMP_STACKS_SIGNAL, as run_node
+    registers it), so a node that hung on shutdown can be diagnosed from its log."""
+    import signal
+    import subprocess
+    import sys
+
+    from aps_bringup.harness import Graph
+    from aps_common.node_main import DUMP_STACKS_SIGNAL
+
+    log = tmp_path / "deaf.log"
+    code = ("import faulthandler, signal, sys, time\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+            f"faulthandler.register({int(DUMP_STACKS_SIGNAL)}, all_threads=True)\n"
+            "print('up', flush=True)\n"
+            "def stuck():\n"
+            "    while True:\n"
+            "        time.sleep(0.01)\n"
+            "stuck()\n")
+    with open(log, "w") as f:
+        p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                             stderr=f, text=True, start_new_session=True)
+        assert p.stdout.readline().strip() == "up"
+        Graph._stop([p], grace_s=0.2)
+    assert p.returncode == -signal.SIGKILL
+    text = log.read_text()
+    assert "most recent call first" in text and "in stuck" in text, text

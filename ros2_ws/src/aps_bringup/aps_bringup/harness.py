@@ -330,6 +330,8 @@ class Graph:
             alive = [p for p in procs if p.poll() is None]
             if not alive:
                 break
+            if sig == signal.SIGKILL:
+                _dump_stacks(alive)
             for p in alive:
                 try:
                     os.killpg(p.pid, sig)
@@ -341,6 +343,24 @@ class Graph:
                     p.wait(timeout=max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
+
+
+def _dump_stacks(procs: list[subprocess.Popen], wait_s: float = 1.0) -> None:
+    """Ask nodes that ignored SIGINT and SIGTERM for their threads' stacks (written to their
+    logs by faulthandler, see aps_common.node_main) before they are killed."""
+    from aps_common.node_main import DUMP_STACKS_SIGNAL
+
+    for p in procs:
+        try:
+            os.kill(p.pid, DUMP_STACKS_SIGNAL)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + wait_s  # the dump is written from the signal handler
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
 
 
 class ComposedGraph:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 from collections.abc import Callable
@@ -10,6 +11,8 @@ from typing import Any
 from .params import ParamError
 
 EXIT_BAD_PARAMS = 2
+#: The signal on which a node writes every thread's Python stack to stderr (its log).
+DUMP_STACKS_SIGNAL = signal.SIGUSR1
 #: Linux prctl option: the signal this process gets when its parent dies.
 PR_SET_PDEATHSIG = 1
 
@@ -116,6 +119,9 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
+    # A node that ignores SIGINT and SIGTERM is a bug: the harness asks for every thread's
+    # stack (into the node's log) before it escalates to SIGKILL.
+    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
     die_with_parent()  # after the handlers: the parent's death is a clean shutdown
     try:
         node = factory()
