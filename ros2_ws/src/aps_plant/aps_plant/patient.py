@@ -72,16 +72,21 @@ def patient_info(name: str) -> dict:
             "cf_mg_dl_per_u": float(q["CF"]), "gb_mg_dl": float(p["Gb"])}
 
 
-def make_patient(name: str):
+def make_patient(name: str, fast: bool = True):
     """simglucose's ``T1DPatient`` for ``name``, with its parameters as plain floats.
 
     ``T1DPatient.withName`` keeps them in a pandas Series, and the ODE right-hand side reads
     about 45 of them per evaluation through ``Series.__getattr__``: 90% of the run time. The
-    same values in a namespace give the same trajectory about ten times faster.
+    same values in a namespace give the same trajectory about ten times faster. ``fast``:
+    the patient integrates :mod:`aps_plant.patient_ode`'s right-hand side (the same equations
+    on Python floats, 4-6x faster again; same dopri5, same 1-min steps, same trajectory to
+    rounding); ``False``: simglucose's own ``T1DPatient.model``.
     """
     from types import SimpleNamespace
 
     from simglucose.patient.t1dpatient import T1DPatient
+
+    from .patient_ode import fast_patient_class
 
     vp = _tables()[0]
     if name not in set(vp["Name"]):
@@ -90,7 +95,8 @@ def make_patient(name: str):
     init = row.iloc[2:15].to_numpy(dtype=float)
     params = SimpleNamespace(**{k: (v if isinstance(v, str) else float(v))
                                 for k, v in row.items()})
-    return T1DPatient(params, init_state=init)
+    cls = fast_patient_class() if fast else T1DPatient
+    return cls(params, init_state=init)
 
 
 # ----- scenarios ------------------------------------------------------------------------------
