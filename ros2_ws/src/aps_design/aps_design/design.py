@@ -60,7 +60,10 @@ ALPHA_CAP = 6
 def _versions() -> dict[str, str]:
     from importlib.metadata import version
 
-    return {p: version(p) for p in ("simglucose", "numpy", "scipy")}
+    # The patient ODE's right-hand side is aps_plant.patient_ode's (simglucose's equations
+    # on floats, same dopri5): recorded so a design says which evaluation made it.
+    return {**{p: version(p) for p in ("simglucose", "numpy", "scipy")},
+            "patient_rhs": "aps_plant.patient_ode"}
 
 
 def plans(info: dict) -> dict[str, Plan]:
