@@ -96,7 +96,7 @@ def destroy_nodes(nodes: dict[str, Any], executor: Any | None = None) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-container``: build the listed nodes, spin until SIGINT/SIGTERM."""
     import rclpy
-    from aps_common.node_main import StopRequest
+    from aps_common.node_main import StopRequest, enable_stack_dumps
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -114,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rclpy.init(args=[argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()  # as a node process stops (aps_common.node_main.run_node)
+    enable_stack_dumps()
     executor = SingleThreadedExecutor()
     stop.attach(executor)
     nodes: dict[str, Any] = {}

@@ -41,6 +41,14 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def enable_stack_dumps() -> None:
+    """Write every thread's Python stack to stderr (the node's log) on
+    :data:`DUMP_STACKS_SIGNAL`: a process deaf to SIGINT and SIGTERM is a bug, and the
+    harness asks for this dump before it escalates to SIGKILL. faulthandler writes from the
+    C signal handler, so the dump comes even while the main thread is blocked in C."""
+    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
+
+
 class StopRequest:
     """SIGINT and SIGTERM as a flag that wakes the executor (no polling, no rclpy handler).
 
@@ -119,9 +127,7 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
-    # A node that ignores SIGINT and SIGTERM is a bug: the harness asks for every thread's
-    # stack (into the node's log) before it escalates to SIGKILL.
-    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
+    enable_stack_dumps()
     die_with_parent()  # after the handlers: the parent's death is a clean shutdown
     try:
         node = factory()
