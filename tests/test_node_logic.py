@@ -983,10 +983,12 @@ def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
         lease.release()
 
 
-def test_a_node_deaf_to_stop_signals_leaves_its_stacks_in_its_log(tmp_path) -> None:
+def test_a_node_deaf_to_stop_signals_leaves_its_stacks_in_its_log(tmp_path, capsys) -> None:
     """The harness's stop escalates SIGINT -> SIGTERM -> SIGKILL; before the SIGKILL it asks
     the node for every thread's stack (faulthandler on DUMP_STACKS_SIGNAL, as run_node
-    registers it), so a node that hung on shutdown can be diagnosed from its log."""
+    registers it; gdb's native stacks where gdb exists), so a node that hung on shutdown can
+    be diagnosed from its log, and from the harness's stderr (a failing test shows it)."""
+    import shutil
     import signal
     import subprocess
     import sys
@@ -1008,7 +1010,11 @@ def test_a_node_deaf_to_stop_signals_leaves_its_stacks_in_its_log(tmp_path) -> N
         p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                              stderr=f, text=True, start_new_session=True)
         assert p.stdout.readline().strip() == "up"
-        Graph._stop([p], grace_s=0.2)
+        Graph._stop([p], grace_s=0.2, logs={p.pid: log})
     assert p.returncode == -signal.SIGKILL
     text = log.read_text()
     assert "most recent call first" in text and "in stuck" in text, text
+    err = capsys.readouterr().err
+    assert f"pid {p.pid} (deaf.log) ignored SIGINT and SIGTERM" in err and "in stuck" in err
+    if shutil.which("gdb") is not None:  # native stacks: the interpreter's frames
+        assert "native stacks (gdb)" in text and "#0 " in text, text[-2000:]

@@ -321,17 +321,18 @@ class Graph:
         last = (RECORDER, BRIDGE)
         for group in ([p for n, p in self.procs.items() if n not in last],
                       [p for n, p in self.procs.items() if n in last]):
-            self._stop(group, grace_s)
+            self._stop(group, grace_s, {p.pid: self.logs.get(n) for n, p in self.procs.items()})
         return {name: p.poll() for name, p in self.procs.items()}
 
     @staticmethod
-    def _stop(procs: list[subprocess.Popen], grace_s: float) -> None:
+    def _stop(procs: list[subprocess.Popen], grace_s: float,
+              logs: dict[int, Path | None] | None = None) -> None:
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [p for p in procs if p.poll() is None]
             if not alive:
                 break
             if sig == signal.SIGKILL:
-                _dump_stacks(alive)
+                _dump_stacks(alive, logs or {})
             for p in alive:
                 try:
                     os.killpg(p.pid, sig)
@@ -345,12 +346,28 @@ class Graph:
                     pass
 
 
-def _dump_stacks(procs: list[subprocess.Popen], wait_s: float = 1.0) -> None:
-    """Ask nodes that ignored SIGINT and SIGTERM for their threads' stacks (written to their
-    logs by faulthandler, see aps_common.node_main) before they are killed."""
+#: Longest wait for gdb's native stacks of one hung node [s].
+GDB_TIMEOUT_S = 30.0
+#: Lines of a hung node's stacks (Python's first, then gdb's) repeated on the harness's stderr.
+STACK_LINES = 400
+
+
+def _dump_stacks(procs: list[subprocess.Popen], logs: dict[int, Path | None],
+                 wait_s: float = 1.0) -> None:
+    """Ask nodes that ignored SIGINT and SIGTERM for their threads' stacks before they are
+    killed: the Python stacks (faulthandler on DUMP_STACKS_SIGNAL, see aps_common.node_main,
+    written to the node's log from its signal handler) and, where gdb is installed, the
+    native ones (a node blocked inside rcl or DDS shows only its Python caller). Both go to
+    the node's log (``logs``: pid -> log file) and are repeated on stderr, so a test's
+    captured output shows where the node hung."""
+    import shutil
+
     from aps_common.node_main import DUMP_STACKS_SIGNAL
 
+    start = {}
     for p in procs:
+        log = logs.get(p.pid)
+        start[p.pid] = log.stat().st_size if log is not None and log.exists() else 0
         try:
             os.kill(p.pid, DUMP_STACKS_SIGNAL)
         except ProcessLookupError:
@@ -361,6 +378,28 @@ def _dump_stacks(procs: list[subprocess.Popen], wait_s: float = 1.0) -> None:
             p.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass
+    gdb = shutil.which("gdb")
+    for p in procs:
+        log = logs.get(p.pid)
+        if p.poll() is not None or log is None:
+            continue
+        if gdb is not None:
+            try:
+                out = subprocess.run([gdb, "-p", str(p.pid), "-batch", "-nx",
+                                      "-iex", "set auto-load off",
+                                      "-ex", "thread apply all bt 40"],
+                                     capture_output=True, text=True, timeout=GDB_TIMEOUT_S,
+                                     check=False).stdout
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                out = f"gdb failed: {exc}\n"
+            with open(log, "a") as f:
+                f.write("\n--- native stacks (gdb) ---\n" + out)
+        with open(log, errors="replace") as f:
+            f.seek(start[p.pid])
+            text = f.read().splitlines()
+        print(f"harness: pid {p.pid} ({log.name}) ignored SIGINT and SIGTERM; its stacks "
+              f"(first {STACK_LINES} lines, all in {log}):", file=sys.stderr)
+        print("\n".join(text[:STACK_LINES]), file=sys.stderr, flush=True)
 
 
 class ComposedGraph:
