@@ -348,45 +348,119 @@ class ClinicalSettings:
     adaptive_max: int = 12
 
 
+#: Solvers of the clinical QP (step 6): DAQP, or Clarabel alone (the reference the tests
+#: compare DAQP with; Clarabel is DAQP's fallback either way).
+CLINICAL_SOLVERS = ("daqp", "clarabel")
+#: DAQP's primal feasibility tolerance on the clinical QP: a row or bound counts as satisfied
+#: when violated by at most this (mg/dL on the zone and robust rows, U/h on the input bounds;
+#: DAQP's default is 1e-6).
+DAQP_PRIMAL_TOL = 1e-9
+#: DAQP's infinity: a bound at or beyond it is absent.
+_DAQP_INF = 1e30
+
+
 @dataclass(frozen=True)
 class _ClinicalQP:
-    """Clarabel data of one horizon j: ½ vᵀPv + qᵀv, A v + s = b0 + Bx x̂ + Bz z, s >= 0."""
+    """The QP of one horizon j (step 6) in v = (blocked inputs [nv], s_hi, s_lo [ny each],
+    σ [robust rows; outside C∞ only]):
 
-    P: object
+        minimize ½ vᵀ H v + qᵀ v   subject to   lb <= v <= ub,   M v <= d0 + D p,
+
+    p = (x̂, bolus as U/h, carbs, z): a decision changes only the right-hand side."""
+
+    H: np.ndarray
     q: np.ndarray
-    A: object
-    b0: np.ndarray
-    Bx: np.ndarray
-    Bz: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    M: np.ndarray
+    d0: np.ndarray
+    D: np.ndarray
     T: np.ndarray
-    Yx: np.ndarray
-    Yu: np.ndarray
     nv: int
-    rows: int
     F: np.ndarray
     G: np.ndarray
     g: np.ndarray
 
+    def rhs(self, z: np.ndarray, xhat: np.ndarray,
+            known0: tuple[float, float] | np.ndarray) -> np.ndarray:
+        """d0 + D p for a decision's (z, x̂, known inputs of step 0)."""
+        return self.d0 + self.D @ np.concatenate((xhat, known0, z))
+
+    def clarabel_data(self) -> tuple:
+        """(P upper triangle, A, b of the bound rows): the same QP as Clarabel's
+        ``A v + s = b, s >= 0``, b = (d0 + D p, bounds)."""
+        import scipy.sparse as sp
+
+        n = self.H.shape[0]
+        hi, lo = np.isfinite(self.ub), np.isfinite(self.lb)
+        eye = np.eye(n)
+        A = np.vstack([self.M, eye[hi], -eye[lo]])
+        return (sp.triu(sp.csc_matrix(self.H)).tocsc(), sp.csc_matrix(A),
+                np.concatenate([self.ub[hi], -self.lb[lo]]))
+
+
+class _DaqpQP:
+    """A DAQP workspace for one :class:`_ClinicalQP`, set up once; each :meth:`solve` changes
+    the right-hand side and starts from the active set of the previous solve (warm start)."""
+
+    def __init__(self, qp: _ClinicalQP) -> None:
+        import daqp
+
+        self.nb = qp.H.shape[0]
+        self.bu = np.concatenate([np.minimum(qp.ub, _DAQP_INF), qp.d0])
+        bl = np.concatenate([np.maximum(qp.lb, -_DAQP_INF), np.full(qp.d0.size, -_DAQP_INF)])
+        self.cold = np.zeros(self.bu.size, dtype=np.intc)
+        self.model = daqp.Model()
+        self.model.settings = {"primal_tol": DAQP_PRIMAL_TOL}
+        exitflag, _ = self.model.setup(qp.H, qp.q, qp.M, self.bu.copy(), bl, self.cold.copy())
+        if exitflag < 0:
+            raise RuntimeError(f"DAQP setup of the clinical QP failed (exit flag {exitflag})")
+
+    def solve(self, d: np.ndarray) -> np.ndarray | None:
+        """The minimizer for right-hand side ``d``, or None (DAQP's exit flag not optimal:
+        infeasible, cycling, iteration limit; the next solve then starts cold)."""
+        self.bu[self.nb:] = d
+        if self.model.update(bupper=self.bu) >= 0:
+            x, _, exitflag, _ = self.model.solve()
+            if exitflag == 1:
+                return x
+        self.model.update(sense=self.cold)
+        return None
+
 
 class ClinicalController:
-    """The clinical decision around the paper's guarantee (steps 4-7 of the module docstring)."""
+    """The clinical decision around the paper's guarantee (steps 4-7 of the module docstring).
+
+    ``solver``: ``daqp`` (default; Clarabel when DAQP fails, counted in ``solver_fallbacks``)
+    or ``clarabel`` (the interior-point reference)."""
 
     def __init__(self, design, C: Polytope, alpha: int, policy: str,
-                 settings: ClinicalSettings | None = None, rtol: float = DEFAULT_RTOL) -> None:
+                 settings: ClinicalSettings | None = None, rtol: float = DEFAULT_RTOL,
+                 solver: str = "daqp") -> None:
         if policy not in ("periodic", "self-triggered", "adaptive"):
             raise ValueError(f"unknown policy {policy!r} for the clinical controller; expected "
                              "periodic, self-triggered or adaptive")
         if alpha < 1:
             raise ValueError(f"safe time alpha = {alpha}: no self-triggered schedule exists")
+        if solver not in CLINICAL_SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; expected one of "
+                             f"{', '.join(CLINICAL_SOLVERS)}")
         self.des, self.system = design, design.system()
         self.C, self.alpha, self.policy, self.rtol = C.minimal(), int(alpha), policy, rtol
         self.cfg = settings or ClinicalSettings()
+        self.solver = solver
         self.Ap, self.Bp, self.Cp = design.predictor_matrices()
         V = self.system.U.vertices()
         self.u_min, self.u_max = float(V.min()), float(V.max())
         self._qp: dict[tuple[int, bool], _ClinicalQP] = {}
+        self._daqp: dict[tuple[int, bool], _DaqpQP] = {}
+        self._clarabel: dict[tuple[int, bool], tuple] = {}
+        self._pred: tuple[np.ndarray, np.ndarray] | None = None
+        self._prediction(max(self.cfg.horizon_steps, self.cfg.plgs_steps))
         self.plgs_count = 0
         self.plgs_blocked = 0
+        #: Decisions whose DAQP solve failed and Clarabel solved (or tried) instead.
+        self.solver_fallbacks = 0
         import clarabel
 
         self._settings = clarabel.DefaultSettings()
@@ -403,8 +477,8 @@ class ClinicalController:
         js = range(self.alpha, max(self.alpha, self.cfg.adaptive_max) + 1) \
             if policy == "adaptive" else [self.alpha]
         for j in js:
-            self._qp[(j, True)] = self._build(j, True)
-        self._qp[(self.alpha, False)] = self._build(self.alpha, False)
+            self._add_qp((j, True))
+        self._add_qp((self.alpha, False))
 
     # -- horizon ----------------------------------------------------------------------------
     def inside(self, z: np.ndarray) -> bool:
@@ -422,10 +496,40 @@ class ClinicalController:
         j, _ = tau(self.system, self.C, z, j_max=self.cfg.adaptive_max, rtol=self.rtol)
         return max(j, 1)
 
-    # -- the QP -----------------------------------------------------------------------------
-    def _build(self, j: int, hard: bool) -> _ClinicalQP:
-        import scipy.sparse as sp
+    # -- prediction -------------------------------------------------------------------------
+    def _prediction(self, L: int) -> tuple[np.ndarray, np.ndarray]:
+        """(Yx, Yu) of steps 1..L (at least L rows): ŷ_k - Gb = Yx[k-1] (x̂, bolus as U/h,
+        carbs of step 0) + Yu[k-1] u, u = the temp-basal deviations of steps 0..L-1. The one
+        prediction both the QP (step 6) and PLGS (step 7) use."""
+        if self._pred is None or self._pred[0].shape[0] < L:
+            n = self.Ap.shape[0]
+            Apow = [np.eye(n)]
+            for _ in range(L):
+                Apow.append(self.Ap @ Apow[-1])
+            CAB = [self.Cp @ Apow[k] @ self.Bp for k in range(L)]  # C A^k B, (1, 2)
+            Yx = np.vstack([np.hstack([self.Cp @ Apow[k], CAB[k - 1]]) for k in range(1, L + 1)])
+            Yu = np.zeros((L, L))
+            for r in range(L):  # step k = r + 1: C A^(k-1-i) B_u u_i
+                for i in range(r + 1):
+                    Yu[r, i] = CAB[r - i][0, 0]
+            self._pred = (Yx, Yu)
+        return self._pred
 
+    def predicted(self, xhat: np.ndarray, u: np.ndarray,
+                  known0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+        """Predicted glucose [mg/dL] at steps 1..len(u) for the plan u (U/h above basal)."""
+        L = len(u)
+        Yx, Yu = self._prediction(L)
+        return (self.des.gb + Yx[:L] @ np.concatenate((xhat, known0))
+                + Yu[:L, :L] @ np.asarray(u, dtype=float))
+
+    # -- the QP -----------------------------------------------------------------------------
+    def _add_qp(self, key: tuple[int, bool]) -> None:
+        self._qp[key] = qp = self._build(*key)
+        if self.solver == "daqp":
+            self._daqp[key] = _DaqpQP(qp)
+
+    def _build(self, j: int, hard: bool) -> _ClinicalQP:
         cfg, N = self.cfg, self.cfg.horizon_steps
         # Input blocking: the first j inputs free, then blocks of cfg.block steps.
         cols: list[np.ndarray] = []
@@ -439,99 +543,72 @@ class ClinicalController:
             cols.append(c)
         T = np.column_stack(cols)
         nv = T.shape[1]
-        ks = np.arange(2, N + 1, 2)
-        n = self.Ap.shape[0]
-        Apow = [np.eye(n)]
-        for _ in range(N):
-            Apow.append(self.Ap @ Apow[-1])
-        Yx = np.vstack([self.Cp @ Apow[k] for k in ks])
-        # Known inputs of step 0 (bolus as U/h, announced carbs): their effect C A^(k-1) B.
-        Yx = np.hstack([Yx, np.vstack([self.Cp @ Apow[k - 1] @ self.Bp for k in ks])])
-        n = n + 2
-        Yu = np.zeros((ks.size, N))
-        bu = self.Bp[:, 0]
-        for r, k in enumerate(ks):
-            for i in range(k):
-                Yu[r, i] = float((self.Cp @ Apow[k - 1 - i] @ bu)[0])
-        YuT = Yu @ T
-        ny = ks.size
+        rows = np.arange(2, N + 1, 2) - 1  # every 2nd step k = 2..N
+        Yx_all, Yu_all = self._prediction(N)
+        Yx, YuT = Yx_all[rows], Yu_all[rows, :N] @ T
+        ny, nth = rows.size, Yx.shape[1]
         olc = open_loop_constraints(self.system, self.C, j)
-        Gt = olc.G[:olc.n_state_rows] @ T[:j]
+        ns = olc.n_state_rows
+        F, G, g = olc.F[:ns], olc.G[:ns], olc.g[:ns]
+        Gt = G @ T[:j]
         nr = Gt.shape[0]
         nsig = 0 if hard else nr
         nz = nv + 2 * ny + nsig
         lo, hi = (v - self.des.gb for v in cfg.zone_mg_dl)
-        blocks, b0, Bx, Bz = [], [], [], []
-
-        def row(Av, Ahi, Alo, Asig, b, bx, bz) -> None:
-            m = Av.shape[0]
-            blocks.append(np.hstack([Av, Ahi if Ahi is not None else np.zeros((m, ny)),
-                                     Alo if Alo is not None else np.zeros((m, ny)),
-                                     Asig if Asig is not None else np.zeros((m, nsig))]))
-            b0.append(b)
-            Bx.append(bx)
-            Bz.append(bz)
-
-        I_y, Z_x, Z_z = np.eye(ny), np.zeros((ny, n)), np.zeros((ny, 2))
-        # ŷ - s_hi <= hi  and  -ŷ - s_lo <= -lo, with ŷ = Yx x̂ + YuT v.
-        row(YuT, -I_y, None, None, np.full(ny, hi), -Yx, Z_z)
-        row(-YuT, None, -I_y, None, np.full(ny, -lo), Yx, Z_z)
-        row(np.zeros((ny, nv)), -I_y, None, None, np.zeros(ny), Z_x, Z_z)
-        row(np.zeros((ny, nv)), None, -I_y, None, np.zeros(ny), Z_x, Z_z)
-        # u in U for the blocked inputs (every u_t equals one v).
-        Iv = np.eye(nv)
-        row(Iv, None, None, None, np.full(nv, self.u_max), np.zeros((nv, n)), np.zeros((nv, 2)))
-        row(-Iv, None, None, None, np.full(nv, -self.u_min), np.zeros((nv, n)),
-            np.zeros((nv, 2)))
-        # Robust rows: F z + G u <= g (softened by sigma >= 0 when outside C∞).
-        F, g = olc.F[:olc.n_state_rows], olc.g[:olc.n_state_rows]
-        row(Gt, None, None, None if hard else -np.eye(nr), g, np.zeros((nr, n)), -F)
-        if not hard:
-            row(np.zeros((nr, nv)), None, None, -np.eye(nr), np.zeros(nr), np.zeros((nr, n)),
-                np.zeros((nr, 2)))
-        A = sp.csc_matrix(np.vstack(blocks))
-        Pd = np.zeros((nz, nz))
-        Pd[:nv, :nv] = 2 * cfg.rho * (T.T @ T)
-        Pd[nv:nv + ny, nv:nv + ny] = 2 * cfg.q_hi * I_y
-        Pd[nv + ny:nv + 2 * ny, nv + ny:nv + 2 * ny] = 2 * cfg.q_lo * I_y
+        I_y, Z_y = np.eye(ny), np.zeros((ny, ny))
+        # ŷ - s_hi <= hi and -ŷ - s_lo <= -lo with ŷ = Yx (x̂, known0) + YuT v; robust rows
+        # F z + G u <= g, softened by σ >= 0 when outside C∞.
+        M = np.vstack([
+            np.hstack([YuT, -I_y, Z_y, np.zeros((ny, nsig))]),
+            np.hstack([-YuT, Z_y, -I_y, np.zeros((ny, nsig))]),
+            np.hstack([Gt, np.zeros((nr, 2 * ny)), np.zeros((nr, 0)) if hard else -np.eye(nr)]),
+        ])
+        d0 = np.concatenate([np.full(ny, hi), np.full(ny, -lo), g])
+        D = np.vstack([np.hstack([-Yx, np.zeros((ny, 2))]), np.hstack([Yx, np.zeros((ny, 2))]),
+                       np.hstack([np.zeros((nr, nth)), -F])])
+        # u in U for the blocked inputs (every u_t equals one v); slacks >= 0.
+        lb = np.concatenate([np.full(nv, self.u_min), np.zeros(2 * ny + nsig)])
+        ub = np.concatenate([np.full(nv, self.u_max), np.full(2 * ny + nsig, np.inf)])
+        H = np.zeros((nz, nz))
+        H[:nv, :nv] = 2 * cfg.rho * (T.T @ T)
+        H[nv:nv + ny, nv:nv + ny] = 2 * cfg.q_hi * I_y
+        H[nv + ny:nv + 2 * ny, nv + ny:nv + 2 * ny] = 2 * cfg.q_lo * I_y
         q = np.zeros(nz)
-        if not hard:
-            q[nv + 2 * ny:] = SOFT_PENALTY
-        return _ClinicalQP(sp.triu(sp.csc_matrix(Pd)).tocsc(), q, A, np.concatenate(b0),
-                           np.vstack(Bx), np.vstack(Bz), T, Yx, Yu, nv, A.shape[0], F,
-                           olc.G[:olc.n_state_rows], g)
+        q[nv + 2 * ny:] = SOFT_PENALTY
+        return _ClinicalQP(H, q, lb, ub, M, d0, D, T, nv, F, G, g)
+
+    def _solve_clarabel(self, key: tuple[int, bool], d: np.ndarray) -> np.ndarray | None:
+        import clarabel
+
+        if key not in self._clarabel:
+            self._clarabel[key] = self._qp[key].clarabel_data()
+        P, A, b_bounds = self._clarabel[key]
+        b = np.concatenate([d, b_bounds])
+        res = clarabel.DefaultSolver(P, self._qp[key].q, A, b, [clarabel.NonnegativeConeT(b.size)],
+                                     self._settings).solve()
+        if res.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
+            return None
+        return np.asarray(res.x)
 
     def plan(self, z: np.ndarray, xhat: np.ndarray, j: int, hard: bool = True,
              known0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray | None:
         """The N planned temp-basal deviations [U/h] (None if the solver failed);
         ``known0`` = (bolus of this step as U/h, announced carbs of this step [g])."""
-        import clarabel
-
         key = (j, hard)
         if key not in self._qp:
-            self._qp[key] = self._build(j, hard)
+            self._add_qp(key)
         c = self._qp[key]
-        th = np.concatenate([np.asarray(xhat, dtype=float), np.asarray(known0, dtype=float)])
-        b = c.b0 + c.Bx @ th + c.Bz @ np.asarray(z, dtype=float)
-        solver = clarabel.DefaultSolver(c.P, c.q, c.A, b, [clarabel.NonnegativeConeT(c.rows)],
-                                        self._settings)
-        res = solver.solve()
-        if res.status not in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved):
-            return None
-        u = c.T @ np.asarray(res.x)[:c.nv]
-        return np.clip(u, self.u_min, self.u_max)
-
-    def predicted(self, xhat: np.ndarray, u: np.ndarray,
-                  known0: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
-        """Predicted glucose [mg/dL] at steps 1..len(u) for the plan u (U/h above basal)."""
-        x = np.asarray(xhat, dtype=float).copy()
-        out = np.empty(len(u))
-        for t, ut in enumerate(u):
-            x = self.Ap @ x + self.Bp[:, 0] * ut
-            if t == 0:
-                x = x + self.Bp @ np.asarray(known0, dtype=float)
-            out[t] = self.des.gb + float((self.Cp @ x)[0])
-        return out
+        d = c.rhs(z, xhat, known0)
+        v = None
+        if self.solver == "daqp":
+            v = self._daqp[key].solve(d)
+            if v is None:
+                self.solver_fallbacks += 1
+        if v is None:
+            v = self._solve_clarabel(key, d)
+            if v is None:
+                return None
+        return np.minimum(np.maximum(c.T @ v[:c.nv], self.u_min), self.u_max)
 
     def _robust_ok(self, z: np.ndarray, u: np.ndarray, j: int) -> bool:
         c = self._qp[(j, True)]
