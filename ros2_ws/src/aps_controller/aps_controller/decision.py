@@ -41,15 +41,28 @@ see :mod:`aps_controller.clinical_model`). At a transmission at step t:
                                                            softened by SOFT_PENALTY outside)
                   u in U                                  (all N steps: never outside U)
 
-   solved by Clarabel (interior point, default tolerances 1e-8) on matrices built once per j;
-   each decision only changes the right-hand side.
-7. **Predictive low-glucose suspend** (last line): if ŷ with the plan falls below ``plgs_mg_dl``
-   (80) within ``plgs_steps`` (6 steps, 30 min), the first j inputs become the suspension u_min
-   = -basal, if that sequence satisfies the robust rows (otherwise the QP's plan stays; counted).
+   on dense matrices built once per j (slacks s_hi, s_lo and σ >= 0 and u in U as simple
+   bounds); each decision only changes the right-hand side. Solver: DAQP (dual active set;
+   exact up to rounding, primal tolerance ``DAQP_PRIMAL_TOL`` 1e-9; its proximal-point
+   iterations for the softened QP, whose σ has no quadratic cost), one workspace per j that
+   starts from the active set of its previous solve (warm start: mostly 0-5 iterations). If
+   DAQP fails (infeasible, cycling, iteration limit; counted in ``solver_fallbacks``),
+   Clarabel (interior point, default tolerances 1e-8) solves the same QP; if that fails too,
+   τ(z)'s LP gives a robust sequence (status ``fallback-lp``; outside C∞ zeros,
+   ``solver-failed``). DAQP's plan equals Clarabel's at 1e-12 tolerances to |Δu| <= ``U_RTOL``
+   max(1, |u|) = 1e-6 max(1, |u|) U/h (``tests/test_clinical_solver.py``; Clarabel at its
+   default tolerances is off by up to ~1e-4 U/h outside C∞, where σ's 1e4 weight makes its
+   relative gap tolerance loose).
+7. **Predictive low-glucose suspend** (last line): if ŷ with the plan (step 6's prediction
+   matrices) falls below ``plgs_mg_dl`` (80) within ``plgs_steps`` (6 steps, 30 min) and one
+   of the first j inputs is above u_min = -basal, those j inputs become the suspension u_min,
+   if that sequence satisfies the robust rows (otherwise the QP's plan stays; counted).
    Otherwise, while the filtered glucose now is below ``no_high_temp_mg_dl`` (90), no input of
    the first j exceeds basal (status ``no-high-temp``): insulin given into a low cannot be
    taken back, and a rebound the identified model predicts (e.g. from a long suspension)
-   is not a reason to dose (OpenAPS's rule too), again only if the robust rows hold.
+   is not a reason to dose (OpenAPS's rule too), again only if the robust rows hold. An input
+   within ``u_tol`` = ``U_RTOL`` max(1, |bounds of U|) of a bound counts as on it (a plan
+   already suspended is not replaced, whichever solver found it).
 """
 
 from __future__ import annotations
@@ -355,6 +368,9 @@ CLINICAL_SOLVERS = ("daqp", "clarabel")
 #: when violated by at most this (mg/dL on the zone and robust rows, U/h on the input bounds;
 #: DAQP's default is 1e-6).
 DAQP_PRIMAL_TOL = 1e-9
+#: Tolerance of the clinical plan relative to max(1, |bound of U|) [U/h]: the solvers agree to
+#: it (tests/test_clinical_solver.py), and step 7 takes an input that close to a bound as on it.
+U_RTOL = 1e-6
 #: DAQP's infinity: a bound at or beyond it is absent.
 _DAQP_INF = 1e30
 
@@ -452,6 +468,10 @@ class ClinicalController:
         self.Ap, self.Bp, self.Cp = design.predictor_matrices()
         V = self.system.U.vertices()
         self.u_min, self.u_max = float(V.min()), float(V.max())
+        #: Step 7 takes an input within this of a bound [U/h] as at the bound (the QP's
+        #: solution is exact to about U_RTOL, not to the last bit: an interior-point
+        #: solution stays ~1e-10 inside a bound it is on).
+        self.u_tol = U_RTOL * max(1.0, abs(self.u_min), abs(self.u_max))
         self._qp: dict[tuple[int, bool], _ClinicalQP] = {}
         self._daqp: dict[tuple[int, bool], _DaqpQP] = {}
         self._clarabel: dict[tuple[int, bool], tuple] = {}
@@ -637,7 +657,7 @@ class ClinicalController:
                     j, n_plan = min(j, jt), jt
                     status = "fallback-lp"
         pred = self.predicted(xhat, u[:self.cfg.plgs_steps], known0)
-        if np.min(pred) < self.cfg.plgs_mg_dl and np.any(u[:n_plan] > self.u_min):
+        if pred.min() < self.cfg.plgs_mg_dl and (u[:n_plan] > self.u_min + self.u_tol).any():
             susp = u.copy()
             susp[:n_plan] = self.u_min
             if not inside or self._robust_ok(z, susp, n_plan):
@@ -646,7 +666,7 @@ class ClinicalController:
             else:
                 self.plgs_blocked += 1
         elif (self.des.gb + float((self.Cp @ np.asarray(xhat, dtype=float))[0])
-              < self.cfg.no_high_temp_mg_dl and np.any(u[:n_plan] > 0.0)):
+              < self.cfg.no_high_temp_mg_dl and (u[:n_plan] > self.u_tol).any()):
             capped = u.copy()
             capped[:n_plan] = np.minimum(capped[:n_plan], 0.0)
             if not inside or self._robust_ok(z, capped, n_plan):

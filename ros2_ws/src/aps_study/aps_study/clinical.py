@@ -187,7 +187,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
             "cpu_s": time.process_time() - cpu0,
             "timing": {"setup_s": setup_s, "ode_s": t_ode, "decision_s": t_dec,
                        "estimator_s": t_est, "decision_times_s": dec_times,
-                       "decision_cpu_s": dec_cpu}}
+                       "decision_cpu_s": dec_cpu,
+                       "solver_fallbacks": loop.ctrl.solver_fallbacks if loop.ctrl else 0}}
 
 
 # ----- tables ---------------------------------------------------------------------------------
@@ -390,7 +391,10 @@ def main(argv: list[str] | None = None) -> int:
                             "p99": float(np.percentile(dts, 99) * 1e3), "n": int(dts.size),
                             "cpu_median": float(np.median(dcpu) * 1e3),
                             "cpu_p99": float(np.percentile(dcpu, 99) * 1e3),
-                            "load_average": os.getloadavg()[0], "by_policy": by_policy},
+                            "load_average": os.getloadavg()[0], "by_policy": by_policy,
+                            # decisions whose DAQP solve failed and Clarabel's was used
+                            "solver_fallbacks": int(sum(res[j]["timing"]["solver_fallbacks"]
+                                                        for j in jobs))},
             "cpu_count": os.cpu_count(), "versions": _versions()}
     summ = write_tables(out, rows, policies, meta)
     (out / "study.json").write_text(json.dumps({"meta": meta, "rows": rows, **summ}, indent=1))
