@@ -5,6 +5,8 @@ Tolerance (``aps_controller.decision.U_RTOL``): |Δu| <= 1e-6 max(1, |u|) U/h ag
 at 1e-12 tolerances (the QP's minimizer is unique: ρ > 0 and q > 0 make it strictly convex in
 the inputs and the zone slacks, and σ is the violation itself); robust rows, zone rows and
 bounds hold to 1e-9 max(1, |rhs|) in their units; DAQP's cost is no higher than Clarabel's.
+(Outside C∞ DAQP adds σ² / 2e6 to the penalty SOFT_PENALTY σ, see ``DAQP_SOFT_RHO``: the
+comparison is with Clarabel's solution of the QP without it.)
 Against Clarabel at its default tolerances (the controller's solver until DAQP), the plans
 differ by that solver's own error: at most 1e-3 max(1, |u|) U/h here (measured up to 1.5e-4
 U/h outside C∞, where σ's weight 1e4 makes the objective large and its relative gap loose),
@@ -29,9 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
 #: Scaled feasibility tolerance of DAQP's solution (its primal tolerance is 1e-9).
 FEAS = 1e-9
-#: σ >= 0 of the softened QP: σ has no quadratic cost, and DAQP's proximal-point iterations on
-#: it stop about 1e-9 mg/dL short of its bound.
-SIGMA_FEAS = 1e-8
 #: Against Clarabel at default tolerances: its own error (see the module docstring).
 DEFAULT_CLARABEL_RTOL = 1e-3
 
@@ -81,11 +80,9 @@ def _cost(qp, v: np.ndarray) -> float:
 
 
 def _check_solution(qp, v: np.ndarray, d: np.ndarray) -> None:
-    """Bounds and rows of the QP hold to FEAS scaled; σ >= 0 (outside C∞) to SIGMA_FEAS."""
-    tol_lb = FEAS * np.maximum(1, np.abs(qp.lb))
-    tol_lb[qp.q > 0] = SIGMA_FEAS   # σ: the only variables with a linear cost
+    """Bounds and rows of the QP hold to FEAS scaled."""
     fin = np.isfinite(qp.lb)
-    assert np.all(v[fin] >= qp.lb[fin] - tol_lb[fin])
+    assert np.all(v[fin] >= qp.lb[fin] - FEAS * np.maximum(1, np.abs(qp.lb[fin])))
     fin = np.isfinite(qp.ub)
     assert np.all(v[fin] <= qp.ub[fin] + FEAS * np.maximum(1, np.abs(qp.ub[fin])))
     assert np.all(qp.M @ v <= d + FEAS * np.maximum(1, np.abs(d)))

@@ -43,9 +43,10 @@ see :mod:`aps_controller.clinical_model`). At a transmission at step t:
 
    on dense matrices built once per j (slacks s_hi, s_lo and σ >= 0 and u in U as simple
    bounds); each decision only changes the right-hand side. Solver: DAQP (dual active set;
-   exact up to rounding, primal tolerance ``DAQP_PRIMAL_TOL`` 1e-9; its proximal-point
-   iterations for the softened QP, whose σ has no quadratic cost), one workspace per j that
-   starts from the active set of its previous solve (warm start: mostly 0-5 iterations). If
+   exact up to rounding, primal tolerance ``DAQP_PRIMAL_TOL`` 1e-9; outside C∞ the softened
+   rows are its soft constraints, with a quadratic weight 1/(2 ``DAQP_SOFT_RHO``) = 5e-7 per
+   (mg/dL)² next to SOFT_PENALTY), one workspace per j that starts from the active set of its
+   previous solve (warm start: mostly 0-5 iterations). If
    DAQP fails (infeasible, cycling, iteration limit; counted in ``solver_fallbacks``),
    Clarabel (interior point, default tolerances 1e-8) solves the same QP; if that fails too,
    τ(z)'s LP gives a robust sequence (status ``fallback-lp``; outside C∞ zeros,
@@ -371,6 +372,11 @@ DAQP_PRIMAL_TOL = 1e-9
 #: Tolerance of the clinical plan relative to max(1, |bound of U|) [U/h]: the solvers agree to
 #: it (tests/test_clinical_solver.py), and step 7 takes an input that close to a bound as on it.
 U_RTOL = 1e-6
+#: Outside C∞ DAQP penalizes the softened rows' violation σ [mg/dL] by SOFT_PENALTY σ +
+#: σ² / (2 DAQP_SOFT_RHO): the quadratic term (DAQP's soft constraints need one) changes the
+#: penalty's slope by σ / DAQP_SOFT_RHO, 1e-10 of SOFT_PENALTY per mg/dL of violation (larger
+#: values make DAQP's factorization ill-conditioned: 1e9 already costs accuracy).
+DAQP_SOFT_RHO = 1e6
 #: DAQP's infinity: a bound at or beyond it is absent.
 _DAQP_INF = 1e30
 
@@ -417,29 +423,49 @@ class _ClinicalQP:
 
 class _DaqpQP:
     """A DAQP workspace for one :class:`_ClinicalQP`, set up once; each :meth:`solve` changes
-    the right-hand side and starts from the active set of the previous solve (warm start)."""
+    the right-hand side and starts from the active set of the previous solve (warm start).
+
+    The softened QP's σ (a linear cost only: its Hessian would be singular) are no variables
+    here: their rows are DAQP soft constraints, penalized by the same linear weight plus
+    σ² / (2 ``DAQP_SOFT_RHO``) (DAQP needs a quadratic weight), and :meth:`solve` returns σ
+    as the rows' violation."""
 
     def __init__(self, qp: _ClinicalQP) -> None:
         import daqp
 
-        self.nb = qp.H.shape[0]
-        self.bu = np.concatenate([np.minimum(qp.ub, _DAQP_INF), qp.d0])
-        bl = np.concatenate([np.maximum(qp.lb, -_DAQP_INF), np.full(qp.d0.size, -_DAQP_INF)])
+        soft = qp.q > 0  # σ: the only variables with a linear cost, the last ones
+        self.n = n = int(np.count_nonzero(~soft))
+        self.ns = ns = qp.q.size - n
+        self.M_soft = qp.M[qp.M.shape[0] - ns:, :n]
+        self.bu = np.concatenate([np.minimum(qp.ub[:n], _DAQP_INF), qp.d0])
+        bl = np.concatenate([np.maximum(qp.lb[:n], -_DAQP_INF), np.full(qp.d0.size, -_DAQP_INF)])
+        #: No constraint active (a cold start), the soft rows flagged (DAQP's sense 8).
         self.cold = np.zeros(self.bu.size, dtype=np.intc)
+        self.cold[self.bu.size - ns:] = 8
         self.model = daqp.Model()
         self.model.settings = {"primal_tol": DAQP_PRIMAL_TOL}
-        exitflag, _ = self.model.setup(qp.H, qp.q, qp.M, self.bu.copy(), bl, self.cold.copy())
+        exitflag, _ = self.model.setup(qp.H[:n, :n], qp.q[:n], qp.M[:, :n], self.bu.copy(), bl,
+                                       self.cold.copy())
         if exitflag < 0:
             raise RuntimeError(f"DAQP setup of the clinical QP failed (exit flag {exitflag})")
+        if ns:
+            rho = np.full(self.bu.size, DAQP_SOFT_RHO)
+            w = np.zeros(self.bu.size)
+            w[self.bu.size - ns:] = qp.q[n:]
+            self.model.soft_weights(rho_u=rho, w_u=w)
 
     def solve(self, d: np.ndarray) -> np.ndarray | None:
-        """The minimizer for right-hand side ``d``, or None (DAQP's exit flag not optimal:
-        infeasible, cycling, iteration limit; the next solve then starts cold)."""
-        self.bu[self.nb:] = d
+        """The minimizer (all of the QP's variables, σ included) for right-hand side ``d``, or
+        None (DAQP did not report optimal: infeasible, cycling, iteration limit; the next
+        solve then starts cold)."""
+        self.bu[self.bu.size - d.size:] = d
         if self.model.update(bupper=self.bu) >= 0:
             x, _, exitflag, _ = self.model.solve()
-            if exitflag == 1:
-                return x
+            if exitflag in (1, 2):  # 2: optimal, some soft rows violated
+                if not self.ns:
+                    return x
+                sigma = np.maximum(self.M_soft @ x - d[d.size - self.ns:], 0.0)
+                return np.concatenate([x, sigma])
         self.model.update(sense=self.cold)
         return None
 
