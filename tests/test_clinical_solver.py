@@ -8,8 +8,8 @@ bounds hold to 1e-9 max(1, |rhs|) in their units; DAQP's cost is no higher than 
 (Outside C∞ DAQP adds σ² / 2e6 to the penalty SOFT_PENALTY σ, see ``DAQP_SOFT_RHO``: the
 comparison is with Clarabel's solution of the QP without it.)
 Against Clarabel at its default tolerances (the controller's solver until DAQP), the plans
-differ by that solver's own error: at most 1e-3 max(1, |u|) U/h here (measured up to 1.5e-4
-U/h outside C∞, where σ's weight 1e4 makes the objective large and its relative gap loose),
+differ by that solver's own error: at most 1e-3 max(1, |u|) U/h here (measured up to 5e-4 U/h
+where the cost is large, e.g. σ's weight 1e4 outside C∞: its gap tolerance is relative),
 and the decisions (status, horizon, next transmission) are the same.
 
 States: inside C∞ (convex combinations of its vertices and points next to them, where robust

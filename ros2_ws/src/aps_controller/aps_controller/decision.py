@@ -46,14 +46,15 @@ see :mod:`aps_controller.clinical_model`). At a transmission at step t:
    exact up to rounding, primal tolerance ``DAQP_PRIMAL_TOL`` 1e-9; outside C∞ the softened
    rows are its soft constraints, with a quadratic weight 1/(2 ``DAQP_SOFT_RHO``) = 5e-7 per
    (mg/dL)² next to SOFT_PENALTY), one workspace per j that starts from the active set of its
-   previous solve (warm start: mostly 0-5 iterations). If
+   previous solve (warm start: median 1-16 iterations by policy, at most ~55, on a
+   recorded day's states). If
    DAQP fails (infeasible, cycling, iteration limit; counted in ``solver_fallbacks``),
    Clarabel (interior point, default tolerances 1e-8) solves the same QP; if that fails too,
    τ(z)'s LP gives a robust sequence (status ``fallback-lp``; outside C∞ zeros,
    ``solver-failed``). DAQP's plan equals Clarabel's at 1e-12 tolerances to |Δu| <= ``U_RTOL``
    max(1, |u|) = 1e-6 max(1, |u|) U/h (``tests/test_clinical_solver.py``; Clarabel at its
-   default tolerances is off by up to ~1e-4 U/h outside C∞, where σ's 1e4 weight makes its
-   relative gap tolerance loose).
+   default tolerances is off by up to ~5e-4 U/h where the cost is large, e.g. σ's 1e4
+   weight outside C∞: its gap tolerance is relative).
 7. **Predictive low-glucose suspend** (last line): if ŷ with the plan (step 6's prediction
    matrices) falls below ``plgs_mg_dl`` (80) within ``plgs_steps`` (6 steps, 30 min) and one
    of the first j inputs is above u_min = -basal, those j inputs become the suspension u_min,
