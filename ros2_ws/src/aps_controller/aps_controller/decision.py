@@ -47,9 +47,9 @@ see :mod:`aps_controller.clinical_model`). At a transmission at step t:
    rows are its soft constraints, with a quadratic weight 1/(2 ``DAQP_SOFT_RHO``) = 5e-7 per
    (mg/dL)² next to SOFT_PENALTY), one workspace per j that starts from the active set of its
    previous solve (warm start: median 1-16 iterations by policy, at most ~55, on a
-   recorded day's states). If
-   DAQP fails (infeasible, cycling, iteration limit; counted in ``solver_fallbacks``),
-   Clarabel (interior point, default tolerances 1e-8) solves the same QP; if that fails too,
+   recorded day's states). If DAQP fails (infeasible, cycling, iteration limit; counted in
+   ``solver_fallbacks``), Clarabel (interior point, default tolerances 1e-8) solves the
+   same QP; if that fails too,
    τ(z)'s LP gives a robust sequence (status ``fallback-lp``; outside C∞ zeros,
    ``solver-failed``). DAQP's plan equals Clarabel's at 1e-12 tolerances to |Δu| <= ``U_RTOL``
    max(1, |u|) = 1e-6 max(1, |u|) U/h (``tests/test_clinical_solver.py``; Clarabel at its
