@@ -29,8 +29,8 @@ state:
   h:
   - 100.97999999999999
   - 79.02000000000001
-  - 23.285446701170635
-  - 72.94695388440651
+  - 23.285446701169498
+  - 72.94695388438898
 input:
   lower:
   - -0.8361353339990045
@@ -38,9 +38,9 @@ input:
   - 2.5084060019970136
 disturbance:
   lower:
-  - -72.94695388440651
+  - -72.94695388438898
   upper:
-  - 23.285446701170635
+  - 23.285446701169498
 patient:
   name: adolescent#001
   gb_mg_dl: 149.02
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -108.84130590747438
   meal:
-    Km: 0.104798005557325
-    q1: 0.9586928465175555
-    q2: 0.958693216748676
+    Km: 0.10479798087613976
+    q1: 0.9586931701509013
+    q2: 0.9586929050045604
     d: 8
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.595707033313447
   nrmse:
     insulin_day_fit: 0.15263419505520462
-    meal_day_fit: 0.23066952484196074
-    validation_day: 0.2640133913049721
+    meal_day_fit: 0.23066952484057063
+    validation_day: 0.2640133084099214
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 97.59
   - 82.41
-  - 59.51176317249124
-  - 73.9158183484236
+  - 59.51176317249639
+  - 73.91581834840758
 input:
   lower:
   - -0.9179601139988796
@@ -38,9 +38,9 @@ input:
   - 2.7538803419966387
 disturbance:
   lower:
-  - -73.9158183484236
+  - -73.91581834840758
   upper:
-  - 59.51176317249124
+  - 59.51176317249639
 patient:
   name: adolescent#002
   gb_mg_dl: 152.41
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -108.01926186673342
   meal:
-    Km: 0.2878989400485007
-    q1: 0.9656347642858205
-    q2: 0.965635190371259
+    Km: 0.28789894066909283
+    q1: 0.9656347649559156
+    q2: 0.9656351896176574
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.3327013643199732
   nrmse:
     insulin_day_fit: 0.058820483749738334
-    meal_day_fit: 0.34805894406631194
-    validation_day: 0.5761004137036763
+    meal_day_fit: 0.3480589440662911
+    validation_day: 0.5761004147890191
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 104.1
   - 75.9
-  - 59.71650515830723
-  - 76.40758335628429
+  - 59.71650515830913
+  - 76.40758335628443
 input:
   lower:
   - -0.647797008001608
@@ -38,9 +38,9 @@ input:
   - 1.943391024004824
 disturbance:
   lower:
-  - -76.40758335628429
+  - -76.40758335628443
   upper:
-  - 59.71650515830723
+  - 59.71650515830913
 patient:
   name: adolescent#003
   gb_mg_dl: 145.9
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -373.7406824295043
   meal:
-    Km: 0.190259658015224
-    q1: 0.9669212887156818
-    q2: 0.9669213364993279
+    Km: 0.19025965977059797
+    q1: 0.9669212862402006
+    q2: 0.966921338667838
     d: 4
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -4.482745263472713
   nrmse:
     insulin_day_fit: 0.043708246469533724
-    meal_day_fit: 0.17662942772791124
-    validation_day: 0.25504887253686553
+    meal_day_fit: 0.17662942772790338
+    validation_day: 0.255048876315857
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 105.29999999999998
   - 74.70000000000002
-  - 55.241930740765014
-  - 76.40888332990151
+  - 55.241930740772716
+  - 76.40888332989725
 input:
   lower:
   - -0.8736313439996088
@@ -38,9 +38,9 @@ input:
   - 2.6208940319988265
 disturbance:
   lower:
-  - -76.40888332990151
+  - -76.40888332989725
   upper:
-  - 55.241930740765014
+  - 55.241930740772716
 patient:
   name: adolescent#004
   gb_mg_dl: 144.70000000000002
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -221.58314366682475
   meal:
-    Km: 0.21446726560413298
-    q1: 0.9648903266429949
-    q2: 0.9648902755395602
+    Km: 0.21446726745382053
+    q1: 0.9648903393336989
+    q2: 0.9648902625924518
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -2.6294362005139766
   nrmse:
     insulin_day_fit: 0.0671542268760028
-    meal_day_fit: 0.23270756099239265
-    validation_day: 0.3194815934206921
+    meal_day_fit: 0.2327075609925578
+    validation_day: 0.3194815964255452
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 110.96999999999997
   - 69.03000000000003
-  - 101.79915372666474
-  - 65.0281179885893
+  - 101.79915372667821
+  - 65.02811798861713
 input:
   lower:
   - -0.722418920001606
@@ -38,9 +38,9 @@ input:
   - 2.1672567600048183
 disturbance:
   lower:
-  - -65.0281179885893
+  - -65.02811798861713
   upper:
-  - 101.79915372666474
+  - 101.79915372667821
 patient:
   name: adolescent#005
   gb_mg_dl: 139.03000000000003
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -173.228415320385
   meal:
-    Km: 0.4038175398266437
-    q1: 0.9350417646442691
-    q2: 0.9654683462466335
+    Km: 0.40381754454732277
+    q1: 0.9350417622307455
+    q2: 0.9654683471772402
     d: 6
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -2.4994840712657713
   nrmse:
     insulin_day_fit: 0.12030286284293193
-    meal_day_fit: 0.09014414165066803
-    validation_day: 0.12053706529651359
+    meal_day_fit: 0.0901441416507034
+    validation_day: 0.12053706764868967
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 115.33000000000001
   - 64.66999999999999
-  - 64.67040762565823
-  - 56.5043985181177
+  - 64.67040762563508
+  - 56.50439851810893
 input:
   lower:
   - -0.8754110000010145
@@ -38,9 +38,9 @@ input:
   - 2.6262330000030434
 disturbance:
   lower:
-  - -56.5043985181177
+  - -56.50439851810893
   upper:
-  - 64.67040762565823
+  - 64.67040762563508
 patient:
   name: adolescent#006
   gb_mg_dl: 134.67
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -80.36758540816287
   meal:
-    Km: 0.35206331250517475
-    q1: 0.9471030280957887
-    q2: 0.9471027416991116
+    Km: 0.35206329883131116
+    q1: 0.9471030317157527
+    q2: 0.9471027401096173
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.9177711161093165
   nrmse:
     insulin_day_fit: 0.1827116218336355
-    meal_day_fit: 0.4373137777333179
-    validation_day: 0.4783258298759318
+    meal_day_fit: 0.43731377773321256
+    validation_day: 0.47832582309929816
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 104.83999999999997
   - 75.16000000000003
-  - 97.17143701060596
-  - 73.33418193222771
+  - 97.17143701059803
+  - 73.33418193223534
 input:
   lower:
   - -0.7765859999998744
@@ -38,9 +38,9 @@ input:
   - 2.3297579999996234
 disturbance:
   lower:
-  - -73.33418193222771
+  - -73.33418193223534
   upper:
-  - 97.17143701060596
+  - 97.17143701059803
 patient:
   name: adolescent#007
   gb_mg_dl: 145.16000000000003
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -93.27937367187882
   meal:
-    Km: 0.47250869759628966
-    q1: 0.9447471630840104
-    q2: 0.9447462175359062
+    Km: 0.47250869866676304
+    q1: 0.9447471662650835
+    q2: 0.9447462142309097
     d: 7
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.2395070720839794
   nrmse:
     insulin_day_fit: 0.10945209039461726
-    meal_day_fit: 0.18605072556411736
-    validation_day: 0.19903646291705787
+    meal_day_fit: 0.18605072556423033
+    validation_day: 0.1990364635073253
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

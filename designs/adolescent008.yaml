@@ -29,8 +29,8 @@ state:
   h:
   - 105.69999999999999
   - 74.30000000000001
-  - 104.0032016868353
-  - 65.27349167243955
+  - 104.00320168682899
+  - 65.27349167244918
 input:
   lower:
   - -0.557779060799173
@@ -38,9 +38,9 @@ input:
   - 1.6733371823975192
 disturbance:
   lower:
-  - -65.27349167243955
+  - -65.27349167244918
   upper:
-  - 104.0032016868353
+  - 104.00320168682899
 patient:
   name: adolescent#008
   gb_mg_dl: 144.3
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -72.87065362647795
   meal:
-    Km: 0.4328267219965537
-    q1: 0.9481965523725099
-    q2: 0.9624107004777519
+    Km: 0.432826716406061
+    q1: 0.9481965552585654
+    q2: 0.9624106988308051
     d: 6
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.1273930914682946
   nrmse:
     insulin_day_fit: 0.13901259669221033
-    meal_day_fit: 0.1849836635415851
-    validation_day: 0.23873452436820042
+    meal_day_fit: 0.18498366354157572
+    validation_day: 0.2387345207625922
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

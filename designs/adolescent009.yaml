@@ -29,8 +29,8 @@ state:
   h:
   - 112.03
   - 67.97
-  - 71.0220948036438
-  - 65.76991630178564
+  - 71.02209480367722
+  - 65.76991630178362
 input:
   lower:
   - -0.606431551998871
@@ -38,9 +38,9 @@ input:
   - 1.819294655996613
 disturbance:
   lower:
-  - -65.76991630178564
+  - -65.76991630178362
   upper:
-  - 71.0220948036438
+  - 71.02209480367722
 patient:
   name: adolescent#009
   gb_mg_dl: 137.97
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -170.09412769041353
   meal:
-    Km: 0.2545482558043771
-    q1: 0.9472634410708892
-    q2: 0.9472633425418555
+    Km: 0.25454826150078425
+    q1: 0.947263441731724
+    q2: 0.9472633406220244
     d: 6
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -2.4779981059602085
   nrmse:
     insulin_day_fit: 0.12377460072268565
-    meal_day_fit: 0.19520366704813863
-    validation_day: 0.22049027263108079
+    meal_day_fit: 0.1952036670483037
+    validation_day: 0.22049028312192417
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

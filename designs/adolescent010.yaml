@@ -29,8 +29,8 @@ state:
   h:
   - 105.13
   - 74.87
-  - 37.27432824966286
-  - 72.288769853594
+  - 37.2743282496656
+  - 72.28876985357657
 input:
   lower:
   - -0.7869913920021036
@@ -38,9 +38,9 @@ input:
   - 2.3609741760063105
 disturbance:
   lower:
-  - -72.288769853594
+  - -72.28876985357657
   upper:
-  - 37.27432824966286
+  - 37.2743282496656
 patient:
   name: adolescent#010
   gb_mg_dl: 144.87
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -327.44357723359633
   meal:
-    Km: 0.2284325433026826
-    q1: 0.9697129845444329
-    q2: 0.9697130404942371
+    Km: 0.22843254876026947
+    q1: 0.969712996230854
+    q2: 0.9697130280361012
     d: 8
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -4.372644934288058
   nrmse:
     insulin_day_fit: 0.12432970908591356
-    meal_day_fit: 0.6312590844663389
-    validation_day: 1.2839221377612338
+    meal_day_fit: 0.6312590844658719
+    validation_day: 1.2839221541768444
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 111.44
   - 68.56
-  - 36.275384712265435
-  - 66.71831073169409
+  - 36.27538471226515
+  - 66.71831073170196
 input:
   lower:
   - -1.26736049999552
@@ -38,9 +38,9 @@ input:
   - 3.80208149998656
 disturbance:
   lower:
-  - -66.71831073169409
+  - -66.71831073170196
   upper:
-  - 36.275384712265435
+  - 36.27538471226515
 patient:
   name: adult#001
   gb_mg_dl: 138.56
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -112.63530428553155
   meal:
-    Km: 0.09288389413137708
-    q1: 0.9701434110755368
-    q2: 0.9701427183295025
+    Km: 0.09288389466546357
+    q1: 0.9701434057403051
+    q2: 0.9701427234904225
     d: 3
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -0.8490324315544285
   nrmse:
     insulin_day_fit: 0.04754863375073338
-    meal_day_fit: 0.2650217450742523
-    validation_day: 0.397696079998234
+    meal_day_fit: 0.26502174507407766
+    validation_day: 0.39769608049086513
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

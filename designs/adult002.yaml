@@ -29,8 +29,8 @@ state:
   h:
   - 113.54999999999998
   - 66.45000000000002
-  - 24.8191829042249
-  - 65.94111068499025
+  - 24.81918290422441
+  - 65.94111068499572
 input:
   lower:
   - -1.36953236999964
@@ -38,9 +38,9 @@ input:
   - 4.10859710999892
 disturbance:
   lower:
-  - -65.94111068499025
+  - -65.94111068499572
   upper:
-  - 24.8191829042249
+  - 24.81918290422441
 patient:
   name: adult#002
   gb_mg_dl: 136.45000000000002
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -79.35665707600494
   meal:
-    Km: 0.134464538120869
-    q1: 0.9598559723991124
-    q2: 0.9598572319441191
+    Km: 0.13446453790671878
+    q1: 0.9598559594603062
+    q2: 0.9598572448948377
     d: 7
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -0.8113047776639253
   nrmse:
     insulin_day_fit: 0.1261350519114948
-    meal_day_fit: 0.21842616933132686
-    validation_day: 0.3432441266659875
+    meal_day_fit: 0.2184261693333347
+    validation_day: 0.3432441284819272
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 102.9
   - 77.1
-  - 45.54654682067569
-  - 65.286743470428
+  - 45.54654682072738
+  - 65.28674347039903
 input:
   lower:
   - -1.4253123499996172
@@ -38,9 +38,9 @@ input:
   - 4.275937049998852
 disturbance:
   lower:
-  - -65.286743470428
+  - -65.28674347039903
   upper:
-  - 45.54654682067569
+  - 45.54654682072738
 patient:
   name: adult#003
   gb_mg_dl: 147.1
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -128.90693742726793
   meal:
-    Km: 0.1480426973961341
-    q1: 0.9689671224103785
-    q2: 0.9689672052770966
+    Km: 0.14804270035472575
+    q1: 0.9689671217663116
+    q2: 0.9689672051956849
     d: 4
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -2.010445648671528
   nrmse:
     insulin_day_fit: 0.17709426286970723
-    meal_day_fit: 0.7093790764974509
-    validation_day: 0.6895695242260625
+    meal_day_fit: 0.7093790764976748
+    validation_day: 0.6895695289778134
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

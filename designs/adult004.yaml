@@ -29,8 +29,8 @@ state:
   h:
   - 99.311117700164
   - 80.688882299836
-  - 70.1579490415432
-  - 75.83836666847026
+  - 70.15794904154521
+  - 75.83836666846472
 input:
   lower:
   - -0.8878309321958999
@@ -38,9 +38,9 @@ input:
   - 2.6634927965876996
 disturbance:
   lower:
-  - -75.83836666847026
+  - -75.83836666846472
   upper:
-  - 70.1579490415432
+  - 70.15794904154521
 patient:
   name: adult#004
   gb_mg_dl: 150.688882299836
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -282.19978611814025
   meal:
-    Km: 0.2222491065562256
-    q1: 0.9645876374816043
-    q2: 0.9645876264654882
+    Km: 0.22224910730001557
+    q1: 0.964587648956995
+    q2: 0.964587614861215
     d: 3
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -4.281641176295263
   nrmse:
     insulin_day_fit: 0.17817217765384716
-    meal_day_fit: 0.29275382212296636
-    validation_day: 0.3591114366806642
+    meal_day_fit: 0.2927538221229813
+    validation_day: 0.359111437174535
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 107.32999999999998
   - 72.67000000000002
-  - 46.046263916996
-  - 69.00347397082652
+  - 46.04626391698341
+  - 69.00347397084862
 input:
   lower:
   - -1.1798300979964507
@@ -38,9 +38,9 @@ input:
   - 3.5394902939893518
 disturbance:
   lower:
-  - -69.00347397082652
+  - -69.00347397084862
   upper:
-  - 46.046263916996
+  - 46.04626391698341
 patient:
   name: adult#005
   gb_mg_dl: 142.67000000000002
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -62.7389274639435
   meal:
-    Km: 0.11499260857951137
-    q1: 0.9693475724148147
-    q2: 0.9693476914857726
+    Km: 0.11499260758433984
+    q1: 0.9693475725743718
+    q2: 0.9693476916068172
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -0.798872223796854
   nrmse:
     insulin_day_fit: 0.0580951952944203
-    meal_day_fit: 0.4041616796514685
-    validation_day: 0.44199780382843074
+    meal_day_fit: 0.40416167965149696
+    validation_day: 0.4419978033952582
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 114.36000000000001
   - 65.63999999999999
-  - 64.15666508348704
-  - 67.07261677182109
+  - 64.15666508349734
+  - 67.0726167718185
 input:
   lower:
   - -1.7245337199981496
@@ -38,9 +38,9 @@ input:
   - 5.173601159994449
 disturbance:
   lower:
-  - -67.07261677182109
+  - -67.0726167718185
   upper:
-  - 64.15666508348704
+  - 64.15666508349734
 patient:
   name: adult#006
   gb_mg_dl: 135.64
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -173.1066277753498
   meal:
-    Km: 0.16875502852673147
-    q1: 0.9641179678859668
-    q2: 0.9765127224698981
+    Km: 0.16875502975875803
+    q1: 0.9641179646868799
+    q2: 0.9765127245063706
     d: 7
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.8759545760415448
   nrmse:
     insulin_day_fit: 0.0686406831335106
-    meal_day_fit: 0.10226043286999567
-    validation_day: 0.1435540383514286
+    meal_day_fit: 0.10226043286999528
+    validation_day: 0.14355403209189094
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 114.74000000000001
   - 65.25999999999999
-  - 37.29374997304152
-  - 61.45750589935628
+  - 37.29374997304175
+  - 61.457505899373714
 input:
   lower:
   - -1.3714874299980062
@@ -38,9 +38,9 @@ input:
   - 4.114462289994019
 disturbance:
   lower:
-  - -61.45750589935628
+  - -61.457505899373714
   upper:
-  - 37.29374997304152
+  - 37.29374997304175
 patient:
   name: adult#007
   gb_mg_dl: 135.26
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -246.3053131325823
   meal:
-    Km: 0.16820261532777772
-    q1: 0.9612468944161068
-    q2: 0.9612467721295306
+    Km: 0.16820261333352599
+    q1: 0.9612468972404484
+    q2: 0.9612467697859574
     d: 6
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -3.6162806818633
   nrmse:
     insulin_day_fit: 0.28999459408999495
-    meal_day_fit: 0.2154628404695784
-    validation_day: 0.22846542898096092
+    meal_day_fit: 0.21546284046971512
+    validation_day: 0.22846542300894998
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 106.76999999999998
   - 73.23000000000002
-  - 28.679996608045535
-  - 71.3958800157209
+  - 28.679996608045396
+  - 71.39588001572628
 input:
   lower:
   - -1.1414237999981711
@@ -38,9 +38,9 @@ input:
   - 3.424271399994513
 disturbance:
   lower:
-  - -71.3958800157209
+  - -71.39588001572628
   upper:
-  - 28.679996608045535
+  - 28.679996608045396
 patient:
   name: adult#008
   gb_mg_dl: 143.23000000000002
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -134.87220868868306
   meal:
-    Km: 0.07382573322694136
-    q1: 0.9442431426854087
-    q2: 0.9833693127332187
+    Km: 0.07382573452174543
+    q1: 0.9442431394201728
+    q2: 0.9833693135091478
     d: 1
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.3127914716704818
   nrmse:
     insulin_day_fit: 0.05509471105209735
-    meal_day_fit: 0.310722594419515
-    validation_day: 0.37094605503297123
+    meal_day_fit: 0.3107225944199242
+    validation_day: 0.3709460554204406
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 104.92000000000002
   - 75.07999999999998
-  - 23.136642792070433
-  - 71.09328689015656
+  - 23.136642792069125
+  - 71.09328689016407
 input:
   lower:
   - -1.1338117880026402
@@ -38,9 +38,9 @@ input:
   - 3.4014353640079205
 disturbance:
   lower:
-  - -71.09328689015656
+  - -71.09328689016407
   upper:
-  - 23.136642792070433
+  - 23.136642792069125
 patient:
   name: adult#009
   gb_mg_dl: 145.07999999999998
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -96.19964090465065
   meal:
-    Km: 0.10476605415116948
-    q1: 0.9757305277025696
-    q2: 0.9757305723381281
+    Km: 0.10476605689378837
+    q1: 0.9757304976026225
+    q2: 0.975730601697095
     d: 4
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -0.7902609233191289
   nrmse:
     insulin_day_fit: 0.038052145434552834
-    meal_day_fit: 0.5058796429849547
-    validation_day: 0.7242384619301865
+    meal_day_fit: 0.5058796429854953
+    validation_day: 0.7242384645648853
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 97.16999999999999
   - 82.83000000000001
-  - 56.01104756878899
-  - 82.76807492151529
+  - 56.01104756879107
+  - 82.76807492151401
 input:
   lower:
   - -1.0186894440032292
@@ -38,9 +38,9 @@ input:
   - 3.056068332009688
 disturbance:
   lower:
-  - -82.76807492151529
+  - -82.76807492151401
   upper:
-  - 56.01104756878899
+  - 56.01104756879107
 patient:
   name: adult#010
   gb_mg_dl: 152.83
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -83.75442572952784
   meal:
-    Km: 0.1911343915915825
-    q1: 0.966171741595569
-    q2: 0.9661722701969008
+    Km: 0.1911343899770446
+    q1: 0.9661717387251149
+    q2: 0.9661722733601427
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -1.0542877595035747
   nrmse:
     insulin_day_fit: 0.10346641028545851
-    meal_day_fit: 0.20557247453887542
-    validation_day: 0.28373382724494106
+    meal_day_fit: 0.20557247453897612
+    validation_day: 0.28373382444480966
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

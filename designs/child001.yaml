@@ -29,8 +29,8 @@ state:
   h:
   - 108.7953395999453
   - 71.2046604000547
-  - 49.686503643203196
-  - 75.7065338795635
+  - 49.68650364322295
+  - 75.70653387956885
 input:
   lower:
   - -0.39470536560026065
@@ -38,9 +38,9 @@ input:
   - 1.184116096800782
 disturbance:
   lower:
-  - -75.7065338795635
+  - -75.70653387956885
   upper:
-  - 49.686503643203196
+  - 49.68650364322295
 patient:
   name: child#001
   gb_mg_dl: 141.2046604000547
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -941.5037136617674
   meal:
-    Km: 0.46582274191975975
-    q1: 0.9653899214425316
-    q2: 0.9653893426412459
+    Km: 0.4658226959213889
+    q1: 0.9653899157075447
+    q2: 0.9653893518834004
     d: 4
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -15.78537517244952
   nrmse:
     insulin_day_fit: 0.46522030482692645
-    meal_day_fit: 0.5085869211131311
-    validation_day: 0.5878687642083338
+    meal_day_fit: 0.508586921112287
+    validation_day: 0.587868757235818
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 106.60747059989004
   - 73.39252940010996
-  - 21.31666335097205
-  - 75.80312050918059
+  - 21.31666335097401
+  - 75.80312050917894
 input:
   lower:
   - -0.39509102942391405
@@ -38,9 +38,9 @@ input:
   - 1.1852730882717422
 disturbance:
   lower:
-  - -75.80312050918059
+  - -75.80312050917894
   upper:
-  - 21.31666335097205
+  - 21.31666335097401
 patient:
   name: child#002
   gb_mg_dl: 143.39252940010996
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -555.050522759328
   meal:
-    Km: 0.23508718058674866
-    q1: 0.9682668872712676
-    q2: 0.9682668034087301
+    Km: 0.23508718143727095
+    q1: 0.9682668838028691
+    q2: 0.9682668067167819
     d: 7
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -6.4095096884417035
   nrmse:
     insulin_day_fit: 0.07259670737308006
-    meal_day_fit: 0.27073481808275024
-    validation_day: 0.41843122453527165
+    meal_day_fit: 0.27073481808269145
+    validation_day: 0.4184312288074552
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

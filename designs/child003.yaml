@@ -29,7 +29,7 @@ state:
   h:
   - 116.16892690005636
   - 63.83107309994364
-  - 82.66376069599283
+  - 82.66376069599104
   - 94.83107309994364
 input:
   lower:
@@ -40,7 +40,7 @@ disturbance:
   lower:
   - -94.83107309994364
   upper:
-  - 82.66376069599283
+  - 82.66376069599104
 patient:
   name: child#003
   gb_mg_dl: 133.83107309994364
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -500.90654699551976
   meal:
-    Km: 0.4927263139144006
-    q1: 0.8987035711657625
-    q2: 0.9811744351731211
+    Km: 0.4927262813379436
+    q1: 0.898703580728741
+    q2: 0.9811744345528234
     d: 4
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -4.635353150837667
   nrmse:
     insulin_day_fit: 0.17021114017614047
-    meal_day_fit: 0.4270587211566533
-    validation_day: 0.5387316771917627
+    meal_day_fit: 0.4270587211574187
+    validation_day: 0.5387316823630953
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 116.28391260006211
   - 63.71608739993789
-  - -15.660877823139998
-  - 70.4058925985305
+  - -15.660877823141163
+  - 70.40589259852773
 input:
   lower:
   - -0.4922974548983638
@@ -38,9 +38,9 @@ input:
   - 1.4768923646950913
 disturbance:
   lower:
-  - -70.4058925985305
+  - -70.40589259852773
   upper:
-  - -15.660877823139998
+  - -15.660877823141163
 patient:
   name: child#004
   gb_mg_dl: 133.7160873999379
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -905.4555039415957
   meal:
-    Km: 0.4192873864358561
-    q1: 0.9639119012322508
-    q2: 0.9639123200769966
+    Km: 0.4192874246369746
+    q1: 0.9639118921206415
+    q2: 0.9639123258438731
     d: 7
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -14.11770872816759
   nrmse:
     insulin_day_fit: 0.3366713978767161
-    meal_day_fit: 0.5773667005715903
-    validation_day: 0.739037939206613
+    meal_day_fit: 0.5773667005720996
+    validation_day: 0.7390379358879297
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,7 +29,7 @@ state:
   h:
   - 112.12970809995215
   - 67.87029190004785
-  - 10.1917411198997
+  - 10.191741119917321
   - 98.87029190004785
 input:
   lower:
@@ -40,7 +40,7 @@ disturbance:
   lower:
   - -98.87029190004785
   upper:
-  - 10.1917411198997
+  - 10.191741119917321
 patient:
   name: child#005
   gb_mg_dl: 137.87029190004785
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -446.9731594264075
   meal:
-    Km: 0.8774760934439912
-    q1: 0.9639219819263455
-    q2: 0.9639212987542175
+    Km: 0.8774761539616774
+    q1: 0.9639219002374069
+    q2: 0.9639213779225648
     d: 8
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -7.555998298850781
   nrmse:
     insulin_day_fit: 0.302801344495368
-    meal_day_fit: 1.6011166409918451
-    validation_day: 1.604668689460682
+    meal_day_fit: 1.6011166409201079
+    validation_day: 1.6046686789228424
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

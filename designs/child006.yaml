@@ -29,8 +29,8 @@ state:
   h:
   - 107.99942310013776
   - 72.00057689986224
-  - 39.46907846608693
-  - 72.70617919130885
+  - 39.469078466098836
+  - 72.7061791913066
 input:
   lower:
   - -0.4040709003259622
@@ -38,9 +38,9 @@ input:
   - 1.2122127009778867
 disturbance:
   lower:
-  - -72.70617919130885
+  - -72.7061791913066
   upper:
-  - 39.46907846608693
+  - 39.469078466098836
 patient:
   name: child#006
   gb_mg_dl: 142.00057689986224
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -493.4912743171944
   meal:
-    Km: 0.39705723909270674
-    q1: 0.9620412607906564
-    q2: 0.9620409380632509
+    Km: 0.39705714940246034
+    q1: 0.9620409425380169
+    q2: 0.9620412673227045
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -7.516052293536704
   nrmse:
     insulin_day_fit: 0.17870754690923527
-    meal_day_fit: 0.4125339985664771
-    validation_day: 0.517283428504726
+    meal_day_fit: 0.41253399856669504
+    validation_day: 0.5172832731194611
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 116.5998321001789
   - 63.4001678998211
-  - -6.550613889234569
-  - 64.26895204044055
+  - -6.550613889234995
+  - 64.26895204043257
 input:
   lower:
   - -0.46720224468473925
@@ -38,9 +38,9 @@ input:
   - 1.4016067340542178
 disturbance:
   lower:
-  - -64.26895204044055
+  - -64.26895204043257
   upper:
-  - -6.550613889234569
+  - -6.550613889234995
 patient:
   name: child#007
   gb_mg_dl: 133.4001678998211
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -224.49641157133436
   meal:
-    Km: 0.38171672258731415
-    q1: 0.9622235842924376
-    q2: 0.9622233416626954
+    Km: 0.381716746173034
+    q1: 0.9622235791155793
+    q2: 0.9622233443371396
     d: 8
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -3.7936683247497207
   nrmse:
     insulin_day_fit: 0.2522583707522562
-    meal_day_fit: 0.8766594625124654
-    validation_day: 0.8919998389081686
+    meal_day_fit: 0.8766594625137502
+    validation_day: 0.8919998517270072
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,7 +29,7 @@ state:
   h:
   - 98.69112609992305
   - 81.30887390007695
-  - 34.920229072314385
+  - 34.92022907232058
   - 112.30887390007695
 input:
   lower:
@@ -40,7 +40,7 @@ disturbance:
   lower:
   - -112.30887390007695
   upper:
-  - 34.920229072314385
+  - 34.92022907232058
 patient:
   name: child#008
   gb_mg_dl: 151.30887390007695
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -348.6920847047566
   meal:
-    Km: 0.8415709021144239
-    q1: 0.9331246079334994
-    q2: 0.9590420319709603
+    Km: 0.8415708158950853
+    q1: 0.9331246274218278
+    q2: 0.9590420238209116
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -4.557911878600908
   nrmse:
     insulin_day_fit: 0.1382231550932258
-    meal_day_fit: 0.15696918806638144
-    validation_day: 0.21194444592700667
+    meal_day_fit: 0.15696918806631963
+    validation_day: 0.2119444347545431
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 112.72739699997939
   - 67.27260300002061
-  - 12.600314931503505
-  - 67.53265748483547
+  - 12.600314931483808
+  - 67.53265748483514
 input:
   lower:
   - -0.3914254593805532
@@ -38,9 +38,9 @@ input:
   - 1.1742763781416596
 disturbance:
   lower:
-  - -67.53265748483547
+  - -67.53265748483514
   upper:
-  - 12.600314931503505
+  - 12.600314931483808
 patient:
   name: child#009
   gb_mg_dl: 137.2726030000206
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -427.97116533592236
   meal:
-    Km: 0.33728585846655135
-    q1: 0.9516795247187396
-    q2: 0.9516782724948774
+    Km: 0.3372858538098897
+    q1: 0.9516795453066736
+    q2: 0.9516782525610501
     d: 3
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -8.116732983776647
   nrmse:
     insulin_day_fit: 0.2679732160591663
-    meal_day_fit: 0.27056095300887717
-    validation_day: 0.366864961077328
+    meal_day_fit: 0.2705609530098329
+    validation_day: 0.3668649603105282
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode

@@ -29,8 +29,8 @@ state:
   h:
   - 113.58482260006562
   - 66.41517739993438
-  - 102.60454542376019
-  - 65.01249239704751
+  - 102.60454542375169
+  - 65.01249239705464
 input:
   lower:
   - -0.3975243907343195
@@ -38,9 +38,9 @@ input:
   - 1.1925731722029584
 disturbance:
   lower:
-  - -65.01249239704751
+  - -65.01249239705464
   upper:
-  - 102.60454542376019
+  - 102.60454542375169
 patient:
   name: child#010
   gb_mg_dl: 136.41517739993438
@@ -58,9 +58,9 @@ identified:
     input: U/h above basal
     steady_state_gain_mg_dl_per_u_per_h: -332.2837990571271
   meal:
-    Km: 0.6507395150073625
-    q1: 0.9183534740511677
-    q2: 0.9621988898472777
+    Km: 0.6507394948133847
+    q1: 0.9183534783702867
+    q2: 0.9621988889243249
     d: 5
     input: g per step
   first_order:
@@ -68,8 +68,8 @@ identified:
     ke: -5.621588945221268
   nrmse:
     insulin_day_fit: 0.3122451318985665
-    meal_day_fit: 0.09631500032402496
-    validation_day: 0.1363777583801767
+    meal_day_fit: 0.09631500032403485
+    validation_day: 0.13637774996270813
 design:
   band_mg_dl:
   - 70.0
@@ -157,3 +157,4 @@ versions:
   simglucose: 0.2.11
   numpy: 2.4.6
   scipy: 1.17.1
+  patient_rhs: aps_plant.patient_ode
