@@ -17,7 +17,8 @@ clinical loop passes the lower of the CGM and the glucose predicted in 30 min):
    ``f`` is the patient's dose factor of step 6 (1 until a bolused meal has gone low).
 5. The bolus goes to the pump with the step's basal/temp-basal plan; it is recorded in the IOB.
 6. **Run-to-run dose factor** (the CR/CF a clinician gave may overdose this patient): after a
-   meal bolus ``B`` (>= 1 U, given with ``I`` U on board) the filtered glucose from 1 h to
+   meal bolus ``B`` (>= 1 U, given with ``I`` U on board; the clinical loop passes an
+   unannounced meal's correction of >= 1 U here too) the filtered glucose from 1 h to
    the end of insulin action (DIA) is watched, until then or the next meal bolus; a nadir
    ``N`` below 80 mg/dL says the insulin had ``X = (90 - N) / CF`` U too much (90: the
    controller's zone), and ``f ← max(f_min, f · (1 - min(1, X / (B + I))))`` (the whole

@@ -17,11 +17,12 @@ the same logic.
    nadir after earlier meal boluses), within the pump's bolus limits and increments
    (:mod:`aps_controller.bolus`); its correction uses the lower of the CGM now and the
    predictor's glucose in 30 min (so a falling glucose gets less insulin). Without an
-   announcement, a rise that looks like an unannounced meal (filtered glucose above 180 mg/dL,
-   up by 30 mg/dL in 30 min, no such correction for 3 h and no meal bolus within the insulin's
-   duration of action: a late rise then is that meal's) gets 30 % of the calculator's correction
-   (IOB-aware, dose factor included; it does not teach the dose factor, which learns from
-   meal boluses).
+   announcement and with no meal bolus within the insulin's duration of action (a late rise
+   then is that meal's), a rise of the filtered glucose that looks like an unannounced meal
+   gets a correction bolus (:mod:`aps_controller.uam`: the rise projected 1 h on and capped,
+   minus the insulin on board, a fraction of the insulin that brings it to the target,
+   within a per-patient bound on insulin on board; dose factor included); a correction of
+   at least ``learn_min_u`` teaches the dose factor as a meal bolus does.
 4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
    deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
    announced carbohydrate of this step; it sets the next transmission.
@@ -41,17 +42,10 @@ import numpy as np
 from .bolus import DIA_MIN, BolusCalculator
 from .clinical_model import PatientDesign, Predictor, RobustState
 from .decision import ClinicalController, ClinicalSettings
+from .uam import UamCorrection, UamSettings, insulin_drop_per_u
 
-#: Unannounced-meal correction (step 3): glucose above [mg/dL], rise [mg/dL] over steps, no
-#: such correction within UAM_GAP_STEPS nor a meal bolus within UAM_MEAL_GAP_STEPS (DIA),
-#: and the fraction of the calculator's correction given.
-UAM_ABOVE_MG_DL = 180.0
-UAM_RISE_MG_DL = 30.0
-UAM_RISE_STEPS = 6
-UAM_GAP_STEPS = 36
+#: No unannounced-meal correction within this many steps of a meal bolus (DIA; step 3).
 UAM_MEAL_GAP_STEPS = math.ceil(DIA_MIN / 5.0)
-UAM_FRACTION = 0.3
-
 
 def load_clinical(path: str | Path):
     """(PatientDesign, C∞, α) of a design file: C∞ and α recomputed with aps-offline, α capped
@@ -82,14 +76,18 @@ class ClinicalLoop:
 
     def __init__(self, des: PatientDesign, C, alpha: int, policy: str | None,
                  cgm0: float | None = None, settings: ClinicalSettings | None = None,
-                 pump=None) -> None:
+                 pump=None, uam: UamSettings | None = None) -> None:
         """``policy`` None: no controller (steps 1 and 3 only: the states a reference
         controller's run is judged on). ``cgm0``: the first sample (else :meth:`start`
-        with it before anything else)."""
+        with it before anything else). ``uam``: tuning of the unannounced-meal correction."""
         self.des, self.C = des, C
         self.ctrl = (ClinicalController(des, C, alpha, policy, settings)
                      if policy is not None else None)
         self.calc = BolusCalculator(des.cr, des.cf, pump)
+        # The unannounced-meal correction doses by the larger of the CF and the identified
+        # model's drop per unit (see aps_controller.uam).
+        cf = max(des.cf, insulin_drop_per_u(des.K, des.p1, des.p2))
+        self.uam = UamCorrection(des.cr, cf, pump, uam or UamSettings())
         self.zst: RobustState | None = None
         self.pred: Predictor | None = None
         if cgm0 is not None:
@@ -100,10 +98,10 @@ class ClinicalLoop:
         self.next_transmission_step = 0
         #: The step whose CGM sample the states have taken last.
         self.step = 0
-        #: Filtered glucose of the last UAM_RISE_STEPS + 1 steps; the steps of the last
-        #: unannounced-meal correction and of the last meal bolus.
-        self._recent: deque[float] = deque(maxlen=UAM_RISE_STEPS + 1)
-        self._last_uam_step = self._last_meal_step = -10 ** 9
+        #: Filtered glucose of the last steps the unannounced-meal rise is measured over;
+        #: the step of the last meal bolus.
+        self._recent: deque[float] = deque(maxlen=self.uam.cfg.rise_steps + 1)
+        self._last_meal_step = -10 ** 9
 
     def start(self, cgm0: float) -> None:
         """The states from the first CGM sample (step 0): steady state on basal assumed."""
@@ -154,33 +152,21 @@ class ClinicalLoop:
             # a rising one no more than now.
             g30 = float(self.ctrl.predicted(self.pred.x, np.zeros(6))[-1])
             bolus = self.calc.bolus(carbs, min(cgm, g30))
-        elif self.unannounced_meal(step):
-            # A fraction of the correction only: the rise may be near the meal's peak, and a
-            # larger one (50 %) took children below 54 mg/dL in unannounced runs.
-            bolus = UAM_FRACTION * self.calc.bolus(0.0, self.pred.glucose())
+        elif step - self._last_meal_step >= UAM_MEAL_GAP_STEPS:
+            bolus = self.uam.bolus(step, self._recent, self.calc.iob(), self.calc.factor)
+            if bolus >= self.uam.cfg.learn_min_u:
+                # Its nadir teaches the dose factor as a meal bolus's does (a smaller one
+                # leaves the open window to the larger correction before it).
+                self.calc.meal_bolus_given(bolus)
         if step in self.announced:
             self.calc.meal_bolus_given(bolus)
             if bolus > 0.0:
                 self._last_meal_step = step
-        elif bolus > 0.0:
-            self._last_uam_step = step
         d = self.ctrl.decide(step, self.zst.z, self.pred.x, (12.0 * bolus, carbs))
         self.next_transmission_step = d.next_transmission_step
         return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),
                             d.next_transmission_step, d.inside_invariant, d.status,
                             d.solve_time_s)
-
-    def unannounced_meal(self, step: int) -> bool:
-        """Step 3 without an announcement: does the filtered glucose look like an unannounced
-        meal at ``step`` (above UAM_ABOVE_MG_DL, risen by more than UAM_RISE_MG_DL over the
-        last UAM_RISE_STEPS steps, no such correction within UAM_GAP_STEPS, no meal bolus
-        within UAM_MEAL_GAP_STEPS)?"""
-        if (step - self._last_uam_step < UAM_GAP_STEPS
-                or step - self._last_meal_step < UAM_MEAL_GAP_STEPS
-                or len(self._recent) <= UAM_RISE_STEPS):
-            return False
-        return (self._recent[-1] > UAM_ABOVE_MG_DL
-                and self._recent[-1] - self._recent[0] > UAM_RISE_MG_DL)
 
     def forget_before(self, step: int) -> None:
         """Drop announcements of steps before ``step`` (bounded memory on long runs)."""
