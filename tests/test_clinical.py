@@ -239,9 +239,11 @@ def test_study_two_patients_one_day(tmp_path: Path) -> None:
     # Determinism: the same command gives the same table.
     again = _study(tmp_path / "b", "periodic,self-triggered,bb,basal")
     assert again == rows
-    # Unannounced: no meal bolus; only unannounced-meal corrections, each at a transmission
-    # and at least UAM_GAP_STEPS after the last.
-    from aps_controller.clinical_loop import UAM_GAP_STEPS
+    # Unannounced: no meal bolus; only unannounced-meal corrections (aps_controller.uam), each
+    # at a transmission and at least gap_steps after the last.
+    from aps_controller.uam import UamSettings
+
+    UAM_GAP_STEPS = UamSettings().gap_steps
 
     un = _study(tmp_path / "c", "self-triggered", ["--no-announce"])
     assert un[0]["policy"] == "self-triggered"
@@ -448,6 +450,7 @@ def test_no_temp_basal_above_basal_when_glucose_is_low() -> None:
 
 
 def test_unannounced_rise_gets_a_partial_correction_once() -> None:
+    # A patient who announces meals (the default mode): the conservative correction.
     from aps_controller.clinical_loop import (
         UAM_FRACTION,
         UAM_GAP_STEPS,

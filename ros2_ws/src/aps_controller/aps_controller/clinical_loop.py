@@ -18,11 +18,18 @@ the same logic.
    (:mod:`aps_controller.bolus`); its correction uses the lower of the CGM now and the
    predictor's glucose in 30 min (so a falling glucose gets less insulin). Without an
    announcement and with no meal bolus within the insulin's duration of action (a late rise
-   then is that meal's), a rise of the filtered glucose that looks like an unannounced meal
-   gets a correction bolus (:mod:`aps_controller.uam`: the rise projected 1 h on and capped,
-   minus the insulin on board, a fraction of the insulin that brings it to the target,
-   within a per-patient bound on insulin on board; dose factor included); a correction of
-   at least ``learn_min_u`` teaches the dose factor as a meal bolus does.
+   then is that meal's), a rise that looks like an unannounced meal gets a correction bolus,
+   by the patient's mode (``meals_announced``):
+
+   * a patient who announces meals (hybrid closed loop, the default): when the filtered
+     glucose is above 180 mg/dL, up by 30 mg/dL in 30 min, and no such correction was given
+     for 3 h, 30 % of the calculator's correction (IOB-aware, dose factor included; it does not
+     teach the dose factor);
+   * a patient who does not (fully closed loop): :mod:`aps_controller.uam` (a rise over 30
+     and 15 min, projected 1 h on and capped, minus the insulin on board; a fraction of the
+     insulin that brings it to the target, within a per-patient bound on insulin on board;
+     dose factor included), at every decision; a correction of at least ``learn_min_u``
+     teaches the dose factor as a meal bolus does.
 4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
    deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
    announced carbohydrate of this step; it sets the next transmission.
@@ -44,8 +51,16 @@ from .clinical_model import PatientDesign, Predictor, RobustState
 from .decision import ClinicalController, ClinicalSettings
 from .uam import UamCorrection, UamSettings, insulin_drop_per_u
 
-#: No unannounced-meal correction within this many steps of a meal bolus (DIA; step 3).
+#: Unannounced-meal correction of a patient who announces meals (step 3): glucose above
+#: [mg/dL], rise [mg/dL] over steps, no such correction within UAM_GAP_STEPS nor a meal bolus
+#: within UAM_MEAL_GAP_STEPS (DIA, for both modes), and the fraction of the calculator's
+#: correction given.
+UAM_ABOVE_MG_DL = 180.0
+UAM_RISE_MG_DL = 30.0
+UAM_RISE_STEPS = 6
+UAM_GAP_STEPS = 36
 UAM_MEAL_GAP_STEPS = math.ceil(DIA_MIN / 5.0)
+UAM_FRACTION = 0.3
 
 def load_clinical(path: str | Path):
     """(PatientDesign, C∞, α) of a design file: C∞ and α recomputed with aps-offline, α capped
@@ -76,10 +91,12 @@ class ClinicalLoop:
 
     def __init__(self, des: PatientDesign, C, alpha: int, policy: str | None,
                  cgm0: float | None = None, settings: ClinicalSettings | None = None,
-                 pump=None, uam: UamSettings | None = None) -> None:
+                 pump=None, meals_announced: bool = True,
+                 uam: UamSettings | None = None) -> None:
         """``policy`` None: no controller (steps 1 and 3 only: the states a reference
         controller's run is judged on). ``cgm0``: the first sample (else :meth:`start`
-        with it before anything else). ``uam``: tuning of the unannounced-meal correction."""
+        with it before anything else). ``meals_announced``: the patient's mode of step 3;
+        ``uam``: tuning of the unannounced-meal correction of a patient who does not."""
         self.des, self.C = des, C
         self.ctrl = (ClinicalController(des, C, alpha, policy, settings)
                      if policy is not None else None)
@@ -88,6 +105,7 @@ class ClinicalLoop:
         # model's drop per unit (see aps_controller.uam).
         cf = max(des.cf, insulin_drop_per_u(des.K, des.p1, des.p2))
         self.uam = UamCorrection(des.cr, cf, pump, uam or UamSettings())
+        self.meals_announced = bool(meals_announced)
         self.zst: RobustState | None = None
         self.pred: Predictor | None = None
         if cgm0 is not None:
@@ -99,9 +117,11 @@ class ClinicalLoop:
         #: The step whose CGM sample the states have taken last.
         self.step = 0
         #: Filtered glucose of the last steps the unannounced-meal rise is measured over;
-        #: the step of the last meal bolus.
-        self._recent: deque[float] = deque(maxlen=self.uam.cfg.rise_steps + 1)
-        self._last_meal_step = -10 ** 9
+        #: the steps of the last (announcing patient's) unannounced-meal correction and of
+        #: the last meal bolus.
+        self._recent: deque[float] = deque(
+            maxlen=max(UAM_RISE_STEPS, self.uam.cfg.rise_steps) + 1)
+        self._last_uam_step = self._last_meal_step = -10 ** 9
 
     def start(self, cgm0: float) -> None:
         """The states from the first CGM sample (step 0): steady state on basal assumed."""
@@ -152,6 +172,13 @@ class ClinicalLoop:
             # a rising one no more than now.
             g30 = float(self.ctrl.predicted(self.pred.x, np.zeros(6))[-1])
             bolus = self.calc.bolus(carbs, min(cgm, g30))
+        elif self.meals_announced:
+            if self.unannounced_meal(step):
+                # A fraction of the correction only: the rise may be near the meal's peak, and
+                # a larger one (50 %) took children below 54 mg/dL in unannounced runs.
+                bolus = UAM_FRACTION * self.calc.bolus(0.0, self.pred.glucose())
+                if bolus > 0.0:
+                    self._last_uam_step = step
         elif step - self._last_meal_step >= UAM_MEAL_GAP_STEPS:
             bolus = self.uam.bolus(step, self._recent, self.calc.iob(), self.calc.factor)
             if bolus >= self.uam.cfg.learn_min_u:
@@ -167,6 +194,18 @@ class ClinicalLoop:
         return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),
                             d.next_transmission_step, d.inside_invariant, d.status,
                             d.solve_time_s)
+
+    def unannounced_meal(self, step: int) -> bool:
+        """Step 3 without an announcement, for a patient who announces meals: does the
+        filtered glucose look like an unannounced meal at ``step`` (above UAM_ABOVE_MG_DL,
+        risen by more than UAM_RISE_MG_DL over the last UAM_RISE_STEPS steps, no such
+        correction within UAM_GAP_STEPS, no meal bolus within UAM_MEAL_GAP_STEPS)?"""
+        if (step - self._last_uam_step < UAM_GAP_STEPS
+                or step - self._last_meal_step < UAM_MEAL_GAP_STEPS
+                or len(self._recent) <= UAM_RISE_STEPS):
+            return False
+        return (self._recent[-1] > UAM_ABOVE_MG_DL
+                and self._recent[-1] - self._recent[-1 - UAM_RISE_STEPS] > UAM_RISE_MG_DL)
 
     def forget_before(self, step: int) -> None:
         """Drop announcements of steps before ``step`` (bounded memory on long runs)."""

@@ -20,8 +20,8 @@ boluses and temp-basal deviations, signed):
 3. **Insulin required** ``R = (P - target_mg_dl) / CF`` [U].
 4. **Bolus** ``B = f · fraction · R`` (f: the bolus calculator's dose factor), at most
    ``max_iob_u - IOB`` (insulin on board at or above ``max_iob_u`` blocks it); 0 when
-   B <= 0; then what the pump can deliver in one 5-min step (its increments and
-   ``max_bolus``).
+   B <= 0; then the largest amount not above it the pump can deliver in one 5-min step (its
+   increments, rounded down, and ``max_bolus``).
 
 CF here is the larger of the patient's CF and the identified insulin channel's largest drop
 per unit (:func:`insulin_drop_per_u`): for the children the model's drop is 1.5-3.7 times the
@@ -117,8 +117,8 @@ class UamCorrection:
         units = min(units, self.max_iob_u - iob)
         if not units > 0.0:
             return 0.0
-        if self.pump is not None:
-            units = self.pump.bolus_units(units, STEP_MIN)
+        if self.pump is not None:  # rounded down: never above the bound
+            units = self.pump.bolus_units_at_most(units, STEP_MIN)
         if units > 0.0:
             self._last_step = step
         return float(units)

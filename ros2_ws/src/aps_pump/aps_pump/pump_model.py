@@ -80,6 +80,14 @@ class PumpModel:
         """Units delivered for a bolus of ``units`` U spread over ``minutes`` minutes."""
         return self.bolus_rate(units / minutes) * minutes
 
+    def bolus_units_at_most(self, units: float, minutes: float = 5.0) -> float:
+        """The largest bolus [U] deliverable over ``minutes`` that is not above ``units``
+        (:meth:`bolus_units` rounds to the nearest increment; this one rounds down)."""
+        q = self.bolus_units(units, minutes)
+        if q > units:
+            q = self.bolus_units(q - self.inc_bolus / U2PMOL * minutes, minutes)
+        return q
+
     def max_bolus_units(self, minutes: float = 5.0) -> float:
         """The largest bolus [U] deliverable in ``minutes``: ``max_bolus · minutes``."""
         return self.max_bolus * minutes

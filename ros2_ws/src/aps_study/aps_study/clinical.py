@@ -98,7 +98,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     bg = [float(patient.observation.Gsub)]
     cgms = [cgm]
     loop = ClinicalLoop(des, C, alpha, policy if policy in CONTROLLED else None, cgm,
-                        ClinicalSettings(**(settings or {})), pump)
+                        ClinicalSettings(**(settings or {})), pump, meals_announced=announce)
     for a in ann.values():
         loop.announce(a.step, a.announced_g)
     W = des.system().W.vertices().ravel()
