@@ -62,6 +62,11 @@ def test_insulin_on_board_reduces_and_its_bound_blocks_the_correction() -> None:
     assert uam.bolus(0, g, 4.5) == pytest.approx(1.5)
     assert UamCorrection(CR, 5.0).bolus(0, g, 6.0) == 0.0
     assert UamCorrection(CR, 5.0).bolus(0, g, 7.0) == 0.0
+    # ... or max_iob_tdi of the total daily insulin when that is smaller: 0.09 x 40 = 3.6 U.
+    tdi = UamCorrection(CR, 5.0, tdi_u_per_day=40.0)
+    assert tdi.max_iob_u == pytest.approx(3.6)
+    assert tdi.bolus(0, g, 3.0) == pytest.approx(0.6)
+    assert UamCorrection(CR, 5.0, tdi_u_per_day=40.0).bolus(0, g, 3.6) == 0.0
 
 
 def test_gap_between_corrections_and_the_cap() -> None:
@@ -152,7 +157,7 @@ def test_loop_corrects_an_unannounced_rise_but_not_an_announced_meals() -> None:
     assert all(b == 0.0 for b in b_meal[1:dia_steps])
 
 
-def test_loop_doses_children_by_the_model_drop() -> None:
+def test_loop_doses_by_the_model_drop_within_the_patients_iob_bound() -> None:
     from aps_controller.clinical_model import PatientDesign
 
     for f in DESIGNS:
@@ -160,6 +165,8 @@ def test_loop_doses_children_by_the_model_drop() -> None:
         _, loop = _loop(f, 150.0)
         drop = insulin_drop_per_u(des.K, des.p1, des.p2)
         assert loop.uam.cf == pytest.approx(max(des.cf, drop))
+        tdi = float(des.doc["patient"]["tdi_u_per_day"])
+        assert loop.uam.max_iob_u == pytest.approx(min(60.0 / des.cr, 0.09 * tdi))
         if des.patient == "child#001":
             assert loop.uam.cf > 3 * des.cf, "the table's CF overdoses this child"
 

@@ -104,7 +104,7 @@ class ClinicalLoop:
         # The unannounced-meal correction doses by the larger of the CF and the identified
         # model's drop per unit (see aps_controller.uam).
         cf = max(des.cf, insulin_drop_per_u(des.K, des.p1, des.p2))
-        self.uam = UamCorrection(des.cr, cf, pump, uam or UamSettings())
+        self.uam = UamCorrection(des.cr, cf, pump, uam or UamSettings(), des.tdi_u_per_day)
         self.meals_announced = bool(meals_announced)
         self.zst: RobustState | None = None
         self.pred: Predictor | None = None

@@ -22,6 +22,7 @@ Like today's estimator (``aps_plant.estimator``), these are updated at every CGM
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,6 +78,13 @@ class PatientDesign:
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError("patient/identified/design", f"not a design file ({exc})",
                               src) from None
+
+    @property
+    def tdi_u_per_day(self) -> float:
+        """The patient's total daily insulin [U/day] of the file (``patient.tdi_u_per_day``,
+        simglucose's table); inf when the file has none."""
+        v = (self.doc.get("patient") or {}).get("tdi_u_per_day")
+        return math.inf if v is None else float(v)
 
     def system(self):
         """The robust system (aps_offline.system.System) of the file."""

@@ -26,9 +26,11 @@ boluses and temp-basal deviations, signed):
 CF here is the larger of the patient's CF and the identified insulin channel's largest drop
 per unit (:func:`insulin_drop_per_u`): for the children the model's drop is 1.5-3.7 times the
 CF of simglucose's table, and a correction by that CF overdosed them. ``max_iob_u`` is the
-insulin of ``max_iob_carbs_g`` grams at the patient's CR (an ordinary large meal's bolus): the
-corrections of one unannounced meal never put more insulin on board than that meal's bolus
-would have. Pure Python; :class:`aps_controller.clinical_loop.ClinicalLoop` calls
+smaller of the insulin of ``max_iob_carbs_g`` grams at the patient's CR (an ordinary large
+meal's bolus: the corrections of one unannounced meal never put more insulin on board than that
+meal's bolus would have) and ``max_iob_tdi`` of the patient's total daily insulin (without it,
+CGM drift read as a rise at 150-190 mg/dL put 8 U on board of adult#009, whose CR and CF
+overdose it, and it went below 54 mg/dL under the periodic and adaptive policies). Pure Python; :class:`aps_controller.clinical_loop.ClinicalLoop` calls
 :meth:`UamCorrection.bolus`.
 """
 
@@ -55,6 +57,7 @@ class UamSettings:
     target_mg_dl: float = 120.0  # step 3
     fraction: float = 0.8  # step 4
     max_iob_carbs_g: float = 60.0  # step 4
+    max_iob_tdi: float = 0.09  # step 4
     #: The smallest correction [U] whose nadir teaches the dose factor (bolus step 6).
     learn_min_u: float = 1.0
 
@@ -76,14 +79,15 @@ class UamCorrection:
     """Steps 1-4 of the module docstring for one patient."""
 
     def __init__(self, cr_g_per_u: float, cf_mg_dl_per_u: float, pump=None,
-                 settings: UamSettings | None = None) -> None:
+                 settings: UamSettings | None = None, tdi_u_per_day: float = math.inf) -> None:
         if not (cr_g_per_u > 0 and cf_mg_dl_per_u > 0):
             raise ValueError("CR and CF must be > 0")
         self.cfg = settings or UamSettings()
         if not 1 <= self.cfg.recent_steps <= self.cfg.rise_steps:
             raise ValueError("need 1 <= recent_steps <= rise_steps")
         self.cr, self.cf, self.pump = float(cr_g_per_u), float(cf_mg_dl_per_u), pump
-        self.max_iob_u = self.cfg.max_iob_carbs_g / self.cr
+        self.max_iob_u = min(self.cfg.max_iob_carbs_g / self.cr,
+                             self.cfg.max_iob_tdi * float(tdi_u_per_day))
         self._last_step = -10 ** 9
 
     def rises(self, recent: Sequence[float]) -> tuple[float, float] | None:
