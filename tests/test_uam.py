@@ -5,6 +5,7 @@ from an impulse response simulated here with scipy, the pump's limits from simgl
 
 from __future__ import annotations
 
+import copy
 import itertools
 from pathlib import Path
 
@@ -131,8 +132,7 @@ def _run(loop, glucose: list[float], basal: float, meal_at: int | None = None) -
     for k, g in enumerate(glucose[1:]):
         expect = None
         if k != meal_at:
-            probe = UamCorrection(loop.uam.cr, loop.uam.cf, loop.uam.pump, loop.uam.cfg)
-            probe._last_step = loop.uam._last_step
+            probe = copy.deepcopy(loop.uam)  # what the loop's correction would give now
             expect = probe.bolus(k, loop._recent, loop.calc.iob(), loop.calc.factor)
         plan = loop.decide(k, glucose[k])
         boluses.append(plan.bolus_u)
