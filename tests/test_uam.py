@@ -31,18 +31,19 @@ def test_a_detected_rise_gets_the_formula_correction() -> None:
     c = UamSettings()
     uam = UamCorrection(CR, CF)
     g, r, iob = 180.0, 5.0, 0.5
-    # By hand (docstring steps 2-4): P = min(180 + 5 * 12 / 2, 250) - 40 * 0.5 = 190,
-    # R = (190 - 120) / 40 = 1.75 U, B = 0.8 * 1.75 = 1.4 U.
-    assert (c.project_steps, c.cap_mg_dl, c.target_mg_dl, c.fraction) == (12, 250.0, 120.0, 0.8)
-    assert uam.bolus(0, rising(g, r), iob) == pytest.approx(1.4)
+    # By hand (docstring steps 2-4): P = min(180 + 5 * 18 / 2, 250) - 40 * 0.5 = 205,
+    # R = (205 - 120) / 40 = 2.125 U, B = 1.0 * 2.125 U.
+    assert (c.project_steps, c.cap_mg_dl, c.target_mg_dl, c.fraction) == (18, 250.0, 120.0, 1.0)
+    assert uam.bolus(0, rising(g, r), iob) == pytest.approx(2.125)
     # The dose factor scales it.
-    assert UamCorrection(CR, CF).bolus(0, rising(g, r), iob, factor=0.5) == pytest.approx(0.7)
+    assert UamCorrection(CR, CF).bolus(0, rising(g, r), iob, factor=0.5) == pytest.approx(
+        1.0625)
 
 
 def test_no_correction_without_a_rise_or_when_low_or_at_the_peak() -> None:
     uam = UamCorrection(CR, CF)
     assert uam.bolus(0, [240.0] * 7, 0.0) == 0.0, "high but flat: no meal"
-    assert uam.bolus(0, rising(145.0, 5.0), 0.0) == 0.0, "below above_mg_dl"
+    assert uam.bolus(0, rising(135.0, 5.0), 0.0) == 0.0, "below above_mg_dl"
     assert uam.bolus(0, rising(200.0, 5.0)[:6], 0.0) == 0.0, "too short a history"
     # Risen 30 mg/dL in 30 min but flat over the last 15 min: at the peak, no insulin.
     peak = [170.0, 180.0, 190.0, 200.0, 200.0, 200.0, 200.0]
@@ -54,8 +55,8 @@ def test_no_correction_without_a_rise_or_when_low_or_at_the_peak() -> None:
 def test_insulin_on_board_reduces_and_its_bound_blocks_the_correction() -> None:
     g = rising(220.0, 6.0)
     doses = [UamCorrection(CR, CF).bolus(0, g, iob) for iob in (0.0, 1.0, 2.0, 3.5)]
-    # By hand: P = 250 - 40 IOB (capped), B = 0.8 (130 - 40 IOB) / 40: 2.6, 1.8, 1.0, < 0.
-    assert doses[:3] == pytest.approx([2.6, 1.8, 1.0])
+    # By hand: P = 250 - 40 IOB (capped), B = (130 - 40 IOB) / 40: 3.25, 2.25, 1.25, < 0.
+    assert doses[:3] == pytest.approx([3.25, 2.25, 1.25])
     assert doses[0] > doses[1] > doses[2] > 0.0 == doses[3], doses
     # The bound: at most max_iob_u - IOB (60 g / CR = 6 U), nothing at or above it.
     uam = UamCorrection(CR, 5.0)                     # a small CF: a large correction
@@ -80,7 +81,7 @@ def test_gap_between_corrections_and_the_cap() -> None:
     # Above the cap the projected glucose no longer grows: 300 and 400 dose the same.
     a = UamCorrection(CR, CF).bolus(0, rising(300.0, 5.0), 0.0)
     b = UamCorrection(CR, CF).bolus(0, rising(400.0, 5.0), 0.0)
-    assert a == pytest.approx(b) == pytest.approx(0.8 * (250.0 - 120.0) / CF)
+    assert a == pytest.approx(b) == pytest.approx((250.0 - 120.0) / CF)
 
 
 @settings(max_examples=200, deadline=None)

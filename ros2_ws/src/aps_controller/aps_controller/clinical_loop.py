@@ -26,7 +26,7 @@ the same logic.
      for 3 h, 30 % of the calculator's correction (IOB-aware, dose factor included; it does not
      teach the dose factor);
    * a patient who does not (fully closed loop): :mod:`aps_controller.uam` (a rise over 30
-     and 15 min, projected 1 h on and capped, minus the insulin on board; a fraction of the
+     and 15 min, projected 1.5 h on and capped, minus the insulin on board; a fraction of the
      insulin that brings it to the target, within a per-patient bound on insulin on board;
      dose factor included), at every decision; a correction of at least ``learn_min_u``
      teaches the dose factor as a meal bolus does.

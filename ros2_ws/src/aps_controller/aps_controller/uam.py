@@ -49,13 +49,13 @@ class UamSettings:
 
     rise_steps: int = 6  # step 1: the rise over 30 min
     recent_steps: int = 3  # step 1: the recent rise over 15 min
-    above_mg_dl: float = 150.0  # step 1
+    above_mg_dl: float = 140.0  # step 1
     rise_mg_dl_per_step: float = 1.5  # step 1 (0.3 mg/dL/min)
-    gap_steps: int = 6  # step 1
-    project_steps: int = 12  # step 2 (1 h)
+    gap_steps: int = 3  # step 1
+    project_steps: int = 18  # step 2 (1.5 h)
     cap_mg_dl: float = 250.0  # step 2
     target_mg_dl: float = 120.0  # step 3
-    fraction: float = 0.8  # step 4
+    fraction: float = 1.0  # step 4
     max_iob_carbs_g: float = 60.0  # step 4
     max_iob_tdi: float = 0.09  # step 4
     #: The smallest correction [U] whose nadir teaches the dose factor (bolus step 6).
