@@ -921,6 +921,26 @@ def test_node_params_types_are_what_the_nodes_declare() -> None:
         assert isinstance(params[node]["ros__parameters"]["rate"], float)
 
 
+def test_the_clinical_controller_gets_the_scenarios_meal_mode() -> None:
+    """A patient who announces meals (scenario ``announce: true``) has the controller in its
+    ``announced`` mode; one who does not, in ``unannounced`` (the meal-rise correction of
+    aps_controller.uam); an explicit controller parameter wins."""
+    from aps_bringup.harness import RunConfig, node_params
+
+    root = Path(__file__).resolve().parents[1]
+    design = str(root / "designs/adult001.yaml")
+
+    def meals(scenario: str, **kw) -> str:
+        cfg = RunConfig(system_file=design, scenario_file=str(root / "scenarios" / scenario),
+                        **kw)
+        return node_params(cfg, None)["controller"]["ros__parameters"]["meals"]
+
+    assert meals("patient_week.yaml") == "announced"
+    assert meals("patient_day.yaml") == "unannounced"
+    assert meals("patient_day.yaml",
+                 extra_params={"controller": {"meals": "announced"}}) == "announced"
+
+
 _BUSY_NODE = """
 import sys
 from rclpy.node import Node

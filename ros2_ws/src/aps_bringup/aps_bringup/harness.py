@@ -184,6 +184,12 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         params.setdefault(node, {}).update(extra)
     plant, ctrl = params["plant"], params["controller"]
     clinical = clinical_design_info(cfg.system_file) is not None
+    if clinical:
+        # The clinical controller's meal mode is the patient's (the scenario's announce).
+        from aps_plant.patient import load_patient_scenario
+
+        announced = load_patient_scenario(cfg.scenario_file).announce
+        ctrl.setdefault("meals", "announced" if announced else "unannounced")
     if clinical and cfg.policy == "adaptive":
         # The clinical controller's τ(z) cap (ClinicalSettings.adaptive_max).
         from aps_controller.decision import ClinicalSettings

@@ -26,7 +26,9 @@ the clinical one (:mod:`aps_controller.clinical_loop`; policies periodic, self-t
 adaptive): it keeps the robust state z and the predictor from the backfilled samples and the
 delivery reports, takes meal announcements from ``/meal/announcement`` (waiting in lockstep for
 the plant's step, which publishes them), and sends two-channel schedules (temp basal [U/h
-above basal], bolus [U] at the first step) to the pump.
+above basal], bolus [U] at the first step) to the pump. ``meals``: ``announced`` (the patient
+announces meals; default) or ``unannounced`` (meals are detected from the glucose rise and
+corrected, :mod:`aps_controller.uam`); the harness sets it from the scenario's ``announce``.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "steps": 288, "mode": "lockstep",
             "auth_key_file": "", "estimator": "exact", "initial_state": "flat",
             "sensor_error_mg_dl": 0.0, "peer_key_files": "", "freshness_steps": 12,
-            "qp_cache": ""}
+            "qp_cache": "", "meals": "announced"}
 
 
 def parse_initial_state(value: object, n: int) -> list[float]:
@@ -213,9 +215,11 @@ class ControllerNode(ManagedGraphNode):
         self.steps = require_int(p, "steps", 1)
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         des = PatientDesign.load(p["system_file"])
+        meals = require_choice(p, "meals", ("announced", "unannounced"))
         try:
             self.clinical = ClinicalLoop(des, design.C.minimal(), design.alpha, policy,
-                                         pump=PumpModel.named(des.pump))
+                                         pump=PumpModel.named(des.pump),
+                                         meals_announced=meals == "announced")
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.ctrl = self.clinical.ctrl  # its policy and robust system, as in the paper's mode
