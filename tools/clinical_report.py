@@ -67,7 +67,7 @@ def _table(st: dict) -> list[str]:
     return out
 
 
-def _targets(st: dict) -> list[str]:
+def _targets(st: dict, unannounced: bool = False) -> list[str]:
     rows = st["rows"]
     med = st["medians"]
     by = {(r["patient"], r["policy"]): r for r in rows}
@@ -80,6 +80,13 @@ def _targets(st: dict) -> list[str]:
 
     if s is None:
         return out
+    if unannounced:  # the aim for meals the patient does not announce
+        worst = max(by[(p, "self-triggered")]["below_54_pct"] for p in pats)
+        t("(aim, unannounced) self-triggered median TIR >= 70 %",
+          f"{s['tir_70_180_pct']:.1f} %", s["tir_70_180_pct"] >= 70)
+        t("(aim, unannounced) time < 54 <= 1 % (median and every patient)",
+          f"median {s['below_54_pct']:.2f} %, max {worst:.2f} %",
+          s["below_54_pct"] <= 1 and worst <= 1)
     t("self-triggered median TIR >= 85 %", f"{s['tir_70_180_pct']:.1f} %",
       s["tir_70_180_pct"] >= 85)
     if bb is not None:
@@ -158,12 +165,13 @@ def main() -> int:
             L.append(f"| {pol} | {d['n']} | {d['wall_median_ms']:.3f} | {d['wall_p99_ms']:.3f} | "
                      f"{d['cpu_median_ms']:.3f} | {d['cpu_p99_ms']:.3f} |")
         L.append("")
-    for name, st in (("Announced meals (±20 % carb error)", ann),
-                     ("Unannounced meals", una)):
+    for name, st, unannounced in (("Announced meals (±20 % carb error)", ann, False),
+                                  ("Unannounced meals", una, True)):
         if st is None:
             L += [f"## {name}", "", "(no result file)", ""]
             continue
-        L += [f"## {name}", ""] + _table(st) + ["", "Targets:", ""] + _targets(st) + [""]
+        L += ([f"## {name}", ""] + _table(st) + ["", "Targets:", ""]
+              + _targets(st, unannounced) + [""])
     (ROOT / "docs" / "clinical_results.md").write_text("\n".join(L))
     print(f"wrote {ROOT / 'docs' / 'clinical_results.md'}")
     return 0
