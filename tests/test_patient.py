@@ -116,11 +116,13 @@ def test_model_gain_against_the_simulator():
 
 
 def test_fast_patient_is_simglucose_patient():
-    """make_patient (parameters as floats) integrates exactly like T1DPatient.withName."""
+    """make_patient's parameters as floats integrate exactly like T1DPatient.withName's
+    Series (with simglucose's own right-hand side; aps_plant.patient_ode's, the default, is
+    compared with it in tests/test_patient_ode.py)."""
     from aps_plant.patient import make_patient
     from simglucose.patient.t1dpatient import Action, T1DPatient
 
-    a, b = T1DPatient.withName("child#004"), make_patient("child#004")
+    a, b = T1DPatient.withName("child#004"), make_patient("child#004", fast=False)
     for k in range(60):
         act = Action(CHO=40.0 if k == 5 else 0.0, insulin=0.05 if k % 7 == 0 else 0.004)
         a.step(act)
