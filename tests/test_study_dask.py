@@ -131,10 +131,12 @@ def test_external_scheduler_and_local_cluster_give_identical_rows(tmp_path, clus
 def test_worker_killed_mid_study_every_task_once(tmp_path, cluster):
     address, procs = cluster
     seeds = list(range(1, 9))
-    study = _study(tmp_path, "kill", seeds, ["periodic", "self-triggered"])
+    study = _study(tmp_path, "kill", seeds, ["periodic", "self-triggered"], days=3)
     out = tmp_path / "out"
+    # 3-day tasks and --window 2 (at most two in flight): the workers cannot finish the study
+    # while the test (descheduled on a loaded machine) sees two rows and kills a worker.
     client = subprocess.Popen(_cli("run", str(study), "--out", str(out), "--scheduler",
-                                   address, "--quiet"),
+                                   address, "--window", "2", "--quiet"),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         n_at_kill = _wait(lambda: len(Dataset(out).status()) >= 2 and len(Dataset(out).status()),
@@ -156,10 +158,13 @@ def test_worker_killed_mid_study_every_task_once(tmp_path, cluster):
 
 
 def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
-    study = _study(tmp_path, "intr", list(range(1, 7)), ["periodic", "self-triggered"])
+    # 4-day tasks, --window 2 (at most two in flight): a task lasts longer than the test's
+    # poll and signal take on a loaded machine, so the interrupt lands with work still to do.
+    study = _study(tmp_path, "intr", list(range(1, 7)), ["periodic", "self-triggered"],
+                   days=4)
     out, ref = tmp_path / "out", tmp_path / "ref"
     client = subprocess.Popen(_cli("run", str(study), "--out", str(out), "--workers", "2",
-                                   "--quiet"),
+                                   "--window", "2", "--quiet"),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait(lambda: len(Dataset(out).status()) >= 2, "two finished tasks", proc=client)
