@@ -163,9 +163,16 @@ def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
     study = _study(tmp_path, "intr", list(range(1, 7)), ["periodic", "self-triggered"],
                    days=4)
     out, ref = tmp_path / "out", tmp_path / "ref"
-    client = subprocess.Popen(_cli("run", str(study), "--out", str(out), "--workers", "2",
-                                   "--window", "2", "--quiet"),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The client starts as under a terminal, SIGINT at its default: a shell ignores SIGINT
+    # for its background jobs (CI run as `... &`), and an ignored SIGINT is inherited through
+    # exec; a handled one (installed here for the fork) is reset to the default there.
+    prev = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        client = subprocess.Popen(_cli("run", str(study), "--out", str(out), "--workers", "2",
+                                       "--window", "2", "--quiet"),
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, prev)
     try:
         _wait(lambda: len(Dataset(out).status()) >= 2, "two finished tasks", proc=client)
         client.send_signal(signal.SIGINT)
