@@ -80,8 +80,8 @@ def _targets(st: dict, unannounced: bool = False) -> list[str]:
 
     if s is None:
         return out
+    worst = max(by[(p, "self-triggered")]["below_54_pct"] for p in pats)
     if unannounced:  # the aim for meals the patient does not announce
-        worst = max(by[(p, "self-triggered")]["below_54_pct"] for p in pats)
         t("(aim, unannounced) self-triggered median TIR >= 70 %",
           f"{s['tir_70_180_pct']:.1f} %", s["tir_70_180_pct"] >= 70)
         t("(aim, unannounced) time < 54 <= 1 % (median and every patient)",
@@ -95,7 +95,6 @@ def _targets(st: dict, unannounced: bool = False) -> list[str]:
           d >= -2)
     t("median time < 70 <= 1 %", f"{s['below_70_pct']:.2f} %", s["below_70_pct"] <= 1)
     t("median time < 54 <= 0.2 %", f"{s['below_54_pct']:.2f} %", s["below_54_pct"] <= 0.2)
-    worst = max(by[(p, "self-triggered")]["below_54_pct"] for p in pats)
     t("time < 54 <= 1 % for every patient", f"max {worst:.2f} %", worst <= 1)
     if per is not None:
         red = 100 * (1 - s["transmissions"] / per["transmissions"])

@@ -19,6 +19,7 @@ on utilization) [pmol/L], 7 I' [pmol/L], 8 X^L (on production) [pmol/L], 9 liver
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -85,25 +86,20 @@ def bind(params: Any) -> Rhs:
     return rhs
 
 
+@functools.lru_cache(maxsize=1)
 def fast_patient_class() -> type:
     """:class:`FastT1DPatient` (built on first use: simglucose is imported lazily)."""
-    global _FAST
-    if _FAST is None:
-        from scipy.integrate import ode
-        from simglucose.patient.t1dpatient import T1DPatient
+    from scipy.integrate import ode
+    from simglucose.patient.t1dpatient import T1DPatient
 
-        class FastT1DPatient(T1DPatient):
-            """simglucose's ``T1DPatient`` whose dopri5 integrates :func:`bind`'s
-            right-hand side (same equations, same solver, same 1-min steps)."""
+    class FastT1DPatient(T1DPatient):
+        """simglucose's ``T1DPatient`` whose dopri5 integrates :func:`bind`'s right-hand
+        side (same equations, same solver, same 1-min steps)."""
 
-            def reset(self) -> None:
-                super().reset()
-                # Same integrator and initial value as simglucose's reset, another f.
-                self._odesolver = ode(bind(self._params)).set_integrator("dopri5")
-                self._odesolver.set_initial_value(self.init_state, self.t0)
+        def reset(self) -> None:
+            super().reset()
+            # Same integrator and initial value as simglucose's reset, another f.
+            self._odesolver = ode(bind(self._params)).set_integrator("dopri5")
+            self._odesolver.set_initial_value(self.init_state, self.t0)
 
-        _FAST = FastT1DPatient
-    return _FAST
-
-
-_FAST: type | None = None
+    return FastT1DPatient
