@@ -13,6 +13,13 @@
   <exec_depend>aps_cgm</exec_depend>
   <exec_depend>aps_controller</exec_depend>
   <exec_depend>aps_pump</exec_depend>
+  <exec_depend>aps_bag</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>aps_viz</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

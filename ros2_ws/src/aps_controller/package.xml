@@ -9,6 +9,13 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>aps_msgs</exec_depend>
   <exec_depend>aps_common</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>aps_pump</exec_depend>
+  <exec_depend>python3-clarabel-pip</exec_depend>
+  <exec_depend>python3-cvxpy-pip</exec_depend>
+  <exec_depend>python3-daqp-pip</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

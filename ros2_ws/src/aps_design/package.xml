@@ -7,6 +7,14 @@
   <maintainer email="maintainers@example.org">APS maintainers</maintainer>
   <license>MIT</license>
   <exec_depend>aps_plant</exec_depend>
+  <exec_depend>aps_controller</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>aps_pump</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-simglucose-pip</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

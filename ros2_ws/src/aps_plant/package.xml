@@ -10,6 +10,11 @@
   <exec_depend>aps_msgs</exec_depend>
   <exec_depend>aps_common</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pandas</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-simglucose-pip</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -9,6 +9,9 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>aps_msgs</exec_depend>
   <exec_depend>aps_common</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pandas</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -12,6 +12,14 @@
   <exec_depend>aps_controller</exec_depend>
   <exec_depend>aps_pump</exec_depend>
   <exec_depend>aps_bringup</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>python3-dask-distributed-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
+  <exec_depend>python3-simglucose-pip</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -11,6 +11,11 @@
   <exec_depend>aps_common</exec_depend>
   <exec_depend>aps_bag</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>aps_offline</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>
