@@ -14,25 +14,39 @@ ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup 
 
 all: pkgs
 
-$(STAMPS)/venv: requirements.txt offline/pyproject.toml
+# Installer: uv (from PyPI, pinned; 3-5x faster than pip on the ROS wheels), pip when uv
+# cannot be had (no network to PyPI's files, an unsupported platform). UV=0 forces pip.
+UV_VERSION := 0.13.8
+UV ?= 1
+# Expanded when a recipe runs, i.e. after the venv exists: uv if the venv step installed it.
+PIP_INSTALL = $(if $(and $(filter 1,$(UV)),$(wildcard $(VENV)/bin/uv)),$(VENV)/bin/uv pip install --python $(VPY),$(VPY) -m pip install)
+$(STAMPS)/venv: requirements.txt offline/pyproject.toml offline/setup.py
 	@mkdir -p $(STAMPS)
 	@test -x $(VPY) || $(PY) -m venv $(VENV)
-	$(VPY) -m pip install -q --upgrade pip
-	$(VPY) -m pip install -q -r requirements.txt
-	$(VPY) -m pip install -q -e offline
+	@if [ "$(UV)" = 1 ] && { $(VENV)/bin/uv --version 2>/dev/null | grep -q '$(UV_VERSION)' \
+	      || $(VPY) -m pip install -q uv==$(UV_VERSION); }; then \
+	  echo "installing requirements.txt with uv $(UV_VERSION)"; \
+	  $(VENV)/bin/uv pip install --python $(VPY) -q -r requirements.txt -e offline; \
+	else \
+	  echo "uv unavailable: installing requirements.txt with pip"; \
+	  $(VPY) -m pip install -q -r requirements.txt && $(VPY) -m pip install -q -e offline; \
+	fi
 	@touch $@
 
 venv: $(STAMPS)/venv
 
 # ROS 2 workspace: colcon build of ros2_ws/src (+ interface packages into the venv prefix).
-$(STAMPS)/ros: $(STAMPS)/venv tools/build_ros.sh $(shell find ros2_ws/src -type f -not -path '*/__pycache__/*')
+# Sources only: pip's and colcon's by-products (egg-info, __pycache__) must not make the next
+# call rebuild.
+ROS_SOURCES := $(shell find ros2_ws/src -type f -not -path '*/__pycache__/*' -not -path '*.egg-info/*')
+$(STAMPS)/ros: $(STAMPS)/venv tools/build_ros.sh $(ROS_SOURCES)
 	bash tools/build_ros.sh
 	@touch $@
 
 ros: $(STAMPS)/ros
 
 $(STAMPS)/pkgs: $(STAMPS)/ros $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
-	$(VPY) -m pip install -q --no-deps --no-build-isolation $(foreach p,$(ROS_PY_PKGS),-e ros2_ws/src/$(p))
+	$(PIP_INSTALL) -q --no-deps --no-build-isolation $(foreach p,$(ROS_PY_PKGS),-e ros2_ws/src/$(p))
 	@touch $@
 
 pkgs: $(STAMPS)/pkgs
