@@ -10,11 +10,11 @@ fallback (basal) steps, CGM transmissions, and the guarantee itself
 
 Writes ``--out`` (default ``bench/results/loss_curve.json``: every run and the medians over
 seeds), the figure ``docs/loss_curve.png`` and the Markdown table ``docs/loss_curve.md``; with
-``--readme README.md`` it also replaces the table between the README's ``loss-curve`` markers.
+``--readme docs/faults.md`` it also replaces the table between that page's ``loss-curve`` markers.
 Figures are medians over the seeds; nothing is typed by hand.
 
     .venv/bin/python bench/bench_loss.py [--steps 288] [--seeds 1 2 3] [--levels 0 5 10 20 30 40]
-        [--readme README.md] [--param controller.tail_steps=0]
+        [--readme docs/faults.md] [--param controller.tail_steps=0]
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ machine:
 Target: ``bridge_client / plain <= 1.3``.
 
     .venv/bin/python bench/bench_viz.py [--json] [--repeats 3] [--steps 288]
-    .venv/bin/python bench/bench_viz.py --render bench/results/bench_viz.json --readme README.md
+    .venv/bin/python bench/bench_viz.py --render bench/results/bench_viz.json --readme docs/bags_and_foxglove.md
 
 ``--readme`` replaces the table between the README's ``bench-viz`` markers with the figures
 (of this run, or of the results file ``--render`` names).

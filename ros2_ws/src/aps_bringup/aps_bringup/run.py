@@ -194,7 +194,7 @@ def validate_args(args: argparse.Namespace) -> list[int]:
         if r.alpha < 1:
             raise ConfigError("--sensor-error", (
                 f"alpha({args.sensor_error:g} mg/dL) = 0: the {r.estimator} estimator's "
-                "error set does not fit C∞, no self-triggered plan is safe (README, "
+                "error set does not fit C∞, no self-triggered plan is safe (docs/graph.md, "
                 "'Output feedback')"))
     return schedule
 

@@ -139,7 +139,7 @@ class ControllerNode(ManagedGraphNode):
                 raise ParamError("sensor_error_mg_dl", (
                     f"alpha({v_max:g} mg/dL) = 0: with this CGM error the {r.estimator} "
                     f"estimator's error box [{box}] mg/dL does not fit C∞, so no open-loop "
-                    "plan is safe (README, 'Output feedback')"))
+                    "plan is safe (docs/graph.md, 'Output feedback')"))
         cache = p["qp_cache"]
         if not isinstance(cache, str):
             raise ParamError("qp_cache", "must be a directory path, '' or 'none'")
