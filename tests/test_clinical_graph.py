@@ -112,3 +112,30 @@ def test_design_file_runs_refuse_bad_input(args: list[str], needle: str, tmp_pat
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_fixed_k_through_the_graph(tmp_path) -> None:
+    """``aps-run --policy fixed-6`` with a design file: the CGM transmits on the controller's
+    6-step timer (and at announced meals), as the in-process loop does; the summary has the
+    sleeping-CGM metrics."""
+    from aps_common.sleep_metrics import unguarded_band_exits
+    from aps_study.clinical import run_one
+
+    steps = 96
+    proc = subprocess.run(
+        [sys.executable, "-m", "aps_bringup.run", "--config", str(DESIGN), "--scenario",
+         str(SCENARIO), "--policy", "fixed-6", "--steps", str(steps), "--out", str(tmp_path),
+         "--no-bag"], capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    trace = json.loads((tmp_path / "trace.json").read_text())
+    r = run_one(str(DESIGN), str(SCENARIO), "fixed-6", steps, 1, True, traces=True)
+    tx = r["trace"]["transmissions"]
+    assert trace["transmissions"] == tx
+    gaps = {b - a for a, b in zip(tx, tx[1:])}
+    assert max(gaps) == 6 and len(tx) < steps / 4
+    assert np.max(np.abs(np.asarray(trace["glucose"]) - np.asarray(r["bg"]))) < 1e-6
+    sm = summary["sleep_metrics"]
+    assert sm["unguarded_band_exits"] == unguarded_band_exits(np.asarray(r["bg"]), tx) \
+        == r["row"]["unguarded_band_exits"]
+    assert sm["cgm_below_70_pct"] == pytest.approx(r["row"]["cgm_below_70_pct"])

@@ -38,6 +38,7 @@ import yaml
 from aps_common.design_file import clinical_design_info
 from aps_common.faults import FaultPlan, load_fault_plan
 from aps_common.node_main import PARENT_PID_ENV
+from aps_common.policy import fixed_k
 
 from .lifecycle import DOWN, UP, LifecycleError, Supervisor
 from .monitor import BRIDGE, GRAPH, RECORDER, Monitor
@@ -195,6 +196,10 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         from aps_controller.decision import ClinicalSettings
 
         params["cgm"].setdefault("max_sleep_steps", ClinicalSettings().adaptive_max)
+    if clinical and fixed_k(cfg.policy):
+        # A timer of K steps: the CGM must accept sleeps of K (it caps them at its clinical
+        # limit, 12 steps, whatever is asked).
+        params["cgm"].setdefault("max_sleep_steps", fixed_k(cfg.policy))
     if cfg.policy == "adaptive" and "max_sleep_steps" not in params["cgm"]:
         # τ(x) may exceed α (for that state a longer plan is robust): the CGM must accept
         # the controller's cap on it, adaptive_max (default α + 2), not α.

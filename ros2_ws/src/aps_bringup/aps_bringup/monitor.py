@@ -261,6 +261,7 @@ class Monitor:
         self.rejected: Counter = Counter()
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
+        self._cgm_samples: dict[int, float] = {}  # the transmitted samples by step
         # Its matched events wake the harness's wait for the graph (nothing else to do).
         self._info_pub = self.node.create_publisher(
             RunInfo, RUN_INFO, LATCHED_QOS,
@@ -380,6 +381,8 @@ class Monitor:
             self._tx.append(int(msg.step), int(msg.sequence))
             self._tx_samples.append(len(msg.samples))
             self._last_tx_sequence = msg.sequence
+            for q in msg.samples:
+                self._cgm_samples[int(q.step)] = float(q.glucose_mg_dl)
 
     def _on_schedule(self, msg: InsulinSchedule) -> None:
         """Count every schedule seen; keep (sequence, step) of the controller's: authentic
@@ -642,6 +645,8 @@ class Monitor:
             "glucose_min_mg_dl": min(glucose) if glucose else None,
             "glucose_max_mg_dl": max(glucose) if glucose else None,
             "glucose_metrics": consensus_metrics(glucose) if glucose else None,
+            # a sleeping CGM judged (aps_common.sleep_metrics), on the patient's glucose
+            "sleep_metrics": self._sleep_metrics(state_steps, glucose, tx_steps),
             "meal_announcements": len(self.announced_carbs),
             "announced_carbs_g": sum(self.announced_carbs),
             "bolus_u": (float(self.deliveries.rows[self.deliveries.steps(), 1].sum())
@@ -650,6 +655,27 @@ class Monitor:
             "received_by_monitor": {t: self.received[t] for t in MONITORED},
             **faults,
         }
+
+    def _sleep_metrics(self, steps: list[int], glucose: list[float],
+                       tx_steps: list[int]) -> dict | None:
+        """Detection delay, unguarded band exits and time below on the CGM of a run on a
+        virtual patient (None on the linear model); CGM samples are the transmitted ones
+        (backfilled, so every sample the controller received)."""
+        from aps_common.sleep_metrics import sleep_metrics
+        from aps_offline.system import read_yaml_mapping
+
+        if not glucose or self.clinical is None:
+            return None
+        n = max(steps) + 1
+        bg = np.full(n, np.nan)
+        bg[list(steps)] = glucose
+        cgm = np.full(n, np.nan)
+        for t, v in self._cgm_samples.items():
+            if 0 <= t < n:
+                cgm[t] = v
+        doc = read_yaml_mapping(self.cfg.system_file)[0]
+        band = tuple(float(v) for v in (doc.get("design") or {}).get("band_mg_dl", (70, 250)))
+        return sleep_metrics(bg, cgm, tx_steps, band)
 
     def close(self) -> None:
         """Tear down this node, the composed nodes of the run (``retired``) and the context."""

@@ -24,14 +24,15 @@ import sys
 from pathlib import Path
 
 from aps_common.params import MAX_STEPS
+from aps_common.policy import CLINICAL_BASE, FIXED_POLICIES
 from aps_offline.schedule import validate_schedule
 from aps_offline.system import ConfigError, load_system
 
 from .harness import HarnessError, RunConfig, run
 
 POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
-#: Policies of the clinical controller (a design file as --config).
-CLINICAL_POLICIES = ("periodic", "self-triggered", "adaptive")
+#: Policies of the clinical controller (a design file as --config): aps_common.policy's.
+CLINICAL_POLICIES = CLINICAL_BASE + FIXED_POLICIES
 TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
               "min_gap", "max_gap", "state_violations_total", "fallback_steps", "safety_events",
               "unguaranteed_steps", "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
@@ -87,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aps-run", description=__doc__.splitlines()[0])
     p.add_argument("--config", default="offline/configs/paper.yaml", help="system YAML file")
     p.add_argument("--scenario", default="scenarios/paper_day.yaml", help="meal scenario file")
-    p.add_argument("--policy", default=None, choices=POLICIES,
+    p.add_argument("--policy", default=None, choices=POLICIES + FIXED_POLICIES,
                    help="default: the fault file's policy, else self-triggered")
     p.add_argument("--faults", default=None, help="fault file (scenarios/faults/*.yaml)")
     p.add_argument("--schedule", default="0,2,4,7,10",

@@ -6,7 +6,7 @@ pump's delivery reports (``/pump/delivery``). Each estimate is published on
 ``/controller/estimate`` (diagnostics: the monitor judges the run on it and on the truth).
 
 Parameters: ``system_file``; ``policy`` (periodic, self-triggered, schedule, adaptive,
-loss-tolerant); ``schedule`` (int list for ``policy: schedule``, validated against α at
+loss-tolerant; with a design file also fixed-K, :mod:`aps_common.policy`); ``schedule`` (int list for ``policy: schedule``, validated against α at
 start-up); ``adaptive_max``; ``rho`` (input weight); ``tail_steps`` (best-effort inputs
 planned beyond the robust ones, default 0); ``schedule_copies`` (messages per
 schedule, 0: the policy's, 2 for loss-tolerant); ``estimator`` (exact, kalman, deadbeat);
@@ -54,6 +54,7 @@ from aps_common.params import (
     require_key_file,
     require_peer_keys,
 )
+from aps_common.policy import CLINICAL_BASE, FIXED_POLICIES, is_clinical
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -107,9 +108,6 @@ def parse_initial_state(value: object, n: int) -> list[float]:
     return x0
 
 
-CLINICAL_POLICIES = ("periodic", "self-triggered", "adaptive")
-
-
 class ControllerNode(ManagedGraphNode):
     """The controller of the artificial pancreas (a managed node: it starts the run only once
     ``active``, and plans only while active)."""
@@ -117,7 +115,9 @@ class ControllerNode(ManagedGraphNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("controller", upstream=("cgm", "pump", "plant"), **kwargs)
         p = declare(self, DEFAULTS)
-        policy = require_choice(p, "policy", POLICIES)
+        policy = p["policy"]
+        if policy not in POLICIES and not is_clinical(policy):
+            require_choice(p, "policy", POLICIES + FIXED_POLICIES)  # the error it raises
         try:
             info = clinical_design_info(require_file(p, "system_file"))
             design = load_design(p["system_file"])
@@ -205,9 +205,9 @@ class ControllerNode(ManagedGraphNode):
 
         from .clinical_model import PatientDesign
 
-        if policy not in CLINICAL_POLICIES:
+        if not is_clinical(policy):
             raise ParamError("policy", f"{policy!r} with a design file; expected one of "
-                             f"{', '.join(CLINICAL_POLICIES)}")
+                             f"{', '.join(CLINICAL_BASE)} or fixed-K (K = 2..12)")
         if self.state_file is not None:
             raise ParamError("state_file", "a restarted clinical controller cannot resume yet "
                              "(its predictor state is not persisted); no controller kills with "

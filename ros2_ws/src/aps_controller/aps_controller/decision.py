@@ -28,7 +28,9 @@ chooses among its feasible sequences.
 see :mod:`aps_controller.clinical_model`). At a transmission at step t:
 
 4. **Inside C∞?** as in 1., on z (which leaves C∞ only when the residual left W).
-5. **Horizon τ** by policy as in 2. (``adaptive``: τ(z) capped at ``adaptive_max``).
+5. **Horizon τ** by policy as in 2. (``adaptive``: τ(z) capped at ``adaptive_max``;
+   ``fixed-K``: K steps, inside C∞ or not — a timer, :mod:`aps_common.policy`; the robust
+   rows then cover max(K, α) steps).
 6. **Plan** u_0..u_{N-1} [U/h of temp basal above basal], N = ``horizon_steps`` (default 36,
    3 h; inputs blocked: the first max(τ, α) free, then blocks of ``block`` steps):
 
@@ -76,6 +78,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from aps_common.policy import canonical, fixed_k
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.prediction import prediction_matrices
 from aps_offline.safe_time import open_loop_constraints, safe_time, tau
@@ -480,9 +483,7 @@ class ClinicalController:
     def __init__(self, design, C: Polytope, alpha: int, policy: str,
                  settings: ClinicalSettings | None = None, rtol: float = DEFAULT_RTOL,
                  solver: str = "daqp") -> None:
-        if policy not in ("periodic", "self-triggered", "adaptive"):
-            raise ValueError(f"unknown policy {policy!r} for the clinical controller; expected "
-                             "periodic, self-triggered or adaptive")
+        policy = canonical(policy)  # ValueError for an unknown one; fixed-1 is periodic
         if alpha < 1:
             raise ValueError(f"safe time alpha = {alpha}: no self-triggered schedule exists")
         if solver not in CLINICAL_SOLVERS:
@@ -490,6 +491,8 @@ class ClinicalController:
                              f"{', '.join(CLINICAL_SOLVERS)}")
         self.des, self.system = design, design.system()
         self.C, self.alpha, self.policy, self.rtol = C.minimal(), int(alpha), policy, rtol
+        #: K of a fixed-K policy (a timer whatever the state), else None (periodic: 1).
+        self.fixed = fixed_k(policy) if policy != "periodic" else None
         self.cfg = settings or ClinicalSettings()
         self.solver = solver
         self.Ap, self.Bp, self.Cp = design.predictor_matrices()
@@ -522,10 +525,10 @@ class ClinicalController:
             self.alpha_all = max(self.alpha, st.alpha)
         # Build every QP this policy can need once, before the first decision.
         js = range(self.alpha, max(self.alpha, self.cfg.adaptive_max) + 1) \
-            if policy == "adaptive" else [self.alpha]
+            if policy == "adaptive" else [max(self.alpha, self.fixed or 1)]
         for j in js:
             self._add_qp((j, True))
-        self._add_qp((self.alpha, False))
+        self._add_qp((js[-1] if self.fixed else self.alpha, False))
 
     # -- horizon ----------------------------------------------------------------------------
     def inside(self, z: np.ndarray) -> bool:
@@ -536,6 +539,8 @@ class ClinicalController:
         """τ by policy for a state inside C∞."""
         if self.policy == "periodic":
             return 1
+        if self.fixed is not None:
+            return self.fixed
         if self.policy == "self-triggered":
             return self.alpha
         if self.alpha_all >= self.cfg.adaptive_max:
@@ -669,7 +674,8 @@ class ClinicalController:
         t0 = time.perf_counter()
         z = np.asarray(z, dtype=float)
         inside = self.inside(z)
-        j = self.planned_horizon(z) if inside else 1
+        # Outside C∞ the analysis asks for the next sample at once; a timer does not listen.
+        j = self.planned_horizon(z) if inside or self.fixed is not None else 1
         n_plan = max(j, self.alpha)
         u = self.plan(z, xhat, n_plan, hard=inside, known0=known0)
         status = "optimal" if inside else "outside"
@@ -698,6 +704,6 @@ class ClinicalController:
             capped[:n_plan] = np.minimum(capped[:n_plan], 0.0)
             if not inside or self._robust_ok(z, capped, n_plan):
                 u, status = capped, "no-high-temp"
-        nxt = step + (j if inside else 1)
-        return Decision(step, u[:n_plan].reshape(-1, 1), j if inside else 1, nxt, inside,
+        h = j if inside or self.fixed is not None else 1
+        return Decision(step, u[:n_plan].reshape(-1, 1), h, step + h, inside,
                         status, time.perf_counter() - t0)

@@ -8,6 +8,8 @@ clinical decision, the bolus calculator, the pump model), 5-min steps, simglucos
   ClinicalController` (robust state z, predictor x̂, zone cost, PLGS); an announced meal is a
   transmission too (the controller asks for a sample to dose the bolus, IOB-aware,
   :mod:`aps_controller.bolus`).
+* ``fixed-K`` (K = 2..12): the same controller transmitting every K steps whatever the
+  state (:mod:`aps_common.policy`; an announced meal still wakes it).
 * ``bb``: simglucose's own ``BBController`` (basal, and at an announced meal its bolus from the
   announced carbs), through the same pump model; it reads the CGM every step.
 * ``basal``: the basal rate only.
@@ -38,16 +40,30 @@ import numpy as np
 
 from .paired import by_patient
 
+#: The default policies; ``--policies`` also takes every fixed-K (:mod:`aps_common.policy`).
 POLICIES = ("periodic", "self-triggered", "adaptive", "bb", "basal")
-CONTROLLED = ("periodic", "self-triggered", "adaptive")
+#: Reference controllers that are not the clinical controller.
+REFERENCES = ("bb", "basal")
 COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct",
            "above_180_pct", "above_250_pct", "cv_pct", "mean_bg_mg_dl", "transmissions",
            "reduction_pct", "outside_cinf_steps", "residual_exit_steps",
            "outside_unexplained_steps", "plgs_decisions", "insulin_u_per_day",
-           "bolus_u_per_day", "decisions", "min_bg_mg_dl")
+           "bolus_u_per_day", "decisions", "min_bg_mg_dl",
+           # a sleeping CGM (aps_common.sleep_metrics); time below on BG is below_70/54_pct
+           "transmissions_per_day", "detection_delay_median_min", "detection_delay_max_min",
+           "low_excursions", "undetected_lows", "unguarded_band_exits", "guard_wakes",
+           "cgm_below_70_pct", "cgm_below_54_pct")
 OUTCOMES = ("tir_70_180_pct", "below_70_pct", "below_54_pct", "above_250_pct",
             "transmissions")
 STEPS_PER_DAY = 288
+
+
+def valid_policy(policy: str) -> bool:
+    """A policy ``aps-study`` runs: the clinical controller's (fixed-K included) or a
+    reference."""
+    from aps_common.policy import is_clinical
+
+    return policy in REFERENCES or is_clinical(policy)
 
 
 def repo_root() -> Path:
@@ -66,6 +82,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     import logging
 
     from aps_common.glycemia import consensus_metrics
+    from aps_common.sleep_metrics import sleep_metrics
     from aps_controller.clinical_loop import ClinicalLoop, load_clinical
     from aps_controller.decision import ClinicalSettings
     from aps_plant.announce import announcements
@@ -97,10 +114,12 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     cgm = float(sensor.measure(patient))
     bg = [float(patient.observation.Gsub)]
     cgms = [cgm]
-    loop = ClinicalLoop(des, C, alpha, policy if policy in CONTROLLED else None, cgm,
+    loop = ClinicalLoop(des, C, alpha, None if policy in REFERENCES else policy, cgm,
                         ClinicalSettings(**(settings or {})), pump, meals_announced=announce)
     for a in ann.values():
         loop.announce(a.step, a.announced_g)
+    band = tuple(float(v) for v in des.doc["design"]["band_mg_dl"])
+    guard_wakes = 0
     W = des.system().W.vertices().ravel()
     w_lo, w_hi = float(W.min()), float(W.max())
     tol = C.tol() * 10
@@ -176,6 +195,9 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         "bolus_u_per_day": float(np.sum(boluses) / days),
         "decisions": len(dec_times),
         "min_bg_mg_dl": float(np.min(bgv)),
+        "transmissions_per_day": len(tx) / days,
+        **sleep_metrics(bgv, cgms, tx, band),
+        "guard_wakes": guard_wakes,
     }
     trace = None
     if traces:
@@ -194,9 +216,15 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
 # ----- tables ---------------------------------------------------------------------------------
 
 def medians(rows: list[dict], policies: list[str]) -> dict:
-    """Median over patients of every numeric column, per policy."""
-    return {p: {c: float(np.median([r[c] for r in rows if r["policy"] == p]))
-                for c in COLUMNS[2:]} for p in policies}
+    """Median over patients of every numeric column, per policy (over the patients that have
+    a value: a detection delay is None without a low; None if no patient has one)."""
+    out: dict = {}
+    for p in policies:
+        out[p] = {}
+        for c in COLUMNS[2:]:
+            v = [r[c] for r in rows if r["policy"] == p and r.get(c) is not None]
+            out[p][c] = float(np.median(v)) if v else None
+    return out
 
 
 def paired(rows: list[dict], policies: list[str], base: str) -> dict:
@@ -205,6 +233,8 @@ def paired(rows: list[dict], policies: list[str], base: str) -> dict:
 
 
 def _f(v) -> str:
+    if v is None:
+        return "-"
     return f"{v:.1f}" if isinstance(v, float) else str(v)
 
 
@@ -216,7 +246,8 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
         w = csv.writer(f)
         w.writerow(COLUMNS)
         for r in rows:
-            w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in COLUMNS])
+            w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else
+                        ("" if r[c] is None else r[c]) for c in COLUMNS])
     cols = COLUMNS[2:]
     meals = (f"announced (carb error ±{meta['carb_error']:.0%})" if meta["announce"]
              else "unannounced")
@@ -320,9 +351,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     policies = [s.strip() for s in args.policies.split(",") if s.strip()]
     try:
-        bad = [p for p in policies if p not in POLICIES]
+        bad = [p for p in policies if not valid_policy(p)]
         if bad or not policies:
-            raise ConfigError("--policies", f"must be among {', '.join(POLICIES)}")
+            raise ConfigError("--policies", f"must be among {', '.join(POLICIES)} or fixed-K "
+                              f"(K = 2..12), got {bad[0] if bad else 'none'}")
         if not args.days > 0 or args.workers < 1:
             raise ConfigError("--days/--workers", "must be > 0 / >= 1")
         sc = load_patient_scenario(args.scenario)
@@ -397,9 +429,18 @@ def main(argv: list[str] | None = None) -> int:
                                                         for j in jobs))},
             "cpu_count": os.cpu_count(), "versions": _versions()}
     summ = write_tables(out, rows, policies, meta)
+    from .pareto import figure as pareto_figure
+    from .pareto import markdown as pareto_markdown
+    from .pareto import pareto
+
+    summ["pareto"] = par = pareto(rows, policies)
+    (out / "pareto.md").write_text("\n".join(
+        ["# Transmissions per day against glucose outcomes (medians over patients)", "",
+         *pareto_markdown(par), "", f"Reproduce: `{meta['command']}`", ""]))
     (out / "study.json").write_text(json.dumps({"meta": meta, "rows": rows, **summ}, indent=1))
     if not args.no_figures:
         write_figures(out, rows, {j: res[j]["bg"] for j in jobs}, policies)
+        pareto_figure(out / "fig_pareto.png", par)
     for pol in policies:
         m = summ["medians"][pol]
         print(f"{pol:>15s}: TIR {m['tir_70_180_pct']:.1f} %, <70 {m['below_70_pct']:.2f} %, "

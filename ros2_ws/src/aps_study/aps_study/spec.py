@@ -43,6 +43,19 @@ MODELS = ("linear", "patient", "clinical")
 POLICIES = {"linear": ("periodic", "self-triggered", "loss-tolerant", "adaptive"),
             "patient": ("periodic", "self-triggered", "loss-tolerant"),
             "clinical": ("periodic", "self-triggered", "adaptive", "bb", "basal")}
+
+
+def _policy_ok(model: str, policy) -> bool:
+    """Is ``policy`` one of ``model``'s (the clinical model also takes every fixed-K)?"""
+    if not isinstance(policy, str):
+        return False
+    if model == "clinical":
+        from .clinical import valid_policy
+
+        return valid_policy(policy)
+    return policy in POLICIES[model]
+
+
 #: Scenario options per model: name -> (type, check, what the check needs)
 OPTIONS: dict[str, dict[str, tuple[type, str]]] = {
     "linear": {"estimator": (str, "one of exact, kalman, deadbeat"),
@@ -198,9 +211,10 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
     if not isinstance(traces, bool):
         raise StudyError(f"{name}: 'traces' must be true or false")
     policies = _list(doc.get("policies"))
-    if not policies or any(p not in POLICIES[model] for p in policies):
+    if not policies or any(not _policy_ok(model, p) for p in policies):
+        more = " or fixed-K (K = 2..12)" if model == "clinical" else ""
         raise StudyError(f"{name}: 'policies' must be a list among "
-                         f"{', '.join(POLICIES[model])} for model {model}")
+                         f"{', '.join(POLICIES[model])}{more} for model {model}")
     baseline = doc.get("baseline", policies[0])
     if baseline not in policies:
         raise StudyError(f"{name}: 'baseline' {baseline!r} is not among the policies")

@@ -1,0 +1,63 @@
+"""Names of the transmission policies of the clinical controller, and what a name means.
+
+The policy says when the CGM transmits next; everything else (the plan, the low-glucose
+suspend, meal wakes) is the same controller for every policy:
+
+* ``periodic``: every step (the CGM's 5 min).
+* ``self-triggered``: after α steps, the design's safe time (the paper's policy); every step
+  while the robust state is outside C∞.
+* ``adaptive``: after τ(z) = max{j : z in X_j} steps (capped).
+* ``fixed-K`` (K = 2 .. FIXED_K_MAX): a timer, every K steps whatever the state (the honest
+  baseline: the same controller without the analysis). ``fixed-1`` is ``periodic``.
+
+One module so that the study, the graph's nodes and the bring-up parse a name the same way.
+"""
+
+from __future__ import annotations
+
+import re
+
+#: Policies of the clinical controller besides fixed-K.
+CLINICAL_BASE = ("periodic", "self-triggered", "adaptive")
+#: The longest timer: 12 steps = 1 h (the CGM's clinical sleep limit).
+FIXED_K_MAX = 12
+#: The fixed-K names in order, K = 2 .. FIXED_K_MAX.
+FIXED_POLICIES = tuple(f"fixed-{k}" for k in range(2, FIXED_K_MAX + 1))
+CLINICAL_POLICIES = CLINICAL_BASE + FIXED_POLICIES
+
+_FIXED = re.compile(r"fixed-(\d+)")
+
+
+def fixed_k(policy: str) -> int | None:
+    """K of a ``fixed-K`` policy (``fixed-1`` and ``periodic``: 1), else None. Raises
+    ValueError for a fixed-K name with K outside 1..FIXED_K_MAX."""
+    if policy == "periodic":
+        return 1
+    m = _FIXED.fullmatch(policy)
+    if m is None:
+        return None
+    k = int(m.group(1))
+    if not 1 <= k <= FIXED_K_MAX:
+        raise ValueError(f"policy {policy!r}: K must be in 1..{FIXED_K_MAX}")
+    return k
+
+
+def canonical(policy: str) -> str:
+    """The policy's canonical name (``fixed-1`` is ``periodic``); ValueError for an unknown
+    clinical policy."""
+    k = fixed_k(policy)
+    if k == 1:
+        return "periodic"
+    if k is None and policy not in CLINICAL_BASE:
+        raise ValueError(f"unknown clinical policy {policy!r}; expected one of "
+                         f"{', '.join(CLINICAL_BASE)} or fixed-K (K = 1..{FIXED_K_MAX})")
+    return policy
+
+
+def is_clinical(policy: str) -> bool:
+    """Is ``policy`` a policy of the clinical controller?"""
+    try:
+        canonical(policy)
+    except ValueError:
+        return False
+    return True

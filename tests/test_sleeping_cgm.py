@@ -1,0 +1,132 @@
+"""Issue 21: the fixed-K baseline and the metrics that judge a sleeping CGM.
+
+Expected values come from outside the code under test: transmission steps from the policy's
+definition (a timer of K steps, meal wakes from the scenario's announcements), detection
+delays and band exits from traces written here by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from aps_common.policy import FIXED_POLICIES, canonical, fixed_k, is_clinical
+from aps_common.sleep_metrics import detection_delays, sleep_metrics, unguarded_band_exits
+from aps_controller.clinical_model import PatientDesign
+from aps_controller.decision import ClinicalController
+from aps_offline.invariant import max_rci
+from aps_offline.safe_time import safe_time
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
+
+
+def test_policy_names() -> None:
+    assert FIXED_POLICIES[0] == "fixed-2" and FIXED_POLICIES[-1] == "fixed-12"
+    assert [fixed_k(p) for p in FIXED_POLICIES] == list(range(2, 13))
+    assert fixed_k("periodic") == 1 and canonical("fixed-1") == "periodic"
+    assert fixed_k("self-triggered") is None
+    for bad in ("fixed-0", "fixed-13", "fixed-x", "bb", "schedule"):
+        assert not is_clinical(bad)
+    with pytest.raises(ValueError, match="K must be"):
+        fixed_k("fixed-13")
+
+
+@pytest.mark.parametrize("k", [2, 6, 12])
+def test_fixed_k_is_a_timer_inside_and_outside_cinf(k: int) -> None:
+    des = PatientDesign.load(DESIGNS[0])
+    s = des.system()
+    C = max_rci(s).set.minimal()
+    alpha = safe_time(s, C, j_max=6).alpha
+    ctrl = ClinicalController(des, C, alpha, f"fixed-{k}")
+    rng = np.random.default_rng(4)
+    Cv = C.vertices()
+    V = s.U.vertices()
+    seen_outside = False
+    for step in range(40):
+        z = rng.dirichlet(np.ones(len(Cv))) @ Cv if step % 2 else rng.uniform(-200, 200, 2)
+        d = ctrl.decide(step, z, rng.normal(0, 30, ctrl.Ap.shape[0]))
+        seen_outside |= not d.inside_invariant
+        assert d.horizon == k and d.next_transmission_step == step + k
+        # The plan covers the sleep and the robust horizon, and stays in U.
+        assert len(d.inputs) == max(k, alpha)
+        assert d.inputs.min() >= V.min() - 1e-9 and d.inputs.max() <= V.max() + 1e-9
+    assert seen_outside
+    # The self-triggered policy, by contrast, asks for the next sample outside C∞.
+    st = ClinicalController(des, C, alpha, "self-triggered")
+    assert st.decide(0, np.array([0.0, 500.0]), np.zeros(ctrl.Ap.shape[0])).horizon == 1
+
+
+def test_detection_delay_and_band_exits_by_hand() -> None:
+    n = 40
+    bg = np.full(n, 120.0)
+    cgm = np.full(n, 125.0)
+    bg[10:20] = 60.0            # a low excursion of steps 10..19
+    cgm[13:22] = 65.0           # the CGM sees it from step 13 on
+    bg[30:33] = 65.0            # a short one the CGM never sees
+    tx = list(range(0, n, 6))   # 0, 6, 12, 18, 24, 30, 36
+    delays, undetected = detection_delays(bg, cgm, tx)
+    # The first transmission carrying a CGM < 70 from step 10 on is the one at 18.
+    assert delays == [5.0 * (18 - 10)] and undetected == 1
+    # Periodic: detected at 13.
+    assert detection_delays(bg, cgm, range(n))[0] == [15.0]
+    # A low sample transmitted before the excursion started does not count as its detection.
+    cgm2 = cgm.copy()
+    cgm2[5] = 60.0
+    assert detection_delays(bg, cgm2, [5, 18])[0] == [40.0]
+    # Band exits: 13 steps below 70; unguarded = those with no transmission at t or t + 1.
+    out = [t for t in range(n) if bg[t] < 70]
+    expect = sum(1 for t in out if t not in tx and t + 1 not in tx)
+    assert unguarded_band_exits(bg, tx) == expect == 13 - 5  # 11, 12, 17, 18, 30 are seen
+    assert unguarded_band_exits(bg, range(n)) == 0
+    m = sleep_metrics(bg, cgm, tx)
+    assert m["detection_delay_median_min"] == m["detection_delay_max_min"] == 40.0
+    assert m["low_excursions"] == 2 and m["undetected_lows"] == 1
+    assert m["cgm_below_70_pct"] == pytest.approx(100 * 9 / n)
+    assert sleep_metrics(np.full(5, 100.0), np.full(5, 100.0), [0])[
+        "detection_delay_median_min"] is None
+
+
+def test_study_fixed_k_rows(tmp_path: Path) -> None:
+    """``aps-study --policies periodic,fixed-6`` on one patient-day: fixed-6's transmissions
+    are the timer's steps and the meal wakes, nothing else; every row has the new keys."""
+    from aps_study.clinical import main
+
+    out = tmp_path / "s"
+    rc = main(["--patients", "adult#001", "--days", "1", "--policies",
+               "periodic,self-triggered,fixed-6", "--out", str(out), "--quiet",
+               "--no-figures", "--traces"])
+    assert rc == 0
+    doc = json.loads((out / "study.json").read_text())
+    rows = {r["policy"]: r for r in doc["rows"]}
+    keys = ("patient", "policy", "transmissions", "tir_70_180_pct", "below_70_pct",
+            "below_54_pct", "insulin_u_per_day", "detection_delay_median_min",
+            "detection_delay_max_min", "unguarded_band_exits", "guard_wakes",
+            "cgm_below_70_pct", "cgm_below_54_pct")
+    for r in rows.values():
+        assert set(keys) <= set(r)
+    t = json.loads((out / "traces" / "adult001_fixed-6.json").read_text())
+    tx = t["transmissions"]
+    meals = sorted({s for s, _ in t["announced"]})
+    # Walk the timer: from each transmission the next is 6 steps on unless a meal wakes first.
+    expect, nxt = [], 0
+    for step in range(288):
+        if step >= nxt or step in meals:
+            expect.append(step)
+            nxt = step + 6
+    assert tx == expect
+    assert rows["fixed-6"]["transmissions"] == len(tx)
+    assert rows["periodic"]["unguarded_band_exits"] == 0
+    bg = np.array(t["bg"])
+    assert rows["fixed-6"]["unguarded_band_exits"] == unguarded_band_exits(bg, tx)
+
+
+def test_study_rejects_unknown_fixed_k() -> None:
+    r = subprocess.run([sys.executable, "-m", "aps_study.clinical", "--policies",
+                        "periodic,fixed-13"], capture_output=True, text=True, check=False)
+    assert r.returncode == 2
+    assert "fixed-13" in r.stderr and "Traceback" not in r.stderr
