@@ -10,6 +10,7 @@ must carry the same decisions between processes, so the patient lives the same d
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -132,7 +133,7 @@ def test_fixed_k_through_the_graph(tmp_path) -> None:
     r = run_one(str(DESIGN), str(SCENARIO), "fixed-6", steps, 1, True, traces=True)
     tx = r["trace"]["transmissions"]
     assert trace["transmissions"] == tx
-    gaps = {b - a for a, b in zip(tx, tx[1:])}
+    gaps = {b - a for a, b in itertools.pairwise(tx)}
     assert max(gaps) == 6 and len(tx) < steps / 4
     assert np.max(np.abs(np.asarray(trace["glucose"]) - np.asarray(r["bg"]))) < 1e-6
     sm = summary["sleep_metrics"]

@@ -7,6 +7,11 @@ suspend, meal wakes) is the same controller for every policy:
 * ``self-triggered``: after α steps, the design's safe time (the paper's policy); every step
   while the robust state is outside C∞.
 * ``adaptive``: after τ(z) = max{j : z in X_j} steps (capped).
+* ``self-triggered+guard``, ``adaptive+guard``: as without ``+guard``, with the CGM-side
+  guard (:mod:`aps_cgm.guard`): each sleep request carries the tube of CGM values consistent
+  with the guarantee, the CGM transmits at once when a sample leaves it, and outside C∞ the
+  sleep is the reachable set's answer (the steps for which z_1..z_j in C∞ whatever w in W)
+  instead of one step.
 * ``fixed-K`` (K = 2 .. FIXED_K_MAX): a timer, every K steps whatever the state (the honest
   baseline: the same controller without the analysis). ``fixed-1`` is ``periodic``.
 
@@ -18,7 +23,9 @@ from __future__ import annotations
 import re
 
 #: Policies of the clinical controller besides fixed-K.
-CLINICAL_BASE = ("periodic", "self-triggered", "adaptive")
+CLINICAL_BASE = ("periodic", "self-triggered", "adaptive", "self-triggered+guard",
+                 "adaptive+guard")
+GUARD_SUFFIX = "+guard"
 #: The longest timer: 12 steps = 1 h (the CGM's clinical sleep limit).
 FIXED_K_MAX = 12
 #: The fixed-K names in order, K = 2 .. FIXED_K_MAX.
@@ -52,6 +59,16 @@ def canonical(policy: str) -> str:
         raise ValueError(f"unknown clinical policy {policy!r}; expected one of "
                          f"{', '.join(CLINICAL_BASE)} or fixed-K (K = 1..{FIXED_K_MAX})")
     return policy
+
+
+def guarded(policy: str) -> bool:
+    """Does ``policy`` use the CGM-side guard?"""
+    return policy.endswith(GUARD_SUFFIX)
+
+
+def base(policy: str) -> str:
+    """The policy without its guard (``self-triggered+guard`` -> ``self-triggered``)."""
+    return policy[:-len(GUARD_SUFFIX)] if guarded(policy) else policy
 
 
 def is_clinical(policy: str) -> bool:

@@ -84,6 +84,9 @@ class ClinicalPlan:
     inside_invariant: bool
     status: str
     solve_time_s: float
+    #: ``+guard`` policies: the CGM interval [mg/dL] of each step step+1 .. next-1 of the
+    #: sleep (:mod:`aps_cgm.guard`); empty otherwise.
+    tube: tuple[tuple[float, float], ...] = ()
 
 
 class ClinicalLoop:
@@ -100,6 +103,7 @@ class ClinicalLoop:
         self.des, self.C = des, C
         self.ctrl = (ClinicalController(des, C, alpha, policy, settings)
                      if policy is not None else None)
+        self.pump = pump
         self.calc = BolusCalculator(des.cr, des.cf, pump)
         # The unannounced-meal correction doses by the larger of the CF and the identified
         # model's drop per unit (see aps_controller.uam).
@@ -191,9 +195,27 @@ class ClinicalLoop:
                 self._last_meal_step = step
         d = self.ctrl.decide(step, self.zst.z, self.pred.x, (12.0 * bolus, carbs))
         self.next_transmission_step = d.next_transmission_step
-        return ClinicalPlan(step, np.asarray(d.inputs[:, 0], dtype=float), float(bolus),
-                            d.next_transmission_step, d.inside_invariant, d.status,
-                            d.solve_time_s)
+        u = np.asarray(d.inputs[:, 0], dtype=float)
+        tube = self.tube(u, d.horizon) if self.ctrl.guard else ()
+        return ClinicalPlan(step, u, float(bolus), d.next_transmission_step,
+                            d.inside_invariant, d.status, d.solve_time_s, tube)
+
+    def tube(self, u: np.ndarray, horizon: int) -> tuple[tuple[float, float], ...]:
+        """The guard's CGM intervals of the steps 1 .. horizon-1 after now: the insulin
+        effect e advanced with the plan as the pump delivers it (its increments), each
+        step's interval from :meth:`ClinicalController.cgm_interval`."""
+        e, out = self.zst.e, []
+        for k in range(horizon - 1):
+            uk = float(u[k]) if k < len(u) else 0.0
+            if self.pump is not None:
+                uk = (self.pump.basal(self.basal + uk / 60.0) - self.basal) * 60.0
+            e = self.des.pe * e + self.des.ke * uk
+            out.append(self.ctrl.cgm_interval(e))
+        return tuple(out)
+
+    def wake(self, step: int) -> None:
+        """The CGM transmitted at ``step`` before the planned step (its guard): due now."""
+        self.next_transmission_step = min(self.next_transmission_step, int(step))
 
     def unannounced_meal(self, step: int) -> bool:
         """Step 3 without an announcement, for a patient who announces meals: does the

@@ -71,6 +71,7 @@ see :mod:`aps_controller.clinical_model`). At a transmission at step t:
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -78,7 +79,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from aps_common.policy import canonical, fixed_k
+from aps_common.policy import base, canonical, fixed_k, guarded
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.prediction import prediction_matrices
 from aps_offline.safe_time import open_loop_constraints, safe_time, tau
@@ -364,6 +365,12 @@ class ClinicalSettings:
     plgs_steps: int = PLGS_STEPS
     no_high_temp_mg_dl: float = NO_HIGH_TEMP_MG_DL
     adaptive_max: int = 12
+    #: The guard's sensor error bound v [mg/dL] (``+guard`` policies): the tube keeps the
+    #: CGM inside [70 + v, 250 - v] (the design's band shrunk by v), so that a BG outside the
+    #: band with |CGM - BG| <= v leaves the tube. Default: the 99 % quantile of |CGM - BG| of
+    #: simglucose's GuardianRT noise model, 35.4 mg/dL (``tools/sensor_bound.py`` measures
+    #: it on 100 000 samples of a seed no study uses).
+    guard_sensor_mg_dl: float = 35.4
 
 
 #: Solvers of the clinical QP (step 6): DAQP, or Clarabel alone (the reference the tests
@@ -493,6 +500,14 @@ class ClinicalController:
         self.C, self.alpha, self.policy, self.rtol = C.minimal(), int(alpha), policy, rtol
         #: K of a fixed-K policy (a timer whatever the state), else None (periodic: 1).
         self.fixed = fixed_k(policy) if policy != "periodic" else None
+        #: The CGM-side guard (``+guard``): tubes with each plan, the reachable set's sleep
+        #: outside C∞; ``kind`` is the policy without it.
+        self.guard, self.kind = guarded(policy), base(policy)
+        self.band = tuple(float(v) for v in design.doc.get("design", {}).get(
+            "band_mg_dl", (70.0, 250.0)))
+        Hc, hc = self.C.H, self.C.h
+        self._C_rows = (Hc[:, 0], Hc[:, 1], hc)
+        self._olc: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.cfg = settings or ClinicalSettings()
         self.solver = solver
         self.Ap, self.Bp, self.Cp = design.predictor_matrices()
@@ -519,13 +534,13 @@ class ClinicalController:
         #: τ(z) is at least that for every z in C∞, so no LP is needed up to it — for the
         #: identified designs X_12 = C∞ and τ(z) costs one containment test.
         self.alpha_all = self.alpha
-        if policy == "adaptive":
+        if self.kind == "adaptive":
             st = safe_time(self.system, self.C, j_max=max(self.alpha, self.cfg.adaptive_max),
                            rtol=rtol)
             self.alpha_all = max(self.alpha, st.alpha)
         # Build every QP this policy can need once, before the first decision.
         js = range(self.alpha, max(self.alpha, self.cfg.adaptive_max) + 1) \
-            if policy == "adaptive" else [max(self.alpha, self.fixed or 1)]
+            if self.kind == "adaptive" else [max(self.alpha, self.fixed or 1)]
         for j in js:
             self._add_qp((j, True))
         self._add_qp((js[-1] if self.fixed else self.alpha, False))
@@ -541,7 +556,7 @@ class ClinicalController:
             return 1
         if self.fixed is not None:
             return self.fixed
-        if self.policy == "self-triggered":
+        if self.kind == "self-triggered":
             return self.alpha
         if self.alpha_all >= self.cfg.adaptive_max:
             return self.cfg.adaptive_max  # X_j = C∞ up to the cap: τ(z) is the cap
@@ -667,6 +682,43 @@ class ClinicalController:
         tol = self.C.tol(self.rtol) * 10
         return bool(np.all(c.F @ z + c.G @ u[:j] <= c.g + tol))
 
+    def _robust_rows(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(F, G, g) of "z_1..z_j in C∞ for every w in W" (aps_offline, cached per j)."""
+        if j not in self._olc:
+            olc = open_loop_constraints(self.system, self.C, j)
+            ns = olc.n_state_rows
+            self._olc[j] = (olc.F[:ns], olc.G[:ns], olc.g[:ns])
+        return self._olc[j]
+
+    def reach_horizon(self, z: np.ndarray, u: np.ndarray, j_max: int) -> int:
+        """The largest j <= j_max with z_1..z_j in C∞ for every w in W under the inputs u
+        (0 if even z_1 may leave it); for z anywhere, inside C∞ or not."""
+        tol = self.C.tol(self.rtol) * 10
+        for j in range(min(j_max, len(u)), 0, -1):
+            F, G, g = self._robust_rows(j)
+            if np.all(F @ z + G @ np.asarray(u[:j], dtype=float) <= g + tol):
+                return j
+        return 0
+
+    def cgm_interval(self, e: float) -> tuple[float, float]:
+        """The CGM values [mg/dL] whose robust state (e, CGM - Gb - e) is in C∞, within the
+        band shrunk by the guard's sensor bound; (nan, nan) when there is none."""
+        He, Hr, h = self._C_rows
+        lo, hi = -np.inf, np.inf
+        slack = h - He * e
+        tol = self.C.tol(self.rtol) * 10
+        pos, neg, zero = Hr > 1e-12, Hr < -1e-12, np.abs(Hr) <= 1e-12
+        if np.any(slack[zero] < -tol):
+            return math.nan, math.nan
+        if pos.any():
+            hi = float(np.min(slack[pos] / Hr[pos]))
+        if neg.any():
+            lo = float(np.max(slack[neg] / Hr[neg]))
+        v = self.cfg.guard_sensor_mg_dl
+        lo = max(self.des.gb + e + lo, self.band[0] + v)
+        hi = min(self.des.gb + e + hi, self.band[1] - v)
+        return (lo, hi) if lo <= hi else (math.nan, math.nan)
+
     def decide(self, step: int, z: np.ndarray, xhat: np.ndarray,
                known0: tuple[float, float] = (0.0, 0.0)) -> Decision:
         """The decision after a transmission at ``step`` (robust state z, predictor x̂;
@@ -705,5 +757,10 @@ class ClinicalController:
             if not inside or self._robust_ok(z, capped, n_plan):
                 u, status = capped, "no-high-temp"
         h = j if inside or self.fixed is not None else 1
+        if not inside and self.guard:
+            # Outside C∞: the reachable set's answer instead of one step — the longest j whose
+            # z_1..z_j are in C∞ for every w in W under this plan (the guard's tube catches a
+            # w outside W at once).
+            h = max(1, self.reach_horizon(z, u, n_plan))
         return Decision(step, u[:n_plan].reshape(-1, 1), h, step + h, inside,
                         status, time.perf_counter() - t0)

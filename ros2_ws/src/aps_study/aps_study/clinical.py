@@ -81,6 +81,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     """One patient under one policy for ``steps`` 5-min steps: ``{"row", "trace", "timing"}``."""
     import logging
 
+    from aps_cgm.guard import GuardTube
     from aps_common.glycemia import consensus_metrics
     from aps_common.sleep_metrics import sleep_metrics
     from aps_controller.clinical_loop import ClinicalLoop, load_clinical
@@ -119,7 +120,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     for a in ann.values():
         loop.announce(a.step, a.announced_g)
     band = tuple(float(v) for v in des.doc["design"]["band_mg_dl"])
-    guard_wakes = 0
+    guard = GuardTube()
     W = des.system().W.vertices().ravel()
     w_lo, w_hi = float(W.min()), float(W.max())
     tol = C.tol() * 10
@@ -140,6 +141,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         bolus = 0.0
         u = 0.0  # temp basal above basal [U/h]
         if loop.ctrl is not None:
+            if loop.ctrl.guard and not loop.due(t) and guard.leaves(t, cgm):
+                loop.wake(t)  # the CGM-side guard: the sample left the tube
             if loop.due(t):
                 t0, c0 = time.perf_counter(), time.thread_time()
                 d = loop.decide(t, cgm)
@@ -149,6 +152,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                 tx.append(t)
                 statuses.append(d.status)
                 buffer, buf_start, bolus = [float(v) for v in d.inputs], t, d.bolus_u
+                guard.set(t + 1, d.tube)
             k = t - buf_start
             u = buffer[k] if 0 <= k < len(buffer) else 0.0
         elif bb is not None:
@@ -197,7 +201,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         "min_bg_mg_dl": float(np.min(bgv)),
         "transmissions_per_day": len(tx) / days,
         **sleep_metrics(bgv, cgms, tx, band),
-        "guard_wakes": guard_wakes,
+        "guard_wakes": guard.wakes,
     }
     trace = None
     if traces:
@@ -205,7 +209,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                  "rate_u_per_min": rates, "bolus_u": boluses, "transmissions": tx,
                  "status": statuses, "meals": meals,
                  "announced": [[a.step, a.announced_g] for a in ann.values()]}
-    return {"row": row, "trace": trace, "bg": bg,
+    return {"row": row, "trace": trace, "bg": bg, "gaps": np.diff(tx).astype(int).tolist(),
             "cpu_s": time.process_time() - cpu0,
             "timing": {"setup_s": setup_s, "ode_s": t_ode, "decision_s": t_dec,
                        "estimator_s": t_est, "decision_times_s": dec_times,
@@ -429,6 +433,11 @@ def main(argv: list[str] | None = None) -> int:
                                                         for j in jobs))},
             "cpu_count": os.cpu_count(), "versions": _versions()}
     summ = write_tables(out, rows, policies, meta)
+    from collections import Counter
+
+    # Gaps between transmissions [steps], over all patients, per policy.
+    summ["gap_histogram"] = {pol: {str(k): v for k, v in sorted(Counter(
+        g for j in jobs if j[1] == pol for g in res[j]["gaps"]).items())} for pol in policies}
     from .pareto import figure as pareto_figure
     from .pareto import markdown as pareto_markdown
     from .pareto import pareto
