@@ -130,3 +130,108 @@ def test_study_rejects_unknown_fixed_k() -> None:
                         "periodic,fixed-13"], capture_output=True, text=True, check=False)
     assert r.returncode == 2
     assert "fixed-13" in r.stderr and "Traceback" not in r.stderr
+
+
+# ----- the CGM-side guard -----------------------------------------------------------------
+
+def test_guard_tube_wakes_once_per_exit() -> None:
+    from aps_cgm.guard import GuardTube
+
+    g = GuardTube()
+    g.set(10, [(80.0, 200.0), (90.0, 190.0), (float("nan"), float("nan"))])
+    assert not g.leaves(9, 300.0)           # before the tube: not its business
+    assert not g.leaves(10, 80.0)           # on the bound is inside
+    assert g.leaves(11, 189.0) is False and g.wakes == 0
+    assert not g.leaves(12, 500.0)          # an empty interval never wakes
+    g.set(20, [(100.0, 150.0), (100.0, 150.0)])
+    assert g.leaves(20, 99.9) and g.wakes == 1
+    assert not g.leaves(21, 10.0)           # the tube is spent after a wake
+
+
+def _guarded(policy: str = "self-triggered+guard", f: Path | None = None):
+    from aps_controller.clinical_loop import ClinicalLoop
+    from aps_pump.pump_model import PumpModel
+
+    des = PatientDesign.load(f or DESIGNS[0])
+    s = des.system()
+    C = max_rci(s).set.minimal()
+    alpha = safe_time(s, C, j_max=6).alpha
+    return des, s, C, ClinicalLoop(des, C, alpha, policy, 140.0,
+                                   pump=PumpModel.named(des.pump))
+
+
+def test_cgm_interval_is_cinf_on_the_cgm_within_the_shrunk_band() -> None:
+    des, _, C, loop = _guarded()
+    ctrl = loop.ctrl
+    v = ctrl.cfg.guard_sensor_mg_dl
+    Cv = C.vertices()
+    rng = np.random.default_rng(7)
+    ys = np.linspace(20.0, 400.0, 3801)
+    for e in np.concatenate([rng.uniform(Cv[:, 0].min() - 20, Cv[:, 0].max() + 20, 30),
+                             Cv[:, 0]]):
+        lo, hi = ctrl.cgm_interval(float(e))
+        inside = np.array([C.contains_point(np.array([e, y - des.gb - e]), 1e-9)
+                           and 70 + v <= y <= 250 - v for y in ys])
+        if np.isnan(lo):
+            assert not inside.any()
+        else:  # the interval is the set of grid points that pass, to the grid's 0.1 mg/dL
+            assert inside.any()
+            assert ys[inside].min() == pytest.approx(lo, abs=0.11)
+            assert ys[inside].max() == pytest.approx(hi, abs=0.11)
+
+
+def test_reach_horizon_by_enumerating_the_disturbance() -> None:
+    import itertools
+
+    _, s, C, loop = _guarded()
+    ctrl = loop.ctrl
+    W = s.W.vertices()[:, 0]
+    rng = np.random.default_rng(8)
+    n_pos = 0
+    for _ in range(25):
+        z = rng.uniform([-60, -120], [60, 160])
+        u = rng.uniform(s.U.vertices().min(), s.U.vertices().max(), 4)
+        j = ctrl.reach_horizon(z, u, 4)
+        n_pos += j > 0
+
+        def all_in(k: int, z: np.ndarray = z, u: np.ndarray = u) -> bool:
+            """z_1..z_k in C∞ for every vertex sequence of W."""
+            for ws in itertools.product(W, repeat=k):
+                x = z.copy()
+                for i in range(k):
+                    x = s.A @ x + s.B[:, 0] * u[i] + s.E[:, 0] * ws[i]
+                    if not C.contains_point(x, 1e-7):
+                        return False
+            return True
+        want = max([k for k in range(1, 5) if all(all_in(m) for m in range(1, k + 1))],
+                   default=0)
+        assert j == want
+    assert n_pos >= 5
+
+
+def test_samples_inside_the_tube_keep_the_robust_state_in_cinf() -> None:
+    """The guard's promise: while every sample of the sleep lies in its interval, the robust
+    state stays in C∞ (and the CGM inside the shrunk band); checked by feeding the loop
+    samples drawn inside the tube, the pump delivering the plan."""
+    des, _, C, loop = _guarded("adaptive+guard")
+    rng = np.random.default_rng(9)
+    pump = loop.pump
+    basal = des.basal_u_per_h / 60.0
+    t, checked = 0, 0
+    cgm = 140.0
+    while t < 200:
+        p = loop.decide(t, cgm)
+        h = p.next_transmission_step - t
+        assert len(p.tube) == h - 1
+        for k in range(h):
+            rate = pump.basal(basal + (p.inputs[k] if k < len(p.inputs) else 0.0) / 60.0)
+            if k < h - 1 and not np.isnan(p.tube[k][0]):
+                cgm = float(rng.uniform(*p.tube[k]))
+                loop.advance(rate, 0.0, cgm)
+                assert C.contains_point(loop.z, 1e-7)
+                checked += 1
+            else:
+                cgm = float(rng.uniform(60, 260))  # the next transmission: anything
+                loop.advance(rate, 0.0, cgm)
+        t += h
+    assert checked > 50
