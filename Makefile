@@ -64,6 +64,12 @@ run: pkgs
 STUDY_DAYS ?= 7
 # Unannounced: 2 days and no bb (without announcements bb is basal) to fit the time budget.
 UNANNOUNCED_DAYS ?= 2
+# Issue 21: the Pareto study (transmissions/day against TIR, time < 70, detection delay). The
+# committed results/clinical/pareto is a 10-patient x 2-day subset (its study.json names the
+# command); the issue's full size is PARETO_PATIENTS=all PARETO_DAYS=7.
+PARETO_PATIENTS ?= adolescent\#001,adolescent\#004,adolescent\#007,adolescent\#010,adult\#003,adult\#006,adult\#009,child\#002,child\#005,child\#008
+PARETO_DAYS ?= 2
+PARETO_POLICIES ?= periodic,fixed-2,fixed-3,fixed-4,fixed-6,fixed-8,fixed-12,self-triggered,self-triggered+guard,adaptive,adaptive+guard,bb,basal
 designs: pkgs
 	$(VENV)/bin/aps-design identify --patient all --out designs
 
@@ -73,6 +79,9 @@ study: pkgs
 		--policies periodic,self-triggered,adaptive,basal --out results/clinical/unannounced
 	$(VENV)/bin/python bench/bench_study.py --clinical --from results/clinical/announced/study.json
 	$(VENV)/bin/python bench/bench_study.py --clinical --json > results/clinical/bench_study.json
+	$(VENV)/bin/aps-study --patients $(PARETO_PATIENTS) --days $(PARETO_DAYS) \
+		--policies $(PARETO_POLICIES) --out results/clinical/pareto
+	$(VENV)/bin/python tools/sensor_bound.py > results/clinical/sensor_bound.json
 	$(VENV)/bin/python tools/clinical_report.py
 
 # Issue 11: study files on the Dask engine. cohort_day (= aps-cohort's default run) into a

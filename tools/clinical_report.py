@@ -120,6 +120,77 @@ def _targets(st: dict, unannounced: bool = False) -> list[str]:
     return out
 
 
+def _pareto(st: dict, designs: dict | None) -> list[str]:
+    """Issue 21: the Pareto table, the fixed-K dominance, gap histograms, W's coverage on the
+    study's (held-out) days, α per patient, and the issue's targets."""
+    from aps_study.pareto import markdown
+
+    rows, m = st["rows"], st["meta"]
+    by = {(r["patient"], r["policy"]): r for r in rows}
+    pats = sorted({r["patient"] for r in rows})
+    pols = m["policies"]
+    steps = m["days"] * 288
+    L = [(f"{m['n_patients']} patients x {m['days']:g} days, seed {m['seed']}; command "
+          f"`{m['command']}` ({m['patient_days']:g} patient-days in {m['wall_s']:.0f} s at load "
+          f"{m['decision_ms']['load_average']:.0f}). Medians over patients; detection delays "
+          "over the patients with a detected low. Figure: "
+          "[fig_pareto.png](../results/clinical/pareto/fig_pareto.png)."), ""]
+    L += markdown(st["pareto"]) + ["", ("Gaps between transmissions [steps: count] over all "
+                                        "patients:"), "", "| policy | gaps |", "|---|---|"]
+    for pol in pols:
+        h = st["gap_histogram"].get(pol, {})
+        L.append(f"| {pol} | " + ", ".join(f"{k}: {v}" for k, v in h.items()) + " |")
+    cov = {p: 100 * (1 - by[(p, "periodic")]["residual_exit_steps"] / steps) for p in pats
+           if (p, "periodic") in by}
+    L += ["", ("Coverage of W on the study's days (held out from the residual experiment "
+               "that fitted W; periodic runs, % of steps with w in W) and α per patient "
+               "(design file, capped at `design.alpha_cap`):"), "",
+          "| patient | coverage % (design) | coverage % (held-out days) | α |", "|---|---|---|---|"]
+    des = {r["patient"]: r for r in (designs or {}).get("rows", [])}
+    for p in pats:
+        d = des.get(p, {})
+        L.append(f"| {p} | {100 * d.get('coverage', float('nan')):.0f} | "
+                 f"{cov.get(p, float('nan')):.1f} | {d.get('alpha', '-')} |")
+    out = ["", "Targets of issue 21 on this study:", "", "| target | measured | met |",
+           "|---|---|---|"]
+
+    def t(name: str, val: str, ok: bool | None) -> None:
+        out.append(f"| {name} | {val} | {'-' if ok is None else 'met' if ok else 'NOT met'} |")
+
+    for pol, d in st["pareto"]["dominance"].items():
+        need = -(-2 * d["patients"] // 3)
+        t(f"{pol} dominates the fixed-K curve (cohort; >= 2/3 of patients)",
+          f"cohort {'yes' if d['cohort_dominates'] else 'no'}; {d['patients_dominating']} of "
+          f"{d['patients']}", d["cohort_dominates"] and d["patients_dominating"] >= need)
+    for pol in [q for q in pols if q in st["pareto"]["dominance"]]:
+        tx = float(np.median([by[(p, pol)]["transmissions_per_day"] for p in pats]))
+        dt = float(np.median([by[(p, pol)]["tir_70_180_pct"] - by[(p, "periodic")]
+                              ["tir_70_180_pct"] for p in pats]))
+        dl = float(np.median([by[(p, pol)]["below_70_pct"] - by[(p, "periodic")]
+                              ["below_70_pct"] for p in pats]))
+        t(f"{pol}: <= 24 tx/day, paired TIR >= -0.5, paired < 70 <= +0.2",
+          f"{tx:.1f}/day, {dt:+.2f}, {dl:+.2f}", tx <= 24 and dt >= -0.5 and dl <= 0.2)
+        late = [by[(p, pol)]["detection_delay_max_min"] - by[(p, "periodic")]
+                ["detection_delay_max_min"] for p in pats
+                if by[(p, pol)]["detection_delay_max_min"] is not None
+                and by[(p, "periodic")]["detection_delay_max_min"] is not None]
+        und = sum(by[(p, pol)]["undetected_lows"] for p in pats)
+        t(f"{pol}: max detection delay <= periodic's + 10 min (per patient)",
+          (f"worst {max(late):+.0f} min over {len(late)} patients with lows" if late
+           else "no patient with detected lows under both") + f"; {und} lows undetected",
+          (max(late) <= 10 if late else None))
+        ex = sum(by[(p, pol)]["unguarded_band_exits"] for p in pats)
+        t(f"{pol}: 0 steps with BG out of band and no transmission within one step",
+          f"{ex} steps (all patients)", ex == 0)
+    c = list(cov.values())
+    t("coverage of W >= 99 % on held-out days", f"median {np.median(c):.1f} % "
+      f"(range {min(c):.1f}-{max(c):.1f} %)", min(c) >= 99)
+    al = [r["alpha"] for r in (designs or {}).get("rows", [])]
+    if al:
+        t("α differs across patients", f"{min(al)}-{max(al)} steps", max(al) > min(al))
+    return L + out
+
+
 def main() -> int:
     des = _load(ROOT / "designs" / "summary.json")
     ann = _load(ROOT / "results" / "clinical" / "announced" / "study.json")
@@ -171,6 +242,10 @@ def main() -> int:
             continue
         L += ([f"## {name}", ""] + _table(st) + ["", "Targets:", ""]
               + _targets(st, unannounced) + [""])
+    par = _load(ROOT / "results" / "clinical" / "pareto" / "study.json")
+    if par is not None and "pareto" in par:
+        L += ["## Sleeping CGM: fixed-K, self-triggered and the guard (issue 21)", ""]
+        L += _pareto(par, des) + [""]
     (ROOT / "docs" / "clinical_results.md").write_text("\n".join(L))
     print(f"wrote {ROOT / 'docs' / 'clinical_results.md'}")
     return 0
