@@ -98,7 +98,7 @@ def publisher_main(n: int, rate: float, level: int, wait_s: float = 60.0) -> int
 def throughput(rates: list[int], seconds: float, workdir: Path) -> dict:
     import rclpy
     from aps_bag.bagfile import BagReader
-    from aps_bringup.harness import DomainLease, ros_env
+    from aps_bringup.processes import DomainLease, ros_env
     from aps_common.graph_node import RECORDER_STATUS_STEP
     from aps_common.topics import LATCHED_QOS, PLANT_STATE, RUN_INFO, sync_topic
     from aps_msgs.msg import RunInfo, StepSync

@@ -111,7 +111,8 @@ def external_cluster(n_workers: int):
 
 def engine_run(study_file: Path, workers: int, scheduler: str | None) -> dict:
     """One run of the study into a fresh dataset: rate and overhead per task."""
-    from aps_study.engine import close, open_client, run_study
+    from aps_study.client import close, open_client
+    from aps_study.engine import run_study
     from aps_study.spec import load_study
     from aps_study.store import Dataset
 

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from aps_bringup.harness import DomainLease, HarnessError, RunConfig, ros_env, run
+from aps_bringup.harness import HarnessError, RunConfig, run
+from aps_bringup.processes import DomainLease, ros_env
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
 from aps_offline.schedule import extend_schedule
 

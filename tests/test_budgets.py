@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from aps_bringup.harness import run_budget
+from aps_bringup.config import run_budget
 from aps_bringup.monitor import StepTable
 
 

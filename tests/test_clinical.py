@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from aps_controller.bolus import DIA_MIN, BolusCalculator, iob_fraction
+from aps_controller.clinical_decision import ClinicalController
 from aps_controller.clinical_model import PatientDesign, RobustState
-from aps_controller.decision import ClinicalController
 from aps_design.model import InsulinModel, MealModel, fit_insulin, fit_meal, nrmse
 from aps_offline.invariant import max_rci
 from aps_offline.safe_time import open_loop_constraints, safe_time
@@ -340,8 +340,8 @@ def test_consensus_metrics_by_hand() -> None:
 
 def test_adaptive_horizon_without_lps_equals_tau() -> None:
     """τ(z) from the vertex test (X_j = C∞ up to the cap, computed once) is τ(z) by LPs."""
+    from aps_controller.clinical_decision import ClinicalController
     from aps_controller.clinical_loop import load_clinical
-    from aps_controller.decision import ClinicalController
     from aps_offline.safe_time import tau
 
     des, C, alpha = load_clinical(DESIGNS[7])
@@ -426,7 +426,7 @@ def test_predictor_does_not_extrapolate_cgm_noise() -> None:
 def test_no_temp_basal_above_basal_when_glucose_is_low() -> None:
     """At a filtered glucose below 90 mg/dL with 60 g of carbohydrate announced and no bolus,
     the QP's plan adds insulin (checked with the rule switched off); the decision does not."""
-    from aps_controller.decision import ClinicalSettings
+    from aps_controller.clinical_decision import ClinicalSettings
 
     des = PatientDesign.load(DESIGNS[0])
     s = des.system()

@@ -1,7 +1,7 @@
-"""Issue 10: the clinical QP (step 6 of :mod:`aps_controller.decision`) solved by DAQP gives the
+"""Issue 10: the clinical QP (step 6 of :mod:`aps_controller.clinical_decision`) solved by DAQP gives the
 plans Clarabel gives, and the decisions built on them are the same.
 
-Tolerance (``aps_controller.decision.U_RTOL``): |Δu| <= 1e-6 max(1, |u|) U/h against Clarabel
+Tolerance (``aps_controller.clinical_decision.U_RTOL``): |Δu| <= 1e-6 max(1, |u|) U/h against Clarabel
 at 1e-12 tolerances (the QP's minimizer is unique: ρ > 0 and q > 0 make it strictly convex in
 the inputs and the zone slacks, and σ is the violation itself); robust rows, zone rows and
 bounds hold to 1e-9 max(1, |rhs|) in their units; DAQP's cost is no higher than Clarabel's.
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from aps_controller.clinical_decision import U_RTOL, ClinicalController
 from aps_controller.clinical_loop import load_clinical
-from aps_controller.decision import U_RTOL, ClinicalController
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
@@ -169,7 +169,7 @@ def test_decisions_equal_clarabel_decisions(policy: str) -> None:
 def test_simulated_days_decide_the_same_with_clarabel(monkeypatch) -> None:
     """The states of two clinical days (aps-study's loop, DAQP deciding): Clarabel, deciding
     on each of them in turn, decides the same."""
-    import aps_controller.decision as dec
+    import aps_controller.clinical_decision as dec
     from aps_study.clinical import repo_root, run_one
 
     seen: list[tuple] = []

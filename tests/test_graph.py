@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from aps_bringup.harness import DomainLease, RunConfig, ros_env, run
+from aps_bringup.harness import RunConfig, run
 from aps_bringup.loop import simulate
+from aps_bringup.processes import DomainLease, ros_env
 from aps_offline.design import load_design
 from aps_offline.schedule import extend_schedule
 from aps_plant.scenario import load_scenario

@@ -865,7 +865,7 @@ def test_nodes_exit_when_the_harness_dies(when: str) -> None:
     import sys
     import time
 
-    from aps_bringup.harness import DomainLease, ros_env
+    from aps_bringup.processes import DomainLease, ros_env
 
     paper = Path(__file__).resolve().parents[1] / "offline/configs/paper.yaml"
     lease = DomainLease()
@@ -911,7 +911,7 @@ def _running(pid: int) -> bool:
 def test_node_params_types_are_what_the_nodes_declare() -> None:
     """An integer rate (RunConfig(rate=3000)) must reach the nodes as a double: a ROS
     parameter declared as a double refuses an integer value."""
-    from aps_bringup.harness import RunConfig, node_params
+    from aps_bringup.config import RunConfig, node_params
 
     root = Path(__file__).resolve().parents[1]
     cfg = RunConfig(system_file=str(root / "offline/configs/paper.yaml"),
@@ -925,7 +925,7 @@ def test_the_clinical_controller_gets_the_scenarios_meal_mode() -> None:
     """A patient who announces meals (scenario ``announce: true``) has the controller in its
     ``announced`` mode; one who does not, in ``unannounced`` (the meal-rise correction of
     aps_controller.uam); an explicit controller parameter wins."""
-    from aps_bringup.harness import RunConfig, node_params
+    from aps_bringup.config import RunConfig, node_params
 
     root = Path(__file__).resolve().parents[1]
     design = str(root / "designs/adult001.yaml")
@@ -979,7 +979,7 @@ def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
     import subprocess
     import sys
 
-    from aps_bringup.harness import DomainLease, ros_env
+    from aps_bringup.processes import DomainLease, ros_env
 
     lease = DomainLease()
     try:
@@ -1013,7 +1013,7 @@ def test_a_node_deaf_to_stop_signals_leaves_its_stacks_in_its_log(tmp_path, caps
     import subprocess
     import sys
 
-    from aps_bringup.harness import Graph
+    from aps_bringup.processes import Graph
     from aps_common.node_main import DUMP_STACKS_SIGNAL
 
     log = tmp_path / "deaf.log"

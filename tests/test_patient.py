@@ -21,7 +21,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from aps_bringup.harness import RunConfig, ros_env, run
+from aps_bringup.harness import RunConfig, run
+from aps_bringup.processes import ros_env
 from aps_offline.design import load_design
 from aps_plant import mapping
 from aps_plant.patient import PatientPlant, load_patient_scenario, patient_names

@@ -237,7 +237,7 @@ def _need(mode: str) -> None:
     pytest.skip(why)
 
 
-# Same protocol as aps_bringup.harness.DomainLease (an flock on <tmp>/aps_domain_locks/<id>.lock,
+# Same protocol as aps_bringup.processes.DomainLease (an flock on <tmp>/aps_domain_locks/<id>.lock,
 # ids 1..100, first candidate derived from the pid), so that these tests never share a domain
 # with a concurrent run of the node graph or of this test file.
 DOMAIN_IDS = range(1, 101)

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from aps_common.policy import FIXED_POLICIES, canonical, fixed_k, is_clinical
 from aps_common.sleep_metrics import detection_delays, sleep_metrics, unguarded_band_exits
+from aps_controller.clinical_decision import ClinicalController
 from aps_controller.clinical_model import PatientDesign
-from aps_controller.decision import ClinicalController
 from aps_offline.invariant import max_rci
 from aps_offline.safe_time import safe_time
 

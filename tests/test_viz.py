@@ -294,7 +294,7 @@ def test_pump_node_accepts_schedules_only_when_active() -> None:
     import os
 
     import rclpy
-    from aps_bringup.harness import DomainLease
+    from aps_bringup.processes import DomainLease
     from aps_msgs.msg import InsulinSchedule
 
     lease = DomainLease()
@@ -373,7 +373,7 @@ def test_controller_node_plans_only_when_active() -> None:
     import os
 
     import rclpy
-    from aps_bringup.harness import DomainLease
+    from aps_bringup.processes import DomainLease
     from aps_msgs.msg import CgmMeasurement, CgmSample
 
     lease = DomainLease()
@@ -419,7 +419,7 @@ def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> No
     import threading
 
     import rclpy
-    from aps_bringup.harness import DomainLease
+    from aps_bringup.processes import DomainLease
     from aps_common.graph_node import READY_STEP
     from aps_common.topics import DATA_QOS, sync_topic
     from aps_msgs.msg import StepSync

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from aps_study.paired import table as paired_table
 
 ROOT = Path(__file__).resolve().parents[1]
 COLS = (("tir_70_180_pct", "TIR 70-180 %"), ("below_70_pct", "< 70 %"),
@@ -40,15 +41,8 @@ def _table(st: dict) -> list[str]:
         pr = st["paired"].get(base) or {}
         if not pr:
             continue
-        keys = list(next(iter(pr.values())))
         out += ["", (f"Paired with {base} (median over patients of policy − {base}; patients "
-                "worse / better):"), "", "| policy | " + " | ".join(keys) + " |",
-                "|---|" + "---|" * len(keys)]
-        for pol, d in pr.items():
-            out.append(f"| {pol} | " + " | ".join(
-                f"{v['median_diff']:+.2f}" + (f" ({v['worse']} / {v['better']})"
-                                              if v["worse"] is not None else "")
-                for v in d.values()) + " |")
+                "worse / better):"), "", *paired_table(pr, 2, " ({worse} / {better})")]
     m = st["meta"]
     w = m["worker_time_s"]
     tot = sum(w.values())

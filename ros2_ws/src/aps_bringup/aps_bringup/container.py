@@ -23,14 +23,7 @@ import sys
 from collections.abc import Iterable
 from typing import Any
 
-#: module:class of every node the harness can run (the injector roles take their name).
-NODE_CLASSES = {"plant": "aps_plant.plant_node:PlantNode", "cgm": "aps_cgm.cgm_node:CgmNode",
-                "controller": "aps_controller.controller_node:ControllerNode",
-                "pump": "aps_pump.pump_node:PumpNode",
-                "recorder": "aps_bag.recorder_node:RecorderNode",
-                "injector": "aps_bringup.injector:InjectorNode",
-                "rogue": "aps_bringup.injector:InjectorNode"}
-INJECTOR_ROLES = ("injector", "rogue")
+from aps_common.topology import INJECTOR_ROLES, NODE_CLASSES
 
 
 class ComposeError(RuntimeError):

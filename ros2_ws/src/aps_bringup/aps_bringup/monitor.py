@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from aps_common.design_file import clinical_design_info
+from aps_common.faults import injector_roles
 from aps_common.glycemia import consensus_metrics
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
 from aps_common.stamp import step_time
@@ -34,6 +35,7 @@ from aps_common.topics import (
     TRANSMISSION_REQUEST,
     sync_topic,
 )
+from aps_common.topology import BRIDGE, RECORDER, graph_for
 from aps_msgs.msg import (
     CgmMeasurement,
     InsulinSchedule,
@@ -60,24 +62,7 @@ def make_executor(context: Any) -> Any:
 
     return EventsExecutor(context=context)
 
-#: Which node publishes and subscribes what (counted data topics and the lockstep topics).
-GRAPH: dict[str, dict[str, list[str]]] = {
-    "plant": {"pub": ["/clock", PLANT_STATE, MEAL_ANNOUNCEMENT, sync_topic("plant")],
-              "sub": [PUMP_DELIVERY, sync_topic("pump")]},
-    "cgm": {"pub": [CGM_MEASUREMENT, SAFETY_EVENTS, sync_topic("cgm")],
-            "sub": [PLANT_STATE, TRANSMISSION_REQUEST, MEAL_ANNOUNCEMENT, sync_topic("plant"),
-                    sync_topic("controller")]},
-    "controller": {"pub": [SCHEDULE, TRANSMISSION_REQUEST, SAFETY_EVENTS, ESTIMATE,
-                           sync_topic("controller")],
-                   "sub": [CGM_MEASUREMENT, PUMP_DELIVERY, MEAL_ANNOUNCEMENT, sync_topic("cgm"),
-                           sync_topic("pump"), sync_topic("plant")]},
-    "pump": {"pub": [PUMP_DELIVERY, SAFETY_EVENTS, sync_topic("pump")],
-             "sub": [SCHEDULE, sync_topic("controller"), sync_topic("cgm")]},
-}
-#: Fault-injection processes: they follow the plant and publish on the modeled links.
-INJECTOR_ENTRY = {"pub": [CGM_MEASUREMENT, SCHEDULE], "sub": [PLANT_STATE, CGM_MEASUREMENT]}
-_LINKS = [CGM_MEASUREMENT, SCHEDULE, TRANSMISSION_REQUEST, PUMP_DELIVERY]
-ROGUE_ENTRY = {"pub": list(_LINKS), "sub": [*_LINKS, PLANT_STATE]}
+
 SYNC_TOPICS = {sync_topic(n): StepSync for n in (*NODES, "injector", "rogue")}
 MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
@@ -104,19 +89,6 @@ def reject_category(reason: str) -> str:
     return "other"
 EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
                if k.isupper() and isinstance(v, int)}
-#: The bag recorder (aps_bag) of runs with ``record``: subscribes to every graph topic and
-#: publishes nothing but its readiness heartbeat.
-RECORDER = "recorder"
-BRIDGE = "bridge"  # the Foxglove bridge (aps_viz), started by ``aps-run --viz``
-
-
-def recorder_entry() -> dict[str, list[str]]:
-    """The recorder's GRAPH entry."""
-    from aps_common.topics import GRAPH_TOPICS
-
-    return {"pub": [sync_topic(RECORDER)], "sub": [t for t, _, _ in GRAPH_TOPICS]}
-
-
 class StepTable:
     """Float rows indexed by step, grown by doubling as steps arrive: what the monitor keeps
     per step (8 bytes per value, not a ROS message object per step). A later row for the
@@ -206,19 +178,8 @@ class Monitor:
         self.node = rclpy.create_node("monitor", context=self.context)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
-        graph = {k: {"pub": list(v["pub"]), "sub": list(v["sub"])} for k, v in GRAPH.items()}
-        if cfg.mode == "realtime":
-            graph["pump"]["sub"].append(PLANT_STATE)
-        if getattr(cfg, "record", False):
-            graph[RECORDER] = recorder_entry()
-        if getattr(cfg, "viz", False):  # subscribes to every topic, as the recorder
-            graph[BRIDGE] = {"pub": [sync_topic(BRIDGE)], "sub": recorder_entry()["sub"]}
-        from .harness import injector_roles
-
-        for role in injector_roles(self.plan):
-            entry = ROGUE_ENTRY if role == "rogue" else INJECTOR_ENTRY
-            graph[role] = {"pub": [*entry["pub"], sync_topic(role)],
-                           "sub": [*entry["sub"], sync_topic("plant")]}
+        graph = graph_for(cfg.mode, record=getattr(cfg, "record", False),
+                          viz=getattr(cfg, "viz", False), injectors=injector_roles(self.plan))
         self.expected = expected_matches(graph, extra_subscribers)
         if BRIDGE in graph:
             from aps_viz.bridge_node import CLIENTS_KEY

@@ -96,6 +96,11 @@ class FaultPlan:
         return "deliver", 0
 
 
+def injector_roles(plan: FaultPlan) -> list[str]:
+    """The fault-injection processes a plan needs (``injector``, ``rogue``)."""
+    return (["injector"] if plan.malformed else []) + (["rogue"] if plan.rogue else [])
+
+
 def _uniform(seed: int, link: str, step: int, sequence: int) -> float:
     """A uniform number in [0, 1) that depends only on its arguments (not on process state)."""
     h = hashlib.sha256(f"{seed}:{link}:{step}:{sequence}".encode()).digest()

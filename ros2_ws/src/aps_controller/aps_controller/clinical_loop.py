@@ -30,7 +30,7 @@ the same logic.
      insulin that brings it to the target, within a per-patient bound on insulin on board;
      dose factor included), at every decision; a correction of at least ``learn_min_u``
      teaches the dose factor as a meal bolus does.
-4. **Plan**: :meth:`aps_controller.decision.ClinicalController.decide` plans the temp-basal
+4. **Plan**: :meth:`aps_controller.clinical_decision.ClinicalController.decide` plans the temp-basal
    deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
    announced carbohydrate of this step; it sets the next transmission.
 5. The plan and the bolus go to the pump, which reports what it delivered (quantized): that,
@@ -47,8 +47,8 @@ from pathlib import Path
 import numpy as np
 
 from .bolus import DIA_MIN, BolusCalculator
+from .clinical_decision import ClinicalController, ClinicalSettings
 from .clinical_model import PatientDesign, Predictor, RobustState
-from .decision import ClinicalController, ClinicalSettings
 from .uam import UamCorrection, UamSettings, insulin_drop_per_u
 
 #: Unannounced-meal correction of a patient who announces meals (step 3): glucose above

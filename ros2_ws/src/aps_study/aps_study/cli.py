@@ -62,7 +62,8 @@ def _err(msg: str) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``aps-study run``."""
-    from .engine import close, open_client, run_study
+    from .client import close, open_client
+    from .engine import run_study
     from .spec import StudyError, load_study
     from .store import Dataset
 

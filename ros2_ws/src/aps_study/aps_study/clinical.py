@@ -4,7 +4,7 @@ Per (patient, policy) one in-process closed loop (the same logic classes the nod
 clinical decision, the bolus calculator, the pump model), 5-min steps, simglucose's ODE at
 1-min steps, GuardianRT CGM, the patient's design file from ``aps-design identify``:
 
-* ``periodic``, ``self-triggered``, ``adaptive``: :class:`aps_controller.decision.
+* ``periodic``, ``self-triggered``, ``adaptive``: :class:`aps_controller.clinical_decision.
   ClinicalController` (robust state z, predictor x̂, zone cost, PLGS); an announced meal is a
   transmission too (the controller asks for a sample to dose the bolus, IOB-aware,
   :mod:`aps_controller.bolus`).
@@ -14,7 +14,7 @@ clinical decision, the bolus calculator, the pump model), 5-min steps, simglucos
   announced carbs), through the same pump model; it reads the CGM every step.
 * ``basal``: the basal rate only.
 
-The runs go to the study engine (:func:`aps_study.engine.map_local`, an embedded Dask
+The runs go to the study engine (:func:`aps_study.client.map_local`, an embedded Dask
 LocalCluster); ``aps-study run`` with a study file of ``model: clinical`` runs the same
 :func:`run_one` per task into a resumable dataset.
 
@@ -38,7 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import write_bar_figures
 from .paired import by_patient
+from .paired import table as paired_table
+from .paths import repo_root, select_patients
 
 #: The default policies; ``--policies`` also takes every fixed-K (:mod:`aps_common.policy`).
 POLICIES = ("periodic", "self-triggered", "adaptive", "bb", "basal")
@@ -66,16 +69,6 @@ def valid_policy(policy: str) -> bool:
     return policy in REFERENCES or is_clinical(policy)
 
 
-def repo_root() -> Path:
-    """The repository root (the directory holding ``designs/`` and ``scenarios/``), found
-    from this file's location, so the default paths work from any directory."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / "scenarios").is_dir() and (parent / "offline").is_dir():
-            return parent
-    return Path.cwd()
-
-
 def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed: int,
             announce: bool, traces: bool = False, settings: dict | None = None) -> dict:
     """One patient under one policy for ``steps`` 5-min steps: ``{"row", "trace", "timing"}``."""
@@ -84,8 +77,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     from aps_cgm.guard import GuardTube
     from aps_common.glycemia import consensus_metrics
     from aps_common.sleep_metrics import sleep_metrics
+    from aps_controller.clinical_decision import ClinicalSettings
     from aps_controller.clinical_loop import ClinicalLoop, load_clinical
-    from aps_controller.decision import ClinicalSettings
     from aps_plant.announce import announcements
     from aps_plant.patient import load_patient_scenario, make_patient
     from aps_pump.pump_model import PumpModel
@@ -264,15 +257,8 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
     for base, pr in pair.items():
         if not pr:
             continue
-        keys = list(OUTCOMES)
         L += ["", (f"## Paired with {base} (median over patients of policy - {base}; "
-                   "patients worse/better)"), "", "| policy | " + " | ".join(keys) + " |",
-              "|---|" + "---|" * len(keys)]
-        for pol, d in pr.items():
-            L.append(f"| {pol} | " + " | ".join(
-                f"{v['median_diff']:+.1f}" + (f" ({v['worse']} worse, {v['better']} better)"
-                                              if v["worse"] is not None else "")
-                for v in d.values()) + " |")
+                   "patients worse/better)"), "", *paired_table(pr)]
     L += ["", "## Per patient", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     L += ["| " + " | ".join(_f(r[c]) for c in COLUMNS) + " |" for r in rows]
     L += ["", f"Reproduce: `{meta['command']}`", ""]
@@ -286,8 +272,6 @@ def write_figures(out: Path, rows: list[dict], bgs: dict, policies: list[str]) -
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .cohort import write_bar_figures
 
     write_bar_figures(out, rows, policies)
     fig, ax = plt.subplots(figsize=(9, 4))
@@ -350,7 +334,6 @@ def main(argv: list[str] | None = None) -> int:
     from aps_offline.system import ConfigError
     from aps_plant.patient import load_patient_scenario
 
-    from .cohort import select_patients
 
     args = build_parser().parse_args(argv)
     policies = [s.strip() for s in args.policies.split(",") if s.strip()]
@@ -365,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         patients = select_patients(args.patients)
         try:
             settings = json.loads(args.settings)
-            from aps_controller.decision import ClinicalSettings
+            from aps_controller.clinical_decision import ClinicalSettings
 
             ClinicalSettings(**settings)
         except (json.JSONDecodeError, TypeError) as exc:
@@ -385,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(p, pol) for p in patients for pol in policies]
     t0 = time.monotonic()
-    from .engine import map_local
+    from .client import map_local
 
     res = dict(zip(jobs, map_local(
         run_one, [(str(files[p]), args.scenario, pol, steps, seed, announce, args.traces,

@@ -2,7 +2,7 @@
 
 Every (patient, policy) pair runs the in-process loop (:func:`aps_bringup.loop.simulate`: the
 node logic without ROS) with a :class:`aps_plant.patient.PatientPlant` as the plant, in
-parallel worker processes of the study engine (:func:`aps_study.engine.map_local`, an
+parallel worker processes of the study engine (:func:`aps_study.client.map_local`, an
 embedded Dask LocalCluster; ``aps-study run`` with a study file of ``model: patient`` runs the
 same tasks into a resumable dataset). Writes to ``--out``:
 
@@ -31,7 +31,10 @@ from pathlib import Path
 import numpy as np
 from aps_common.glycemia import consensus_metrics
 
+from .figures import write_bar_figures
 from .paired import by_patient
+from .paired import table as paired_table
+from .paths import select_patients
 
 POLICIES = ("periodic", "self-triggered", "loss-tolerant")
 #: Columns of the table, in order (the issue's list first, then the honest-reporting extras).
@@ -189,14 +192,7 @@ def write_tables(out: Path, rows: list[dict], med: dict, policies: list[str], me
         note = ("Median over patients of (policy - periodic); worse/better: patients whose "
                 "outcome got worse/better.")
         lines += ["", f"## Paired with periodic ({n} patients, same meals and sensor noise)", "",
-                  note, "",
-                  "| policy | " + " | ".join(pair[next(iter(pair))]) + " |",
-                  "|---|" + "---|" * len(pair[next(iter(pair))])]
-        for pol, d in pair.items():
-            cells = [f"{v['median_diff']:+.1f}" + (
-                f" ({v['worse']} worse, {v['better']} better)" if v["worse"] is not None else "")
-                for v in d.values()]
-            lines.append(f"| {pol} | " + " | ".join(cells) + " |")
+                  note, "", *paired_table(pair)]
     samples = steps + 1
     lines += ["", "## Where the linear model's band is left", "",
               f"Of the {samples} samples per run (cohort medians): CGM above 140 mg/dL "
@@ -222,32 +218,6 @@ def write_tables(out: Path, rows: list[dict], med: dict, policies: list[str], me
         lines.append("| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |")
     lines += ["", f"Reproduce: `{meta['command']}`", ""]
     (out / "cohort.md").write_text("\n".join(lines))
-
-
-def write_bar_figures(out: Path, rows: list[dict], policies: list[str]) -> None:
-    """fig_tir.png and fig_transmissions.png: one bar per patient and policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    patients = sorted({r["patient"] for r in rows})
-    by = {(r["patient"], r["policy"]): r for r in rows}
-    x = np.arange(len(patients))
-    wbar = 0.8 / len(policies)
-    for key, name, ylabel in (("tir_70_180_pct", "fig_tir.png", "time in 70-180 mg/dL [%]"),
-                              ("transmissions", "fig_transmissions.png",
-                               "CGM transmissions")):
-        fig, ax = plt.subplots(figsize=(max(8, 0.45 * len(patients)), 4.5))
-        for i, pol in enumerate(policies):
-            ax.bar(x + (i - (len(policies) - 1) / 2) * wbar,
-                   [by[(p, pol)][key] for p in patients], wbar, label=pol)
-        ax.set_xticks(x, patients, rotation=70, fontsize=8)
-        ax.set_ylabel(ylabel)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
 
 
 def write_figures(out: Path, traces: list[dict], rows: list[dict], policies: list[str]) -> None:
@@ -289,24 +259,6 @@ def _versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[pkg] = "?"
     return out
-
-
-def select_patients(spec: str) -> list[str]:
-    """``all``, a group (``adolescent``, ``adult``, ``child``) or a comma-separated list."""
-    from aps_plant.patient import patient_names
-
-    names = patient_names()
-    out: list[str] = []
-    for item in [s.strip() for s in spec.split(",") if s.strip()]:
-        if item == "all":
-            out += names
-        elif item in ("adolescent", "adult", "child"):
-            out += [n for n in names if n.startswith(item + "#")]
-        elif item in names:
-            out.append(item)
-        else:
-            raise ValueError(f"--patients: unknown patient or group {item!r}")
-    return list(dict.fromkeys(out))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -361,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(p, pol) for p in patients for pol in policies]
     config, scenario = str(Path(args.config).resolve()), str(Path(args.scenario).resolve())
     t0 = time.monotonic()
-    from .engine import map_local
+    from .client import map_local
 
     res = map_local(run_one, [(config, scenario, p, pol, args.steps, seed, args.estimator,
                                args.max_basal_multiple, args.gain_safety_factor)

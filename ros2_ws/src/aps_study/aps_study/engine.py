@@ -1,24 +1,23 @@
 """The study engine: tasks run on Dask (``dask.distributed``), results come back to the client.
 
-* :func:`open_client`: an embedded ``LocalCluster`` (one single-threaded worker process per
-  core, no dashboard unless asked) or, with ``scheduler="tcp://HOST:PORT"``, an existing Dask
-  cluster (its workers need this project installed; nothing else is shared).
+* :func:`aps_study.client.open_client`: an embedded ``LocalCluster`` (one single-threaded
+  worker process per core, no dashboard unless asked) or, with
+  ``scheduler="tcp://HOST:PORT"``, an existing Dask cluster (its workers need this project
+  installed; nothing else is shared).
 * :func:`run_study`: submits the tasks not yet in the dataset, at most ``window`` in flight
   (so an interrupted study loses at most those), writes each finished task's row as it comes
   back, retries a task that raised up to ``retries`` times and then records it as failed;
   one bad task never stops the study. A worker that dies is Dask's business: the scheduler
   reruns its tasks elsewhere.
-* :func:`map_local`: the same engine for the front ends that want plain results back
-  (``aps-cohort`` and the flag form of ``aps-study``).
+* :func:`aps_study.client.map_local`: the same engine for the front ends that want plain
+  results back (``aps-cohort`` and the flag form of ``aps-study``).
 """
 
 from __future__ import annotations
 
-import logging
-import os
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from .spec import Study
@@ -36,30 +35,6 @@ class Outcome:
     interrupted: bool
     wall_s: float
     task_wall_s: float  # sum of the tasks' own wall times on the workers
-
-
-def open_client(scheduler: str | None = None, workers: int | None = None,
-                dashboard: bool = False):
-    """(client, cluster): a client of ``scheduler``, or of a new LocalCluster (cluster is
-    None for an external scheduler; close both with :func:`close`)."""
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        return Client(scheduler, timeout="30s"), None
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":8787" if dashboard else None,
-                           silence_logs=logging.ERROR)
-    return Client(cluster), cluster
-
-
-def close(client, cluster) -> None:
-    """Close the client and the embedded cluster (if any)."""
-    try:
-        client.close(timeout=10)
-    finally:
-        if cluster is not None:
-            cluster.close(timeout=10)
 
 
 def _error(exc: BaseException) -> str:
@@ -150,33 +125,3 @@ def run_study(study: Study, data: Dataset, client, retries: int = 2,
             bar.close()
     return Outcome(len(study.tasks), skipped, done, failed, interrupted,
                    time.monotonic() - t0, task_wall)
-
-
-def map_local(fn: Callable, args: Iterable[tuple], workers: int, desc: str = "runs",
-              progress: bool = True) -> list:
-    """``[fn(*a) for a in args]`` on an embedded LocalCluster of ``workers`` processes, in
-    order; the first task error is raised (the front ends' behaviour before the engine)."""
-    from distributed import as_completed
-
-    args = list(args)
-    client, cluster = open_client(None, min(workers, max(len(args), 1)))
-    bar = None
-    try:
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(args), desc=desc, unit="run", file=sys.stderr,
-                       mininterval=0.5)
-        futs = [client.submit(fn, *a, pure=False) for a in args]
-        index = {f.key: i for i, f in enumerate(futs)}
-        out: list = [None] * len(args)
-        for f in as_completed(futs):
-            out[index[f.key]] = f.result()
-            f.release()
-            if bar is not None:
-                bar.update(1)
-        return out
-    finally:
-        if bar is not None:
-            bar.close()
-        close(client, cluster)

@@ -44,3 +44,24 @@ def by_patient(rows: list[dict], policies: Sequence[str], base: str,
     return {pol: {m: difference((by[(p, pol)][m] - by[(p, base)][m] for p in patients), m)
                   for m in metrics}
             for pol in policies if pol != base}
+
+
+#: How a cell shows the worse/better counts (``str.format`` of a :func:`difference` result).
+COUNTS_WORDS = " ({worse} worse, {better} better)"
+
+
+def cell(v: dict, digits: int = 1, counts: str = COUNTS_WORDS) -> str:
+    """One Markdown cell of a paired difference: the median difference with its sign, then
+    the worse/better counts for an outcome with a direction."""
+    return f"{v['median_diff']:+.{digits}f}" + (counts.format(**v) if v["worse"] is not None
+                                                 else "")
+
+
+def table(pair: dict[str, dict[str, dict]], digits: int = 1,
+          counts: str = COUNTS_WORDS) -> list[str]:
+    """The Markdown table (header, rule, one row per policy) of :func:`by_patient`'s result."""
+    keys = list(next(iter(pair.values())))
+    return (["| policy | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+            + [f"| {pol} | " + " | ".join(cell(v, digits, counts) for v in d.values()) + " |"
+               for pol, d in pair.items()])
+

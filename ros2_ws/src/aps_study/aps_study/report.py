@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paired import WORSE, difference
+from .paired import WORSE, cell, difference
 from .store import Dataset, is_run_column
 
 #: Columns that identify a task but are not study axes (replicates or bookkeeping).
@@ -136,8 +136,7 @@ def markdown(a: dict, name: str, command: str) -> str:
               "pairs whose outcome got worse / better."), ""]
         L += _table(axes + ["policy", "pairs"] + keys, [
             [d["group"][x] for x in axes] + [d["policy"], d["n"]] + [
-                (f"{d[k]['median_diff']:+.2f}" + (f" ({d[k]['worse']}, {d[k]['better']})"
-                                                  if d[k]["worse"] is not None else "")) if k in d else ""
+                cell(d[k], 2, " ({worse}, {better})") if k in d else ""
                 for k in keys] for d in a["paired"]])
     if a["per_group"]:
         L += ["", "## Per patient group", ""]

@@ -70,7 +70,7 @@ _CHOICES = {"estimator": {"linear": ("exact", "kalman", "deadbeat"),
                           "patient": ("kalman", "deadbeat")},
             "feedback": {"linear": ("output", "state")}}
 #: Controller parameters of the linear model's Controller (the clinical model takes
-#: aps_controller.decision.ClinicalSettings fields; the patient model none).
+#: aps_controller.clinical_decision.ClinicalSettings fields; the patient model none).
 LINEAR_CONTROLLER = {"adaptive_max": int, "rho": float, "tail_steps": int,
                      "schedule_copies": int}
 KEYS = {"name", "model", "graph", "system", "designs", "scenario", "patients", "policies",
@@ -190,7 +190,7 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
     """Validate a parsed study document and expand it into tasks (paths relative to base)."""
     from aps_offline.system import ConfigError
 
-    from .clinical import repo_root
+    from .paths import repo_root
 
     unknown = sorted(set(doc) - KEYS)
     if unknown:
@@ -239,7 +239,7 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
             if "patients" in doc:
                 raise StudyError(f"{name}: 'patients' is for the patient and clinical models")
         else:
-            from .cohort import select_patients
+            from .paths import select_patients
 
             spec = doc.get("patients", "all")
             patients = select_patients(",".join(str(p) for p in _list(spec)))
@@ -391,7 +391,7 @@ def _check_controller(name: str, model: str, c: dict) -> None:
             _number(f"{name}: controller {k!r}", v, integer=LINEAR_CONTROLLER[k] is int,
                     minimum=0.0)
     elif model == "clinical":
-        from aps_controller.decision import ClinicalSettings
+        from aps_controller.clinical_decision import ClinicalSettings
 
         try:
             ClinicalSettings(**c)

@@ -1,0 +1,173 @@
+"""What defines a run and the parameters every node gets from it.
+
+:class:`RunConfig` is the run as the user asked for it (``aps-run``'s options);
+:func:`node_params` turns it into the ROS parameter file of every node; :func:`run_budget`
+bounds the wall time a run may take.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from aps_common.design_file import clinical_design_info
+from aps_common.faults import injector_roles, load_fault_plan
+from aps_common.policy import fixed_k
+from aps_common.topology import BRIDGE, RECORDER
+
+
+class HarnessError(RuntimeError):
+    """A run could not be completed (a node failed, the graph did not connect, ...)."""
+
+
+@dataclass
+class RunConfig:
+    """Everything that defines a run. Paths may be relative to the working directory."""
+
+    system_file: str
+    scenario_file: str
+    policy: str = "self-triggered"
+    steps: int = 288
+    seed: int = -1
+    mode: str = "lockstep"
+    rate: float = 600.0
+    schedule: list[int] = field(default_factory=lambda: [0])
+    out_dir: str | None = None
+    authenticate: bool = True
+    record: bool = False
+    connect_timeout_s: float = 60.0
+    run_timeout_s: float | None = None  # None: derived from steps, mode and rate (run_budget)
+    extra_params: dict[str, dict] = field(default_factory=dict)
+    faults_file: str | None = None
+    #: CGM error bound |v| <= this [mg/dL]: the plant's sensor noise and the controller's
+    #: design assumption (a controller given 0 with a noisy plant is "untightened")
+    sensor_error_mg_dl: float = 0.0
+    #: Every node in this process on the monitor's executor (aps_bringup.container) instead
+    #: of one process per node; refused with a fault plan that kills nodes.
+    composed: bool = False
+    #: Start the Foxglove bridge (aps_viz) with the graph, on viz_host:viz_port (0: any free
+    #: port; the port is written to <out>/bridge.port); the run starts once viz_wait_clients
+    #: Foxglove clients have subscribed.
+    viz: bool = False
+    viz_host: str = "127.0.0.1"
+    viz_port: int = 8765
+    viz_wait_clients: int = 0
+
+
+#: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
+#: about 10x for a loaded machine; a stalled run is caught sooner by the stall timeout.
+LOCKSTEP_STEP_BUDGET_S = 0.5
+#: Slack on top of the derived budgets (start-up of the first step, final drain).
+BUDGET_SLACK_S = 120.0
+#: A run whose plant has not advanced for this long (plus 3 realtime steps) has stalled.
+STALL_TIMEOUT_S = 120.0
+
+
+def run_budget(steps: int, mode: str, rate: float, sample_time_min: float) -> tuple[float, float]:
+    """(run timeout, stall timeout) in wall seconds for a run of ``steps`` steps.
+
+    Realtime: each step takes ``sample_time_min * 60 / rate`` s, so the run takes that times
+    ``steps`` by construction; the budget allows 25 % more plus slack. Lockstep: steps are as
+    fast as messages flow, budgeted at :data:`LOCKSTEP_STEP_BUDGET_S` each. The stall timeout
+    bounds the wait for any single step.
+    """
+    if mode == "realtime":
+        step_s = sample_time_min * 60.0 / rate
+        return 1.25 * steps * step_s + BUDGET_SLACK_S, STALL_TIMEOUT_S + 3 * step_s
+    return steps * LOCKSTEP_STEP_BUDGET_S + BUDGET_SLACK_S, STALL_TIMEOUT_S
+
+
+#: Who signs with which key, and whose keys each node verifies with (aps_common.auth).
+SIGNERS = ("cgm", "controller", "pump")
+PEERS = {"cgm": ("controller",), "controller": ("cgm", "pump"), "pump": ("controller",),
+         "plant": ("pump",)}
+
+
+def node_params(cfg: RunConfig, keys: dict[str, str] | None,
+                out_dir: Path | None = None) -> dict:
+    """The ROS parameter file contents for every node of the run."""
+    common = {"system_file": str(Path(cfg.system_file).resolve()), "steps": cfg.steps,
+              "mode": cfg.mode}
+
+    def auth(node: str) -> dict:
+        if not keys:
+            return {"auth_key_file": "", "peer_key_files": ""}
+        return {"auth_key_file": keys.get(node, ""),
+                "peer_key_files": ",".join(f"{n}={keys[n]}" for n in PEERS[node])}
+    params = {
+        "plant": {**common, "peer_key_files": auth("plant")["peer_key_files"],
+                  "scenario_file": str(Path(cfg.scenario_file).resolve()),
+                  "seed": cfg.seed, "rate": float(cfg.rate),
+                  "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl)},
+        "cgm": {**common, **auth("cgm"), "use_sim_time": True},
+        "controller": {**common, **auth("controller"), "policy": cfg.policy, "schedule": list(cfg.schedule),
+                       "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl),
+                       "use_sim_time": True},
+        "pump": {**common, **auth("pump"), "rate": float(cfg.rate), "use_sim_time": True},
+    }
+    if cfg.record:
+        bag = (out_dir if out_dir is not None else Path(cfg.out_dir or ".")) / "bag"
+        params[RECORDER] = {"output": str(bag.resolve()), "overwrite": True,
+                            "use_sim_time": True}
+    if cfg.viz:
+        params[BRIDGE] = {"host": cfg.viz_host, "port": cfg.viz_port,
+                          "port_file": str(((out_dir or Path(cfg.out_dir or ".")) /
+                                            "bridge.port").resolve()),
+                          "system_file": common["system_file"],
+                          "wait_for_clients": cfg.viz_wait_clients, "use_sim_time": True}
+    plan = load_fault_plan(cfg.faults_file)
+    if cfg.faults_file:
+        faults = str(Path(cfg.faults_file).resolve())
+        for p in params.values():
+            p["faults_file"] = faults
+        for role in injector_roles(plan):
+            params[role] = {"steps": cfg.steps, "faults_file": faults, "use_sim_time": True}
+        for k in plan.kills:  # nodes that may restart keep their state in a file
+            if k["node"] != RECORDER:
+                params[k["node"]]["state_file"] = str(
+                    ((out_dir or Path(cfg.out_dir or ".")) / f"state_{k['node']}.json").resolve())
+    for node, extra in cfg.extra_params.items():
+        params.setdefault(node, {}).update(extra)
+    plant, ctrl = params["plant"], params["controller"]
+    clinical = clinical_design_info(cfg.system_file) is not None
+    if clinical:
+        # The clinical controller's meal mode is the patient's (the scenario's announce).
+        from aps_plant.patient import load_patient_scenario
+
+        announced = load_patient_scenario(cfg.scenario_file).announce
+        ctrl.setdefault("meals", "announced" if announced else "unannounced")
+    if clinical and cfg.policy == "adaptive":
+        # The clinical controller's τ(z) cap (ClinicalSettings.adaptive_max).
+        from aps_controller.clinical_decision import ClinicalSettings
+
+        params["cgm"].setdefault("max_sleep_steps", ClinicalSettings().adaptive_max)
+    if clinical and fixed_k(cfg.policy):
+        # A timer of K steps: the CGM must accept sleeps of K (it caps them at its clinical
+        # limit, 12 steps, whatever is asked).
+        params["cgm"].setdefault("max_sleep_steps", fixed_k(cfg.policy))
+    if cfg.policy == "adaptive" and "max_sleep_steps" not in params["cgm"]:
+        # τ(x) may exceed α (for that state a longer plan is robust): the CGM must accept
+        # the controller's cap on it, adaptive_max (default α + 2), not α.
+        from aps_offline.design import load_design
+
+        cap = int(ctrl.get("adaptive_max", 0)) or load_design(cfg.system_file).alpha + 2
+        params["cgm"]["max_sleep_steps"] = cap
+    if "estimator" in plant:  # the estimator moved to the controller (it was a plant option)
+        ctrl.setdefault("estimator", plant.pop("estimator"))
+    if plant.get("backend") == "simglucose" and not clinical:  # noisy CGM, model error
+        ctrl.setdefault("estimator", "kalman")
+        params["pump"].setdefault("infusion_limits", patient_limits(cfg, plant))
+    return {node: {"ros__parameters": p} for node, p in params.items()}
+
+
+def patient_limits(cfg: RunConfig, plant: dict) -> str:
+    """The ``infusion_limits`` of a virtual patient's pump (model units), as its plant maps
+    them (rates 0 .. max_basal_multiple x basal)."""
+    from aps_offline.system import load_system
+    from aps_plant.patient import MAX_BASAL_MULTIPLE, patient_infusion_limits
+
+    lo, hi = patient_infusion_limits(
+        load_system(cfg.system_file), plant.get("patient", "adolescent#001"),
+        float(plant.get("max_basal_multiple", MAX_BASAL_MULTIPLE)),
+        float(plant.get("gain_safety_factor", 1.0)))
+    return ",".join(repr(float(v)) for v in (*lo, *hi))
