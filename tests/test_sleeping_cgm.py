@@ -235,3 +235,31 @@ def test_samples_inside_the_tube_keep_the_robust_state_in_cinf() -> None:
                 loop.advance(rate, 0.0, cgm)
         t += h
     assert checked > 50
+
+
+def test_study_guard_wakes_are_samples_outside_the_tube(tmp_path: Path) -> None:
+    """In a guarded study run the CGM transmits off-plan exactly at the samples that left the
+    tube the CGM held; BG outside the band is then seen within one step unless the sensor
+    error exceeded the guard's bound."""
+    from aps_controller.decision import ClinicalSettings
+    from aps_study.clinical import main
+
+    out = tmp_path / "g"
+    assert main(["--patients", "adolescent#002", "--days", "1", "--policies",
+                 "self-triggered+guard", "--out", str(out), "--quiet", "--no-figures",
+                 "--traces"]) == 0
+    row = json.loads((out / "study.json").read_text())["rows"][0]
+    t = json.loads((out / "traces" / "adolescent002_self-triggered+guard.json").read_text())
+    cgm, bg = np.array(t["cgm"]), np.array(t["bg"])
+    tube = {k: (lo, hi) for k, lo, hi in t["tube"]}
+    woken = t["guard_wake_steps"]
+    assert row["guard_wakes"] == len(woken) > 0
+    assert set(woken) <= set(t["transmissions"])
+    for k in woken:
+        lo, hi = tube[k]
+        assert not lo <= cgm[k] <= hi
+    v = ClinicalSettings().guard_sensor_mg_dl
+    seen = set(t["transmissions"])
+    for k in range(len(bg) - 1):
+        if (bg[k] < 70 or bg[k] > 250) and k not in seen and k + 1 not in seen:
+            assert abs(cgm[k] - bg[k]) > v or k not in tube  # only past the sensor bound

@@ -114,6 +114,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         loop.announce(a.step, a.announced_g)
     band = tuple(float(v) for v in des.doc["design"]["band_mg_dl"])
     guard = GuardTube()
+    woken: list[int] = []  # steps the guard woke the CGM
+    tubes: dict[int, tuple[float, float]] = {}  # each step's interval, as the CGM held it
     W = des.system().W.vertices().ravel()
     w_lo, w_hi = float(W.min()), float(W.max())
     tol = C.tol() * 10
@@ -136,6 +138,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         if loop.ctrl is not None:
             if loop.ctrl.guard and not loop.due(t) and guard.leaves(t, cgm):
                 loop.wake(t)  # the CGM-side guard: the sample left the tube
+                woken.append(t)
             if loop.due(t):
                 t0, c0 = time.perf_counter(), time.thread_time()
                 d = loop.decide(t, cgm)
@@ -146,6 +149,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                 statuses.append(d.status)
                 buffer, buf_start, bolus = [float(v) for v in d.inputs], t, d.bolus_u
                 guard.set(t + 1, d.tube)
+                if traces:
+                    tubes.update(guard.tube)
             k = t - buf_start
             u = buffer[k] if 0 <= k < len(buffer) else 0.0
         elif bb is not None:
@@ -200,7 +205,8 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     if traces:
         trace = {"patient": des.patient, "policy": policy, "bg": bg, "cgm": cgms,
                  "rate_u_per_min": rates, "bolus_u": boluses, "transmissions": tx,
-                 "status": statuses, "meals": meals,
+                 "status": statuses, "meals": meals, "guard_wake_steps": woken,
+                 "tube": [[k, lo, hi] for k, (lo, hi) in sorted(tubes.items())],
                  "announced": [[a.step, a.announced_g] for a in ann.values()]}
     return {"row": row, "trace": trace, "bg": bg, "gaps": np.diff(tx).astype(int).tolist(),
             "cpu_s": time.process_time() - cpu0,
