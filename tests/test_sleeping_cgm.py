@@ -241,7 +241,7 @@ def test_study_guard_wakes_are_samples_outside_the_tube(tmp_path: Path) -> None:
     """In a guarded study run the CGM transmits off-plan exactly at the samples that left the
     tube the CGM held; BG outside the band is then seen within one step unless the sensor
     error exceeded the guard's bound."""
-    from aps_controller.decision import ClinicalSettings
+    from aps_controller.clinical_decision import ClinicalSettings
     from aps_study.clinical import main
 
     out = tmp_path / "g"
