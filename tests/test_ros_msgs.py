@@ -132,6 +132,8 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "step": "int64",
         "meal_minute": "int64",
         "carbs_g": "double",
+        "sequence": "uint64",
+        "auth_tag": "sequence<uint8>",
     },
 }
 

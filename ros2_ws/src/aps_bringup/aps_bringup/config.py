@@ -78,9 +78,10 @@ def run_budget(steps: int, mode: str, rate: float, sample_time_min: float) -> tu
 
 
 #: Who signs with which key, and whose keys each node verifies with (aps_common.auth).
-SIGNERS = ("cgm", "controller", "pump")
-PEERS = {"cgm": ("controller",), "controller": ("cgm", "pump"), "pump": ("controller",),
-         "plant": ("pump",)}
+#: The plant signs the meal announcements (the patient's phone, the announcer).
+SIGNERS = ("cgm", "controller", "pump", "plant")
+PEERS = {"cgm": ("controller", "plant"), "controller": ("cgm", "pump", "plant"),
+         "pump": ("controller",), "plant": ("pump",)}
 
 
 def node_params(cfg: RunConfig, keys: dict[str, str] | None,
@@ -95,14 +96,14 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
         return {"auth_key_file": keys.get(node, ""),
                 "peer_key_files": ",".join(f"{n}={keys[n]}" for n in PEERS[node])}
     params = {
-        "plant": {**common, "peer_key_files": auth("plant")["peer_key_files"],
+        "plant": {**common, **auth("plant"),
                   "scenario_file": str(Path(cfg.scenario_file).resolve()),
                   "seed": cfg.seed, "rate": float(cfg.rate),
                   "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl)},
         "cgm": {**common, **auth("cgm"), "use_sim_time": True},
         "controller": {**common, **auth("controller"), "policy": cfg.policy, "schedule": list(cfg.schedule),
                        "sensor_error_mg_dl": float(cfg.sensor_error_mg_dl),
-                       "use_sim_time": True},
+                       "rate": float(cfg.rate), "use_sim_time": True},
         "pump": {**common, **auth("pump"), "rate": float(cfg.rate), "use_sim_time": True},
     }
     if cfg.record:

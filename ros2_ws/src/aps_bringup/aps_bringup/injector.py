@@ -6,7 +6,11 @@
 * ``sleep``: transmission requests that echo the CGM's latest sequence and ask it to sleep
   for ``sleep_steps`` (default 1000) steps — silencing it, if believed;
 * ``replay``: the authentic messages it recorded on every link (measurements, requests,
-  schedules, delivery reports), re-published ``delay`` steps (default 20) later.
+  schedules, delivery reports, meal announcements), re-published ``delay`` steps (default
+  20) later;
+* ``meal``: meal announcements of ``carbs_g`` (default 200) grams for the current step, with
+  the next sequence it sniffed from the announcer (a bolus of up to the pump's maximum, if
+  believed).
 
 They follow the plant's steps on ``/sim/sync/plant`` and publish what the fault file asks for
 at each step. Receivers must reject all of it; none of it advances the lockstep barrier.
@@ -23,6 +27,7 @@ from aps_common.node_main import run_node
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
+    MEAL_ANNOUNCEMENT,
     PLANT_STATE,
     PUMP_DELIVERY,
     SCHEDULE,
@@ -32,15 +37,16 @@ from aps_msgs.msg import (
     CgmMeasurement,
     CgmSample,
     InsulinSchedule,
+    MealAnnouncement,
     PlantState,
     PumpDelivery,
     TransmissionRequest,
 )
 
-ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay")
 #: Topics the rogue publishes on and listens to (sniffing sequences, recording for replay).
 ROGUE_TOPICS = {CGM_MEASUREMENT: CgmMeasurement, SCHEDULE: InsulinSchedule,
-                TRANSMISSION_REQUEST: TransmissionRequest, PUMP_DELIVERY: PumpDelivery}
+                TRANSMISSION_REQUEST: TransmissionRequest, PUMP_DELIVERY: PumpDelivery,
+                MEAL_ANNOUNCEMENT: MealAnnouncement}
 
 ROGUE_SEQUENCE_BASE = 10**12  # far above the controller's: freshness alone would not stop it
 
@@ -98,6 +104,7 @@ class InjectorNode(GraphNode):
         self.done: set[int] = set()
         self.recorded: list[tuple[int, str, object]] = []  # (step, topic, message) for replay
         self.last_request: TransmissionRequest | None = None
+        self.last_announcement_seq = 0
         rogue = self.faults.rogue or {}
         self.kind = rogue.get("kind", "schedule") if name == "rogue" else "malformed"
         if name == "rogue":
@@ -120,6 +127,8 @@ class InjectorNode(GraphNode):
                 self._on_measurement(msg)
             elif topic == TRANSMISSION_REQUEST:
                 self.last_request = msg
+            elif topic == MEAL_ANNOUNCEMENT:
+                self.last_announcement_seq = max(self.last_announcement_seq, msg.sequence)
             self.recorded.append((int(msg.step), topic, msg))
         return cb
 
@@ -175,6 +184,13 @@ class InjectorNode(GraphNode):
                 stamp=step_time(step), step=step,
                 next_transmission_step=step + int(r.get("sleep_steps", 1000)),
                 sequence=seq, acknowledged_sequence=ack, auth_tag=tag))
+            self.injected += 1
+        elif self.kind == "meal":  # a large meal now, the announcer's next sequence
+            self.last_announcement_seq += 1
+            self.publish(MEAL_ANNOUNCEMENT, MealAnnouncement(
+                stamp=step_time(step), step=step, meal_minute=5 * step,
+                carbs_g=float(r.get("carbs_g", 200)), sequence=self.last_announcement_seq,
+                auth_tag=tag))
             self.injected += 1
         else:  # replay what was recorded `delay` steps ago, authentic tags and all
             old = step - int(r.get("delay", 20))

@@ -208,6 +208,7 @@ class Monitor:
             m = 2
         self._n, self._m, self._p = n, m, p
         self.announced_carbs: list[float] = []  # [g] per announced meal (a few a day)
+        self.forged_announcements = 0  # seen on /meal/announcement, not the announcer's
         # per step: state (n), disturbance (p), glucose, CGM reading, the input applied last (m)
         self.states = StepTable(n + p + 2 + m)
         self.deliveries = StepTable(m + 2)
@@ -220,6 +221,8 @@ class Monitor:
         self.n_events = 0
         self.event_kinds: Counter = Counter()
         self.rejected: Counter = Counter()
+        self.rejected_by_link: Counter = Counter()  # (source node, link) of rejections
+        self.bolus_limited: Counter = Counter()  # by node
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
         self._cgm_samples: dict[int, float] = {}  # the transmitted samples by step
@@ -288,6 +291,12 @@ class Monitor:
                 self.event_kinds[EVENT_KINDS.get(msg.kind, str(msg.kind))] += 1
                 if msg.kind == SafetyEvent.REJECTED_MESSAGE:
                     self.rejected[reject_category(msg.reason)] += 1
+                    link = msg.reason.split(" rejected", 1)[0] if " rejected" in msg.reason \
+                        else "other"
+                    self.rejected_by_link[(msg.source_node, link)] += 1
+                elif msg.kind == SafetyEvent.INPUT_CLIPPED and msg.reason.startswith(
+                        "bolus limited"):
+                    self.bolus_limited[msg.source_node] += 1
             elif topic == TRANSMISSION_REQUEST:
                 from aps_common.auth import request_content
 
@@ -296,7 +305,12 @@ class Monitor:
             elif topic == ESTIMATE:
                 self.estimates[int(msg.step)] = (list(msg.state), int(msg.assumed_inputs))
             elif topic == MEAL_ANNOUNCEMENT:
-                self.announced_carbs.append(float(msg.carbs_g))
+                from aps_common.auth import announcement_content
+
+                if self._signed_by("plant", announcement_content, msg):
+                    self.announced_carbs.append(float(msg.carbs_g))
+                else:  # not the announcer's: never counted as the patient's meal
+                    self.forged_announcements += 1
         return cb
 
     def _on_state(self, msg: PlantState) -> None:
@@ -610,6 +624,13 @@ class Monitor:
             "sleep_metrics": self._sleep_metrics(state_steps, glucose, tx_steps),
             "meal_announcements": len(self.announced_carbs),
             "announced_carbs_g": sum(self.announced_carbs),
+            # forged announcements seen (not the announcer's) and the controller's
+            # rejections of announcements (what its bolus logic refused)
+            "meal_announcements_forged": self.forged_announcements,
+            "meal_announcements_rejected": self.rejected_by_link.get(
+                ("controller", "meal announcement"), 0),
+            # boluses the controller's and the pump's limits cut (aps_common.insulin)
+            "boluses_limited": dict(self.bolus_limited),
             "bolus_u": (float(self.deliveries.rows[self.deliveries.steps(), 1].sum())
                         if self.clinical is not None else None),
             "published": dict(pub),

@@ -9,7 +9,8 @@ Parameters: ``system_file`` (sample time, and the design's α), ``steps``, ``mod
 ``max_sleep_steps`` (longest sleep the CGM accepts; 0: the design's α),
 ``clinical_max_sleep_steps`` (an upper bound on it whatever α says, default 12 = 1 h),
 ``auth_key_file`` (the CGM's key: signs transmissions; empty: unauthenticated run),
-``peer_key_files`` (``controller=PATH``: verifies transmission requests),
+``peer_key_files`` (``controller=PATH,plant=PATH``: verifies transmission requests and the
+announcer's meal announcements, which wake it),
 ``freshness_steps`` (largest |request step - own step| accepted, default 12),
 ``tx_energy_mj`` (battery energy one transmission is assumed to cost, for the diagnostics'
 estimate; an assumption to set from the transmitter's data sheet, default 1 mJ).
@@ -93,9 +94,13 @@ class CgmNode(GraphNode):
         self.logic = CgmLogic(require_int(p, "max_backfill", 1), min(max_sleep, clinical))
         self.logic.restore(self.persisted.get("logic", {}))
         self.key = require_key_file(p, "auth_key_file")
-        peers = require_peer_keys(p, "peer_key_files", ("controller",), self.key is not None)
-        self.requests = auth.Verifier(peers["controller"], require_int(p, "freshness_steps", 1),
+        peers = require_peer_keys(p, "peer_key_files", ("controller", "plant"),
+                                  self.key is not None)
+        window = require_int(p, "freshness_steps", 1)
+        self.requests = auth.Verifier(peers["controller"], window,
                                       int(self.persisted.get("last_request_seq", -1)))
+        self.announcements = auth.Verifier(peers["plant"], window,
+                                           int(self.persisted.get("last_announcement_seq", -1)))
         self.samples: dict[int, float] = {}
         self.t = self.resume_step or 0
         self.output(CGM_MEASUREMENT, CgmMeasurement)
@@ -112,7 +117,8 @@ class CgmNode(GraphNode):
                                 self.mode)
 
     def persist_extra(self) -> dict:
-        return {"logic": self.logic.snapshot(), "last_request_seq": self.requests.last_sequence}
+        return {"logic": self.logic.snapshot(), "last_request_seq": self.requests.last_sequence,
+                "last_announcement_seq": self.announcements.last_sequence}
 
     def _on_state(self, msg: PlantState) -> None:
         if self.resume_step is not None and msg.step < self.resume_step:
@@ -121,8 +127,21 @@ class CgmNode(GraphNode):
             return
         self.samples[msg.step] = float(msg.cgm_mg_dl)
 
-    def _on_announcement(self, msg: MealAnnouncement) -> None:
+    def _on_announcement(self, msg: MealAnnouncement) -> bool:
+        """A meal announcement wakes the CGM for its step; False (not the announcer's: it must
+        not advance the barrier, nor wake the CGM) when unauthenticated, replayed or stale."""
+        try:
+            reason = self.announcements.check(lambda: auth.announcement_content(msg),
+                                              bytes(msg.auth_tag), msg.sequence, msg.step, self.t)
+        except (OverflowError, ValueError, TypeError) as exc:
+            reason = f"malformed announcement: {exc}"
+        if reason is not None:
+            self.get_logger().warning(f"rejected meal announcement seq {msg.sequence}: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        f"meal announcement rejected: {reason}")
+            return False
         self.logic.wake(int(msg.step))
+        return True
 
     def _event(self, step: int, kind: int, reason: str) -> None:
         self.publish(SAFETY_EVENTS, SafetyEvent(
@@ -132,20 +151,15 @@ class CgmNode(GraphNode):
     def _on_request(self, msg: TransmissionRequest) -> bool:
         """A request from the controller; False (not the controller's: it must not advance
         the barrier) when unauthenticated, replayed or stale."""
-        try:
-            reason = self.requests.check(auth.request_content(msg), bytes(msg.auth_tag), msg.sequence,
-                                         msg.step, self.t)
-        except (OverflowError, ValueError) as exc:  # fields out of range: malformed
-            reason = f"malformed request: {exc}"
-        if reason is not None:
-            self.get_logger().warning(f"rejected request seq {msg.sequence}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"request rejected: {reason}")
-            return False
         refused = self.logic.sleeps_refused
-        reason = self.logic.on_request(msg.acknowledged_sequence, msg.next_transmission_step)
+        reason, authentic = accept_request(self.requests, self.logic, msg, self.t)
         if reason is not None:
+            if not authentic:
+                self.get_logger().warning(f"rejected request seq {msg.sequence}: {reason}")
+                reason = f"request rejected: {reason}"
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, reason)
-        elif self.logic.sleeps_refused > refused:
+            return authentic
+        if self.logic.sleeps_refused > refused:
             self._event(msg.step, SafetyEvent.SLEEP_REFUSED,
                         f"sleep until step {msg.next_transmission_step} refused: longer than "
                         f"{self.logic.max_sleep} steps; transmitting at {self.logic.next_step}")
@@ -168,6 +182,27 @@ class CgmNode(GraphNode):
             self.release_delayed(self.t)
             self._sample(self.t)
             self.t += 1
+
+
+def accept_request(verifier: auth.Verifier, logic: CgmLogic, msg: Any,
+                   now: int) -> tuple[str | None, bool]:
+    """A transmission request (any object with its fields) at the CGM's step ``now``: (why it
+    is refused or None, whether it is the controller's). Its sequence is recorded only when
+    the CGM takes it: a signed request refused for its content (an acknowledgement of a
+    transmission other than the one awaited) is the controller's, but recording it would
+    make the controller's next genuine request look stale, and the CGM would transmit every
+    step from then on."""
+    try:
+        reason = verifier.check(lambda: auth.request_content(msg), bytes(msg.auth_tag),
+                                msg.sequence, msg.step, now, commit=False)
+    except (OverflowError, ValueError, TypeError) as exc:  # fields out of range: malformed
+        reason = f"malformed request: {exc}"
+    if reason is not None:
+        return reason, False
+    reason = logic.on_request(msg.acknowledged_sequence, msg.next_transmission_step)
+    if reason is None:
+        verifier.commit(msg.sequence)
+    return reason, True
 
 
 def cgm_status(logic: CgmLogic, steps_done: int, tx_energy_mj: float) -> list[Status]:

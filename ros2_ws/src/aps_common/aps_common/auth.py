@@ -1,11 +1,15 @@
 """Authentication of every control-relevant link: HMAC-SHA256 over each message's content.
 
 Links and signers: CGM measurements (the CGM's key), transmission requests and insulin
-schedules (the controller's key), delivery reports (the pump's key). Each sender has its own
-key; a receiver holds only the keys of the senders it listens to. A receiver accepts a message
-when (1) its tag verifies, (2) its sequence number is above the last accepted one from that
-sender (no replay, even of authentic messages), (3) its step is within a freshness window of
-the receiver's own step (:class:`Verifier`). The tag covers a canonical serialization of every
+schedules (the controller's key), delivery reports (the pump's key), meal announcements (the
+announcer's key: the patient's phone, played by the plant in the emulation). Each sender has
+its own key; a receiver holds only the keys of the senders it listens to. A receiver accepts a
+message when (1) its sequence number is above the last accepted one from that sender (no
+replay, even of authentic messages), (2) its step is within a freshness window of the
+receiver's own step, (3) its tag verifies (:class:`Verifier`; the two cheap checks first, so a
+flood of stale forgeries costs no hashing), and (4) the receiver finds its content valid:
+only then is the sequence recorded (:meth:`Verifier.commit`), so a signed message that is
+refused for its content (a wrong acknowledgement) cannot make later genuine ones look stale. The tag covers a canonical serialization of every
 field except the tag itself (struct-packed, little-endian), so any change to a field
 invalidates it. Keys are per run, in key files the harness creates with mode 0600; a key file
 readable by others or owned by another user is refused. (Fast DDS in the PyPI wheels has no
@@ -19,7 +23,7 @@ import os
 import secrets
 import stat
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 KEY_BYTES = 32
@@ -54,6 +58,16 @@ def delivery_bytes(step: int, inputs: Sequence[float], source: int, schedule_seq
                        len(inputs), *inputs)
 
 
+def announcement_bytes(step: int, meal_minute: int, carbs_g: float, sequence: int) -> bytes:
+    """Canonical bytes of a meal announcement."""
+    return struct.pack("<qqdQ", step, meal_minute, carbs_g, sequence)
+
+
+def announcement_content(msg) -> bytes:
+    """What a MealAnnouncement's tag signs."""
+    return announcement_bytes(msg.step, msg.meal_minute, msg.carbs_g, msg.sequence)
+
+
 def measurement_content(msg) -> bytes:
     """What a CgmMeasurement's tag signs (any object with its fields)."""
     return measurement_bytes(msg.step, [(s.step, s.glucose_mg_dl, s.quality)
@@ -74,7 +88,7 @@ def delivery_content(msg) -> bytes:
 
 
 class Verifier:
-    """Accepts a sender's messages: valid tag, increasing sequence, fresh step.
+    """Accepts a sender's messages: increasing sequence, fresh step, valid tag.
 
     ``key`` None: no authentication (tags are not checked; sequence and freshness still are).
     ``window``: largest |message step - receiver step| accepted [steps].
@@ -83,19 +97,29 @@ class Verifier:
     def __init__(self, key: bytes | None, window: int, last_sequence: int = -1) -> None:
         self.key, self.window, self.last_sequence = key, int(window), int(last_sequence)
 
-    def check(self, content: bytes, tag: bytes, sequence: int, step: int,
-              now: int) -> str | None:
-        """Why the message must be refused (``unauthenticated``, stale or repeated sequence,
-        outside the freshness window), or None; a None result records the sequence."""
-        if self.key is not None and not verify(self.key, content, bytes(tag)):
-            return "authentication failed (unauthenticated)"
+    def check(self, content: bytes | Callable[[], bytes], tag: bytes, sequence: int,
+              step: int, now: int, commit: bool = True) -> str | None:
+        """Why the message must be refused (stale or repeated sequence, outside the freshness
+        window, ``unauthenticated``), or None. ``content``: the signed bytes, or a function
+        returning them (built only when the cheap checks pass). A None result records the
+        sequence unless ``commit`` is False: then the caller checks the content and calls
+        :meth:`commit` only if it accepts the message."""
         if sequence <= self.last_sequence:
             return f"stale or repeated sequence {sequence} (last {self.last_sequence})"
         if abs(int(step) - int(now)) > self.window:
             return (f"step {step} outside the freshness window of {self.window} steps "
                     f"around {now} (stale or repeated)")
-        self.last_sequence = int(sequence)
+        if self.key is not None:
+            data = content() if callable(content) else content
+            if not verify(self.key, data, bytes(tag)):
+                return "authentication failed (unauthenticated)"
+        if commit:
+            self.commit(sequence)
         return None
+
+    def commit(self, sequence: int) -> None:
+        """Record ``sequence`` as the last accepted one (a message valid in every respect)."""
+        self.last_sequence = max(self.last_sequence, int(sequence))
 
 
 def sign(key: bytes, content: bytes) -> bytes:

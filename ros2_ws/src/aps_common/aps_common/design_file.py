@@ -16,6 +16,7 @@ class ClinicalDesignInfo:
     patient: str
     basal_u_per_h: float
     pump: str
+    tdi_u_per_day: float = float("nan")  # total daily insulin (the pump's bolus limits)
 
 
 def clinical_design_info(path: str | Path) -> ClinicalDesignInfo | None:
@@ -29,6 +30,7 @@ def clinical_design_info(path: str | Path) -> ClinicalDesignInfo | None:
     pat = doc.get("patient")
     try:
         return ClinicalDesignInfo(str(pat["name"]), float(pat["basal_u_per_h"]),
-                                  str(pat.get("pump", "Insulet")))
+                                  str(pat.get("pump", "Insulet")),
+                                  float(pat.get("tdi_u_per_day", float("nan"))))
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError("patient", f"not a design file ({exc})", src) from None

@@ -16,8 +16,9 @@ A fault file (``scenarios/faults/*.yaml``)::
     malformed:                    # messages injected by a separate process
       - {step: 30, kind: nan_measurement}
     rogue: {from_step: 20, every: 4}   # a rogue node publishing schedules on the pump's topic
-                                       # (kind: schedule | cgm | sleep | replay; delay for
-                                       # replay, sleep_steps for sleep)
+                                       # (kind: schedule | cgm | sleep | replay | meal;
+                                       # delay for replay, sleep_steps for sleep, carbs_g
+                                       # for meal)
 
 Loss and delay act at the receiver, as a lossy radio would: the message was sent (and
 counted by the lockstep barrier and by bags) but the receiving node never sees it, or sees it
@@ -115,8 +116,8 @@ DELAY_KEYS = ("steps", "by")
 KILL_KEYS = ("node", "at_step", "restart_after")
 DISTURBANCE_KEYS = ("step", "w")
 MALFORMED_KEYS = ("step", "kind")
-ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps")
-ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay")
+ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps", "carbs_g")
+ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay", "meal")
 
 
 def _is_int(v: object) -> bool:
@@ -215,7 +216,7 @@ def parse_fault_plan(doc: object) -> FaultPlan:
             raise FaultError("rogue: must be {from_step: int >= 0, every: int >= 1}")
         if rogue.get("kind", "schedule") not in ROGUE_KINDS:
             raise FaultError(f"rogue.kind: must be one of {', '.join(ROGUE_KINDS)}")
-        for k in ("delay", "sleep_steps"):
+        for k in ("delay", "sleep_steps", "carbs_g"):
             if k in rogue and (not _is_int(rogue[k]) or rogue[k] < 1):
                 raise FaultError(f"rogue.{k}: must be an integer >= 1")
     policy = doc.get("policy")

@@ -63,7 +63,8 @@ GRAPH: dict[str, dict[str, list[str]]] = {
 #: Fault-injection processes: they follow the plant and publish on the modeled links.
 INJECTOR_ENTRY = {"pub": [CGM_MEASUREMENT, SCHEDULE], "sub": [PLANT_STATE, CGM_MEASUREMENT]}
 _LINKS = [CGM_MEASUREMENT, SCHEDULE, TRANSMISSION_REQUEST, PUMP_DELIVERY]
-ROGUE_ENTRY = {"pub": list(_LINKS), "sub": [*_LINKS, PLANT_STATE]}
+ROGUE_ENTRY = {"pub": [*_LINKS, MEAL_ANNOUNCEMENT],
+               "sub": [*_LINKS, MEAL_ANNOUNCEMENT, PLANT_STATE]}
 
 #: What a dead node's stand-in waits for before announcing step t: (upstream, offset) pairs,
 #: i.e. the upstream must have finished step t + offset (mirrors each node's own barrier).

@@ -7,7 +7,8 @@ clinical loop passes the lower of the CGM and the glucose predicted in 30 min):
 2. **Insulin on board** ``IOB`` [U]: every earlier bolus and every temp-basal deviation from
    basal (U above basal per step, signed) weighted by the fraction still to act,
    ``IOB = Σ_s dose_s · f((t - s) · 5 min)``, with the exponential insulin-action curve of
-   OpenAPS/Loop (duration of action DIA = 6 h, peak 75 min, :func:`iob_fraction`).
+   OpenAPS/Loop (duration of action DIA = 6 h, peak 75 min; :mod:`aps_common.insulin`, which
+   the pump's own guard uses too).
 3. **Correction** [U] (CF: correction factor, mg/dL per U), with simglucose's BBController
    thresholds: above 150 mg/dL ``K = max(0, (G - 140) / CF - max(IOB, 0))`` (the positive IOB
    reduces it); below 100 mg/dL a reverse correction ``K = (G - 100) / CF < 0`` (less meal
@@ -32,18 +33,20 @@ Pure Python; the controller node and the in-process study call :class:`BolusCalc
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
+from aps_common.insulin import (
+    DIA_MIN,
+    PEAK_MIN,
+    STEP_MIN,
+    InsulinOnBoard,
+    iob_fraction,  # noqa: F401 - re-exported (its callers, tests)
+)
 
-#: Duration of insulin action [min] and peak activity [min] (OpenAPS "rapid-acting" curve).
-DIA_MIN = 360.0
-PEAK_MIN = 75.0
 #: Correction target and threshold, reverse-correction level [mg/dL].
 TARGET_MG_DL = 140.0
 CORRECT_ABOVE_MG_DL = 150.0
 REVERSE_BELOW_MG_DL = 100.0
-STEP_MIN = 5.0
 #: Run-to-run dose factor (step 6): a nadir below LOW counts, X is measured from NADIR
 #: [mg/dL], window [steps after the bolus: 1 h to
 #: DIA], lower bound of f, and the smallest bolus [U] whose nadir is attributed to it.
@@ -52,25 +55,6 @@ NADIR_MG_DL = 90.0
 NADIR_WINDOW_STEPS = (12, math.ceil(DIA_MIN / STEP_MIN))
 FACTOR_MIN = 0.4
 R2R_MIN_BOLUS_U = 1.0
-
-
-def iob_fraction(t_min: float, dia: float = DIA_MIN, peak: float = PEAK_MIN) -> float:
-    """Fraction of a dose still on board ``t_min`` minutes after it (exponential curve).
-
-    With ``τ = tp (1 - tp/td) / (1 - 2 tp/td)``, ``a = 2τ/td``,
-    ``S = 1 / (1 - a + (1 + a) e^{-td/τ})``:
-    ``f(t) = 1 - S (1 - a) ((t² / (τ td (1 - a)) - t/τ - 1) e^{-t/τ} + 1)`` for 0 ≤ t ≤ td,
-    1 before the dose, 0 after td.
-    """
-    if t_min <= 0:
-        return 1.0
-    if t_min >= dia:
-        return 0.0
-    tau = peak * (1 - peak / dia) / (1 - 2 * peak / dia)
-    a = 2 * tau / dia
-    s = 1 / (1 - a + (1 + a) * math.exp(-dia / tau))
-    return 1 - s * (1 - a) * ((t_min ** 2 / (tau * dia * (1 - a)) - t_min / tau - 1)
-                              * math.exp(-t_min / tau) + 1)
 
 
 class BolusCalculator:
@@ -83,11 +67,7 @@ class BolusCalculator:
             raise ValueError("CR and CF must be > 0")
         self.cr, self.cf, self.target, self.pump = (float(cr_g_per_u), float(cf_mg_dl_per_u),
                                                     float(target_mg_dl), pump)
-        n = math.ceil(dia_min / STEP_MIN)
-        # weights[k]: fraction on board k+1 steps after a dose given at a step's start.
-        self._w = np.array([iob_fraction((k + 1) * STEP_MIN, dia_min, peak_min)
-                            for k in range(n)])
-        self._doses: deque[float] = deque([0.0] * n, maxlen=n)
+        self._iob = InsulinOnBoard(dia_min, peak_min)
         #: Dose factor f of step 6 and the open meal window: [bolus + IOB U, steps since,
         #: nadir].
         self.factor = 1.0
@@ -97,7 +77,7 @@ class BolusCalculator:
         """Record the insulin [U] delivered above basal in the step just finished (signed:
         a suspension records minus one step of basal) and, if given, the glucose after it
         (the nadir of step 6)."""
-        self._doses.appendleft(float(units_above_basal))
+        self._iob.record(units_above_basal)
         w = self._window
         if w is None or glucose_mg_dl is None or not np.isfinite(glucose_mg_dl):
             return
@@ -126,7 +106,7 @@ class BolusCalculator:
 
     def iob(self) -> float:
         """Insulin on board [U] now (after the recorded steps)."""
-        return float(np.dot(self._w, np.fromiter(self._doses, float, len(self._w))))
+        return self._iob.iob()
 
     def bolus(self, carbs_g: float, glucose_mg_dl: float) -> float:
         """The bolus [U] for an announced meal of ``carbs_g`` at CGM glucose ``glucose_mg_dl``

@@ -33,8 +33,13 @@ the same logic.
 4. **Plan**: :meth:`aps_controller.clinical_decision.ClinicalController.decide` plans the temp-basal
    deviations over its long horizon, robust for the first τ steps, knowing the bolus and the
    announced carbohydrate of this step; it sets the next transmission.
+   Every bolus, whatever asked for it, is then held to the patient's limits independent of
+   the announcer (:class:`aps_common.insulin.BolusLimits`: at most a fraction of TDI per
+   bolus, and never above an insulin-on-board ceiling), rounded down to the pump's
+   increments; a bolus cut so is counted (``bolus_limited``).
 5. The plan and the bolus go to the pump, which reports what it delivered (quantized): that,
-   not the plan, is what step 1 advances with.
+   not the plan, is what step 1 advances with. The pump holds its own boluses to the same
+   limits on what it delivered (:mod:`aps_pump.bolus_guard`).
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from aps_common.insulin import TOL_U, BolusLimits
 
 from .bolus import DIA_MIN, BolusCalculator
 from .clinical_decision import ClinicalController, ClinicalSettings
@@ -105,6 +111,10 @@ class ClinicalLoop:
                      if policy is not None else None)
         self.pump = pump
         self.calc = BolusCalculator(des.cr, des.cf, pump)
+        self.limits = BolusLimits.for_patient(des.tdi_u_per_day)
+        #: Boluses cut by the limits, and the insulin [U] they took off.
+        self.bolus_limited = 0
+        self.bolus_cut_u = 0.0
         # The unannounced-meal correction doses by the larger of the CF and the identified
         # model's drop per unit (see aps_controller.uam).
         cf = max(des.cf, insulin_drop_per_u(des.K, des.p1, des.p2))
@@ -184,11 +194,13 @@ class ClinicalLoop:
                 if bolus > 0.0:
                     self._last_uam_step = step
         elif step - self._last_meal_step >= UAM_MEAL_GAP_STEPS:
-            bolus = self.uam.bolus(step, self._recent, self.calc.iob(), self.calc.factor)
+            bolus = self.limit_bolus(
+                self.uam.bolus(step, self._recent, self.calc.iob(), self.calc.factor))
             if bolus >= self.uam.cfg.learn_min_u:
                 # Its nadir teaches the dose factor as a meal bolus's does (a smaller one
                 # leaves the open window to the larger correction before it).
                 self.calc.meal_bolus_given(bolus)
+        bolus = self.limit_bolus(bolus)  # (a no-op on one already limited)
         if step in self.announced:
             self.calc.meal_bolus_given(bolus)
             if bolus > 0.0:
@@ -216,6 +228,17 @@ class ClinicalLoop:
     def wake(self, step: int) -> None:
         """The CGM transmitted at ``step`` before the planned step (its guard): due now."""
         self.next_transmission_step = min(self.next_transmission_step, int(step))
+
+    def limit_bolus(self, units: float) -> float:
+        """Step 4's limits on a bolus of ``units`` [U] (what is left, pump-deliverable)."""
+        allowed = self.limits.allowed(units, self.calc.iob())
+        if allowed >= units - TOL_U:
+            return units
+        if self.calc.pump is not None:
+            allowed = self.calc.pump.bolus_units_at_most(allowed)
+        self.bolus_limited += 1
+        self.bolus_cut_u += units - allowed
+        return allowed
 
     def unannounced_meal(self, step: int) -> bool:
         """Step 3 without an announcement, for a patient who announces meals: does the

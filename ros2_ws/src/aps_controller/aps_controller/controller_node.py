@@ -15,8 +15,10 @@ sample, or comma-separated numbers); ``sensor_error_mg_dl`` (the CGM error bound
 guarantee must hold for: the controller refuses to start when α(v_max) = 0,
 :mod:`aps_offline.output_feedback`); ``steps``; ``mode``;
 ``auth_key_file`` (the controller's key: signs schedules and transmission requests),
-``peer_key_files`` (``cgm=PATH,pump=PATH``: verify measurements and delivery reports),
-``freshness_steps`` (largest |message step - own step| accepted); ``qp_cache`` (directory
+``peer_key_files`` (``cgm=PATH,pump=PATH,plant=PATH``: verify measurements, delivery reports
+and the announcer's meal announcements), ``freshness_steps`` (largest |message step - own
+step| accepted; in realtime the own step is the newest step of an accepted message, carried
+forward by the wall clock at ``rate``, :func:`realtime_step`); ``qp_cache`` (directory
 of the compiled QPs, :mod:`aps_controller.qp_cache`; empty: its default, ``none``: compile
 in this process every time).
 The decision itself is :meth:`aps_controller.decision.Controller.decide`.
@@ -90,7 +92,7 @@ DEFAULTS = {"system_file": "", "policy": "self-triggered", "schedule": [0],
             "steps": 288, "mode": "lockstep",
             "auth_key_file": "", "estimator": "exact", "initial_state": "flat",
             "sensor_error_mg_dl": 0.0, "peer_key_files": "", "freshness_steps": 12,
-            "qp_cache": "", "meals": "announced"}
+            "qp_cache": "", "meals": "announced", "rate": 600.0}
 
 
 def parse_initial_state(value: object, n: int) -> list[float]:
@@ -156,14 +158,7 @@ class ControllerNode(ManagedGraphNode):
         except (ScheduleError, ValueError) as exc:
             name = "schedule" if isinstance(exc, ScheduleError) else "policy"
             raise ParamError(name, str(exc)) from None
-        self.key = require_key_file(p, "auth_key_file")
-        peers = require_peer_keys(p, "peer_key_files", ("cgm", "pump"), self.key is not None)
-        window = require_int(p, "freshness_steps", 1)
-        self.measurement_auth = auth.Verifier(peers["cgm"], window,
-                                              int(self.persisted.get("last_measurement_seq",
-                                                                     -1)))
-        self.delivery_auth = auth.Verifier(peers["pump"], window,
-                                           int(self.persisted.get("last_delivery_seq", -1)))
+        self._init_auth(p)
         kind = require_choice(p, "estimator", ESTIMATORS)
         x0 = parse_initial_state(p["initial_state"], design.system.n)
         try:
@@ -223,11 +218,7 @@ class ControllerNode(ManagedGraphNode):
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.ctrl = self.clinical.ctrl  # its policy and robust system, as in the paper's mode
-        self.key = require_key_file(p, "auth_key_file")
-        peers = require_peer_keys(p, "peer_key_files", ("cgm", "pump"), self.key is not None)
-        window = require_int(p, "freshness_steps", 1)
-        self.measurement_auth = auth.Verifier(peers["cgm"], window)
-        self.delivery_auth = auth.Verifier(peers["pump"], window)
+        self._init_auth(p)
         self.sample_time_min = design.system.sample_time_min
         self.sequence = 0
         self.expected_step = 0
@@ -252,13 +243,46 @@ class ControllerNode(ManagedGraphNode):
         self.get_logger().info(f"clinical controller for {des.patient}: policy {policy}, "
                                f"alpha {design.alpha}, C∞ with {design.C.n_constraints} facets")
 
-    def _on_announcement(self, msg: MealAnnouncement) -> None:
-        if self.clinical is None:
-            return  # the paper's controller has no meal input
+    def _init_auth(self, p: dict) -> None:
+        """Own key, the peers' verifiers and the realtime clock of the freshness checks."""
+        self.key = require_key_file(p, "auth_key_file")
+        peers = require_peer_keys(p, "peer_key_files", ("cgm", "pump", "plant"),
+                                  self.key is not None)
+        window = require_int(p, "freshness_steps", 1)
+        seq = self.persisted.get
+        self.measurement_auth = auth.Verifier(peers["cgm"], window,
+                                              int(seq("last_measurement_seq", -1)))
+        self.delivery_auth = auth.Verifier(peers["pump"], window,
+                                           int(seq("last_delivery_seq", -1)))
+        self.announcement_auth = auth.Verifier(peers["plant"], window,
+                                               int(seq("last_announcement_seq", -1)))
+        self.rate = require_float(p, "rate", positive=True)
+        #: Realtime: (step, monotonic time) of the newest accepted message (realtime_step).
+        self._rt_anchor: tuple[int, float] | None = None
+
+    def _on_announcement(self, msg: MealAnnouncement) -> bool:
+        """A meal announcement; False (not the announcer's: it must not advance the barrier,
+        nor reach the bolus) when unauthenticated, replayed, stale or malformed."""
         try:
-            self.clinical.announce(int(msg.step), float(msg.carbs_g))
-        except ValueError as exc:
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"announcement rejected: {exc}")
+            reason = self.announcement_auth.check(
+                lambda: auth.announcement_content(msg), bytes(msg.auth_tag), msg.sequence,
+                msg.step, self._now(msg.step), commit=False)
+        except (OverflowError, ValueError, TypeError) as exc:
+            reason = f"malformed announcement: {exc}"
+        if reason is None and self.clinical is not None:
+            try:
+                self.clinical.announce(int(msg.step), float(msg.carbs_g))
+            except ValueError as exc:
+                reason = f"malformed announcement: {exc}"
+        if reason is not None:
+            self.get_logger().warning(f"rejected meal announcement seq {msg.sequence}: "
+                                      f"{reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        f"meal announcement rejected: {reason}")
+            return False
+        self.announcement_auth.commit(msg.sequence)
+        self._accepted(msg.step)
+        return True  # the paper's controller has no meal input: nothing more to do
 
     def _advance_clinical(self, t: int) -> None:
         """Advance the clinical states to step t (step 1 of :mod:`.clinical_loop`)."""
@@ -286,8 +310,15 @@ class ControllerNode(ManagedGraphNode):
         loop = self.clinical
         self._advance_clinical(msg.step)
         t0 = time.perf_counter()
+        limited, cut = loop.bolus_limited, loop.bolus_cut_u
         plan = loop.decide(msg.step, self.samples[msg.step])
         self.latency_ms.append((time.perf_counter() - t0) * 1e3)
+        if loop.bolus_limited > limited:
+            lim = loop.limits
+            self._event(msg.step, SafetyEvent.INPUT_CLIPPED,
+                        f"bolus limited: {plan.bolus_u + loop.bolus_cut_u - cut:.2f} U asked, "
+                        f"{plan.bolus_u:.2f} U given (at most {lim.max_bolus_u:.2f} U a bolus, "
+                        f"{lim.max_iob_u:.2f} U on board)")
         self.expected_step = plan.next_transmission_step
         self.last_decision = plan
         u = [float(v) for v in plan.inputs]
@@ -317,12 +348,24 @@ class ControllerNode(ManagedGraphNode):
         return {"sequence": self.sequence,
                 "last_measurement_seq": self.measurement_auth.last_sequence,
                 "last_delivery_seq": self.delivery_auth.last_sequence,
+                "last_announcement_seq": self.announcement_auth.last_sequence,
                 "expected_step": self.expected_step, "observer": self.observer.snapshot()}
 
     def _now(self, step: int) -> int:
         """The step freshness is judged against: the controller's own in lockstep; in
-        realtime it has no step of its own (sequence numbers still stop replays)."""
-        return self.t if self.mode == "lockstep" else step
+        realtime :func:`realtime_step` (before any message was accepted: the message's)."""
+        if self.mode == "lockstep":
+            return self.t
+        if self._rt_anchor is None:
+            return step
+        return realtime_step(*self._rt_anchor, time.monotonic(), self.rate,
+                             self.sample_time_min)
+
+    def _accepted(self, step: int) -> None:
+        """A message of ``step`` was accepted: the realtime clock's new anchor if newer."""
+        if self.mode == "realtime" and (self._rt_anchor is None
+                                        or step >= self._now(step)):
+            self._rt_anchor = (int(step), time.monotonic())
 
     def _on_delivery(self, msg: PumpDelivery) -> bool:
         """A delivery report; False (not the pump's) when unauthenticated or replayed."""
@@ -343,6 +386,7 @@ class ControllerNode(ManagedGraphNode):
             self.deliveries[int(msg.step)] = (float(msg.input[0]), float(msg.input[1]))
         else:
             self.observer.add_delivery(msg.step, list(msg.input))
+        self._accepted(msg.step + 1)  # delivered at its step: the plant is at the next
         return True
 
     def _on_measurement(self, msg: CgmMeasurement) -> bool:
@@ -383,6 +427,7 @@ class ControllerNode(ManagedGraphNode):
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
             return True
+        self._accepted(msg.step)
         if self.mode == "realtime":
             self._handle(msg)
         else:
@@ -485,6 +530,16 @@ class ControllerNode(ManagedGraphNode):
                 return step not in self.observer.delivered
             before = prev.get(PUMP_DELIVERY, 0)
         return now == before
+
+
+def realtime_step(anchor_step: int, anchor_s: float, now_s: float, rate: float,
+                  sample_time_min: float) -> int:
+    """The step of a realtime run now: the newest step of an accepted (authentic) message,
+    plus the whole steps elapsed since it arrived at ``rate`` (simulated / wall time). Only
+    authentic messages move the anchor, so a forgery cannot shift the freshness window; the
+    wall clock carries it over silences (a CGM asleep, a pump down), where the anchor alone
+    would leave every later genuine message outside the window."""
+    return anchor_step + int(max(now_s - anchor_s, 0.0) * rate / (sample_time_min * 60.0))
 
 
 def controller_status(policy: str, last: Decision | None,

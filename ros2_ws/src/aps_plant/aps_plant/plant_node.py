@@ -7,7 +7,8 @@ thing that reaches the controller, through the CGM node.
 Parameters: ``system_file``, ``scenario_file``, ``seed`` (-1: the scenario's), ``steps``,
 ``mode`` (``lockstep``: advance when the pump has delivered u(t); ``realtime``: one step per
 ``sample_time_min * 60 / rate`` wall seconds, with whatever the pump delivered), ``rate``,
-``peer_key_files`` (``pump=PATH``: only deliveries the pump signed infuse),
+``peer_key_files`` (``pump=PATH``: only deliveries the pump signed infuse), ``auth_key_file``
+(the announcer's key: the patient's phone signs its meal announcements; the plant plays it),
 ``sensor_error_mg_dl`` (linear backend: the CGM reads glucose + v, |v| <= this bound, v
 uniform and seeded; 0 = noise-free).
 
@@ -39,6 +40,7 @@ from aps_common.params import (
     require_file,
     require_float,
     require_int,
+    require_key_file,
     require_peer_keys,
 )
 from aps_common.stamp import step_time
@@ -56,7 +58,8 @@ PATIENT_DEFAULTS = {"backend": "linear", "patient": "adolescent#001",
                     "max_basal_multiple": 4.0, "gain_safety_factor": 1.0}
 
 DEFAULTS = {"system_file": "", "scenario_file": "", "seed": -1, "steps": 288,
-            "mode": "lockstep", "rate": 600.0, "sensor_error_mg_dl": 0.0, "peer_key_files": ""}
+            "mode": "lockstep", "rate": 600.0, "sensor_error_mg_dl": 0.0, "peer_key_files": "",
+            "auth_key_file": ""}
 
 
 class PlantNode(GraphNode):
@@ -99,6 +102,9 @@ class PlantNode(GraphNode):
         self.delivered: dict[int, np.ndarray] = {}
         text = p["peer_key_files"]
         peers = require_peer_keys(p, "peer_key_files", ("pump",), bool(text))
+        # The announcer's key and counter (kept across a restart: no sequence is reused).
+        self.key = require_key_file(p, "auth_key_file")
+        self.announcement_sequence = int(self.persisted.get("announcement_sequence", 0))
         self.pump_auth = auth.Verifier(peers["pump"], 12,
                                        int(self.persisted.get("last_delivery_seq", -1)))
         self.output(CLOCK, ClockMsg)
@@ -108,6 +114,10 @@ class PlantNode(GraphNode):
         self._timer = None
         self.enable_diagnostics(lambda: plant_status(self.plant.t, self.steps,
                                                      self.plant.glucose()), self.mode)
+
+    def persist_extra(self) -> dict:
+        return {"announcement_sequence": self.announcement_sequence,
+                "last_delivery_seq": self.pump_auth.last_sequence}
 
     def _patient_plant(self, system, p: dict, q: dict, seed: int):
         """The simglucose backend (imported only when selected)."""
@@ -159,8 +169,12 @@ class PlantNode(GraphNode):
         stamp = step_time(t, self.sample_time_min)
         self.publish(CLOCK, ClockMsg(clock=stamp))
         for a in self.announced.pop(t, []) if t < self.steps else []:
-            self.publish(MEAL_ANNOUNCEMENT, MealAnnouncement(
-                stamp=stamp, step=t, meal_minute=a.minute, carbs_g=a.announced_g))
+            self.announcement_sequence += 1
+            msg = MealAnnouncement(stamp=stamp, step=t, meal_minute=a.minute,
+                                   carbs_g=a.announced_g, sequence=self.announcement_sequence)
+            if self.key is not None:
+                msg.auth_tag = list(auth.sign(self.key, auth.announcement_content(msg)))
+            self.publish(MEAL_ANNOUNCEMENT, msg)
         w = self.plant.disturbance(t) if t < self.steps else np.zeros(self.plant.system.p)
         self.publish(PLANT_STATE, PlantState(
             stamp=stamp, step=t, state=self.plant.x.tolist(), disturbance=w.tolist(),

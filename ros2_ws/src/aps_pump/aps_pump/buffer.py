@@ -1,8 +1,9 @@
 """The pump's schedule buffer and its checks (plain Python, no ROS).
 
 The pump never delivers an input outside U: a schedule with any input outside U (or NaN,
-inf, a wrong shape), a stale or repeated sequence number, a start in the past or a bad
-authentication tag is rejected whole. When the buffer has no input for a step, the pump
+inf, a wrong shape), a stale or repeated sequence number, a step outside the freshness window
+around the pump's own step (``window`` steps), a start in the past or a bad authentication tag
+is rejected whole. When the buffer has no input for a step, the pump
 delivers the basal rate (u = 0 in deviation units) and reports a fallback.
 """
 
@@ -50,8 +51,11 @@ class PumpLogic:
 
     def __init__(self, U: Polytope, m: int, key: bytes | None = None,
                  rtol: float = 1e-9,
-                 limits: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 limits: tuple[np.ndarray, np.ndarray] | None = None,
+                 window: int | None = None) -> None:
         self.U, self.m, self.key, self.rtol = U, m, key, rtol
+        #: Largest |schedule step - next step to deliver| accepted (None: no window).
+        self.window = window
         #: What the pump hardware can infuse (model units; None: all of U): a scheduled input
         #: beyond it is delivered at the limit, and the delivery says so (what was infused).
         self.limits = None if limits is None else (np.asarray(limits[0], dtype=float),
@@ -64,6 +68,7 @@ class PumpLogic:
         if not U.contains_point(self.basal):
             raise ValueError("the basal input u = 0 is outside U")
         self.buffer: dict[int, np.ndarray] = {}
+        self.authenticated = False  # of the last schedule checked (see check)
         self.last_sequence = -1
         self.last_accepted_sequence = 0
         self.next_step = 0  # first step not yet delivered
@@ -89,7 +94,16 @@ class PumpLogic:
             return False
 
     def check(self, s: ScheduleData) -> str | None:
-        """Why ``s`` must be rejected, or None if it is acceptable."""
+        """Why ``s`` must be rejected, or None if it is acceptable (the cheap checks of
+        sequence and freshness before the tag's hashing). Sets :attr:`authenticated`: the
+        schedule is the controller's message of now (fresh, and its tag verified), even if
+        its content is then refused."""
+        self.authenticated = False
+        if s.sequence <= self.last_sequence:
+            return f"stale or repeated sequence {s.sequence} (last {self.last_sequence})"
+        if self.window is not None and abs(int(s.step) - self.next_step) > self.window:
+            return (f"step {s.step} outside the freshness window of {self.window} steps "
+                    f"around {self.next_step} (stale or repeated)")
         if self.key is not None:
             try:
                 content = s.content()
@@ -97,17 +111,17 @@ class PumpLogic:
                 return f"malformed schedule: {exc}"
             if not auth.verify(self.key, content, s.auth_tag):
                 return "authentication tag invalid or missing"
+            self.authenticated = True
         if s.input_dim != self.m:
             return f"input_dim {s.input_dim}, expected {self.m}"
         if len(s.inputs) == 0 or len(s.inputs) % self.m:
             return f"{len(s.inputs)} inputs is not a positive multiple of {self.m}"
+        self.authenticated = True  # without a key: a fresh, well-formed schedule
         u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
         if not np.all(np.isfinite(u)):
             return "non-finite input"
         if not all(self.U.contains_point(ui, self.rtol) for ui in u):
             return "input outside U"
-        if s.sequence <= self.last_sequence:
-            return f"stale or repeated sequence {s.sequence} (last {self.last_sequence})"
         if s.start_step < self.next_step:
             return f"starts at step {s.start_step}, already past (now {self.next_step})"
         return None

@@ -10,7 +10,9 @@ With a patient's design file (``aps-design identify``) as ``system_file`` the pu
 design's simglucose pump (:class:`aps_pump.pump_model.PumpModel`, default Insulet) and each
 step's input has two channels: temp-basal deviation [U/h above the design's basal] (within U)
 and bolus [U] (0 .. the pump's largest 5-min bolus); it delivers both quantized by the pump's
-increments and reports what it delivered.
+increments, each bolus held to the patient's limits on what the pump itself delivered
+(:mod:`aps_pump.bolus_guard`; a cut bolus is an ``INPUT_CLIPPED`` event), and reports what it
+delivered. ``freshness_steps``: largest |schedule step - own step| accepted (default 12).
 
 A managed (lifecycle) node (:mod:`aps_common.lifecycle`): until the supervisor has activated
 it, and again once deactivated, it refuses every schedule (a ``REJECTED_MESSAGE`` event) and
@@ -48,7 +50,8 @@ from .buffer import Delivery, PumpLogic, ScheduleData
 from .pump_model import PumpModel, clinical_input_set
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
-            "auth_key_file": "", "peer_key_files": "", "infusion_limits": ""}
+            "auth_key_file": "", "peer_key_files": "", "infusion_limits": "",
+            "freshness_steps": 12}
 
 
 def schedule_data(msg: InsulinSchedule) -> ScheduleData:
@@ -103,9 +106,19 @@ class PumpNode(ManagedGraphNode):
                                  "the design's pump's")
             U, m = clinical_input_set(system.U, self.clinical[0], system.sample_time_min), 2
         try:
-            self.logic = PumpLogic(U, m, peers["controller"], limits=limits)
+            self.logic = PumpLogic(U, m, peers["controller"], limits=limits,
+                                   window=require_int(p, "freshness_steps", 1))
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
+        self.guard = None
+        if self.clinical is not None and info.tdi_u_per_day > 0:
+            from aps_common.insulin import BolusLimits
+
+            from .bolus_guard import BolusGuard
+
+            self.guard = BolusGuard(self.clinical[0],
+                                    BolusLimits.for_patient(info.tdi_u_per_day),
+                                    system.sample_time_min)
         self.sample_time_min = system.sample_time_min
         # After a restart the buffer is gone (basal until the next schedule), but the last
         # accepted sequence is kept so that no old schedule can be replayed into the pump.
@@ -146,9 +159,9 @@ class PumpNode(ManagedGraphNode):
         try:
             data = schedule_data(msg)
             # A replayed schedule is authentic but not the controller's message of now: only
-            # a fresh sequence counts for the barrier.
-            authentic = self.logic.authentic(data) and data.sequence > self.logic.last_sequence
+            # a fresh one whose tag verifies counts for the barrier (one hashing at most).
             reason = self.logic.offer(data)
+            authentic = self.logic.authenticated
         except (ValueError, TypeError) as exc:  # never crash on a malformed message
             authentic, reason = False, f"malformed schedule: {exc}"
         if reason is not None:
@@ -164,6 +177,15 @@ class PumpNode(ManagedGraphNode):
         if self.clinical is not None:
             pump, basal = self.clinical
             u = list(pump.deliver(basal, u[0], u[1], self.sample_time_min))
+            if self.guard is not None:
+                asked = u[1]
+                u[1] = self.guard.bolus(asked)
+                self.guard.delivered(u[0], u[1])
+                if u[1] < asked:
+                    self._event(t, SafetyEvent.INPUT_CLIPPED,
+                                f"bolus limited: {asked:.2f} U asked, {u[1]:.2f} U delivered "
+                                f"(at most {self.guard.limits.max_bolus_u:.2f} U a bolus, "
+                                f"{self.guard.limits.max_iob_u:.2f} U on board)")
         self.report_sequence += 1
         msg = PumpDelivery(
             stamp=step_time(t, self.sample_time_min), step=t, input=u,

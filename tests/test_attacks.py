@@ -1,0 +1,212 @@
+"""Issue 19, the live graph: an attacker on the same machine (a rogue rclpy process with our
+message types and no keys) cannot overdose the patient, stall the loop or falsify a run.
+
+Two halves. The logic without ROS: the verifiers' order and commit rule, the CGM's handling of
+a signed request with a wrong acknowledgement, the bolus limits of the controller and of the
+pump under announcements no patient would make. Then the graph (``aps-run``, separate
+processes, the harness's own ROS_DOMAIN_ID, LOCALHOST discovery) with the rogue as its own
+process: forged meal announcements. Expectations come from outside the code under test: the
+rogue's own published counts, the in-process loop of ``aps-study`` (no ROS, no attacker) for
+what the patient must live, and the limits' definition from the patient's TDI.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from aps_common import auth
+from aps_common.insulin import MAX_BOLUS_TDI, MAX_IOB_TDI, BolusLimits, InsulinOnBoard
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN = ROOT / "designs" / "adolescent001.yaml"
+SCENARIO = ROOT / "scenarios" / "patient_week.yaml"
+
+
+# ----- verifiers: cheap checks first, sequence recorded only on a message valid in all ------
+
+def test_verifier_checks_sequence_and_freshness_before_hashing() -> None:
+    key = os.urandom(32)
+    v = auth.Verifier(key, window=12, last_sequence=5)
+    built = []
+
+    def content() -> bytes:
+        built.append(1)
+        return auth.announcement_bytes(10, 50, 200.0, 6)
+
+    assert "stale or repeated" in v.check(content, b"", 5, 10, 10)
+    assert "freshness window" in v.check(content, b"", 6, 30, 10)
+    assert built == [], "a stale or out-of-window message must cost no hashing"
+    assert "unauthenticated" in v.check(content, os.urandom(32), 6, 10, 10)
+    assert built == [1]
+    tag = auth.sign(key, auth.announcement_bytes(10, 50, 200.0, 6))
+    assert v.check(content, tag, 6, 10, 10, commit=False) is None
+    assert v.last_sequence == 5, "commit=False records nothing"
+    v.commit(6)
+    assert "stale or repeated" in v.check(content, tag, 6, 10, 10)
+
+
+def test_a_signed_request_with_a_wrong_ack_does_not_advance_the_sequence() -> None:
+    """Issue 19, item 4: a request signed by the controller's key but acknowledging another
+    transmission is refused, and the controller's next genuine request is still taken."""
+    from aps_cgm.cgm_node import accept_request
+    from aps_cgm.sensor import CgmLogic
+
+    key = os.urandom(32)
+    v = auth.Verifier(key, window=12)
+    logic = CgmLogic(max_sleep=6)
+    tx = logic.on_sample(0, 120.0)  # transmission of sequence tx.sequence awaits its ack
+
+    def request(seq: int, ack: int, next_step: int) -> SimpleNamespace:
+        m = SimpleNamespace(step=0, next_transmission_step=next_step, sequence=seq,
+                            acknowledged_sequence=ack)
+        m.auth_tag = auth.sign(key, auth.request_content(m))
+        return m
+
+    reason, authentic = accept_request(v, logic, request(7, tx.sequence + 5, 3), 0)
+    assert authentic and "acknowledges" in reason
+    assert v.last_sequence == -1
+    assert logic.next_step == 0 and logic.awaiting_ack == tx.sequence
+    # The genuine answer comes with a lower sequence than the refused one: still accepted.
+    assert accept_request(v, logic, request(3, tx.sequence, 3), 0) == (None, True)
+    assert v.last_sequence == 3 and logic.next_step == 3 and logic.awaiting_ack is None
+    forged = request(4, tx.sequence, 3)
+    forged.auth_tag = os.urandom(32)
+    reason, authentic = accept_request(v, logic, forged, 0)
+    assert not authentic and "unauthenticated" in reason
+
+
+def test_realtime_step_follows_authentic_messages_and_the_wall_clock() -> None:
+    from aps_controller.controller_node import realtime_step
+
+    # rate 300: one 5-min step a wall second
+    assert realtime_step(40, 100.0, 100.0, 300.0, 5.0) == 40
+    assert realtime_step(40, 100.0, 112.5, 300.0, 5.0) == 52
+    assert realtime_step(40, 100.0, 99.0, 300.0, 5.0) == 40  # clock never goes back
+
+
+# ----- the bolus limits (aps_common.insulin): controller and pump ---------------------------
+
+def test_limits_come_from_the_patients_tdi() -> None:
+    lim = BolusLimits.for_patient(40.0)
+    assert lim.max_bolus_u == pytest.approx(MAX_BOLUS_TDI * 40.0)
+    assert lim.max_iob_u == pytest.approx(MAX_IOB_TDI * 40.0)
+    assert lim.allowed(3.0, 0.0) == 3.0
+    assert lim.allowed(100.0, 0.0) == pytest.approx(lim.max_bolus_u)
+    assert lim.allowed(100.0, lim.max_iob_u - 1.0) == pytest.approx(1.0)
+    assert lim.allowed(5.0, lim.max_iob_u + 3.0) == 0.0
+    with pytest.raises(ValueError):
+        BolusLimits.for_patient(float("nan"))
+
+
+def _loop():
+    from aps_controller.clinical_loop import ClinicalLoop, load_clinical
+    from aps_pump.pump_model import PumpModel
+
+    des, C, alpha = load_clinical(DESIGN)
+    pump = PumpModel.named(des.pump)
+    return des, pump, ClinicalLoop(des, C, alpha, "periodic", cgm0=140.0, pump=pump)
+
+
+def test_controller_holds_any_announcements_to_the_limits() -> None:
+    """300 g announced every 6 steps (the attack of issue 19, larger, as if the announcer
+    itself were compromised): no bolus above the per-bolus limit, insulin on board never above
+    the ceiling, counted, and in total a bounded dose."""
+    des, pump, loop = _loop()
+    lim = BolusLimits.for_patient(des.tdi_u_per_day)
+    iob = InsulinOnBoard()  # the test's own count of what was delivered
+    basal = des.basal_u_per_h / 60.0
+    boluses = []
+    for k in range(144):
+        if k % 6 == 0:
+            loop.announce(k, 300.0)
+        plan = loop.decide(k, 140.0)
+        assert plan.bolus_u <= lim.max_bolus_u + 1e-9
+        assert iob.iob() + plan.bolus_u <= lim.max_iob_u + 1e-9
+        rate_basal = pump.basal(basal + float(plan.inputs[0]) / 60.0)
+        bolus = pump.bolus_units(plan.bolus_u)
+        assert bolus == pytest.approx(plan.bolus_u, abs=1e-12)
+        iob.record((rate_basal - basal) * 5.0 + bolus)
+        boluses.append(bolus)
+        loop.advance(rate_basal, bolus / 5.0, 140.0)
+    unlimited = 300.0 / des.cr  # what each announcement alone asks for
+    assert unlimited > lim.max_bolus_u, "the attack must ask for more than the limit"
+    assert loop.bolus_limited >= 1 and loop.bolus_cut_u > 0
+    # 24 announcements x 300 g; what went in is bounded by the ceiling's refills.
+    assert sum(boluses) < 24 * unlimited / 3
+
+
+def test_pump_guard_holds_its_own_deliveries_to_the_limits() -> None:
+    """A schedule asking for the pump's largest bolus at every step (a misled or broken
+    controller): the pump's own count of insulin on board never passes the ceiling."""
+    from aps_pump.bolus_guard import BolusGuard
+    from aps_pump.pump_model import PumpModel
+
+    pump = PumpModel.named("Insulet")
+    lim = BolusLimits.for_patient(30.0)
+    guard = BolusGuard(pump, lim)
+    iob = InsulinOnBoard()
+    delivered = []
+    for _ in range(144):
+        b = guard.bolus(pump.bolus_units(pump.max_bolus_units()))
+        assert b <= lim.max_bolus_u + 1e-9 and iob.iob() + b <= lim.max_iob_u + 1e-9
+        guard.delivered(0.0, b)
+        iob.record(b)
+        delivered.append(b)
+    assert guard.cut > 0 and max(delivered) > 0
+    assert guard.bolus(0.5) <= 0.5  # never more than asked
+    # An ordinary bolus under the limits is delivered untouched.
+    fresh = BolusGuard(pump, lim)
+    assert fresh.bolus(2.0) == 2.0 and fresh.cut == 0
+
+
+# ----- the graph: a rogue process without keys ---------------------------------------------
+
+def _aps_run(out: Path, *args: str, timeout: float = 900) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "aps_bringup.run", *args, "--out", str(out)],
+                          capture_output=True, text=True, timeout=timeout, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads((out / "summary.json").read_text())
+
+
+MEAL_STEPS = 144
+
+
+def test_forged_meal_announcements_are_rejected(tmp_path: Path) -> None:
+    """Issue 19, item 1: 200 g announced every 6 steps by a rogue process (no keys, the
+    announcer's next sequence sniffed): the CGM and the controller refuse every one, the
+    monitor counts them as forged, and the patient lives the day of the loop without the
+    attacker (aps-study's in-process run, same design, scenario and seed): same boluses,
+    same glucose."""
+    from aps_plant.patient import load_patient_scenario
+    from aps_study.clinical import run_one
+
+    faults = tmp_path / "meal.yaml"
+    faults.write_text("name: forged-meals\nrogue: {kind: meal, from_step: 1, every: 6, "
+                      "carbs_g: 200}\n")
+    s = _aps_run(tmp_path / "run", "--config", str(DESIGN), "--scenario", str(SCENARIO),
+                 "--policy", "self-triggered", "--steps", str(MEAL_STEPS), "--faults",
+                 str(faults), "--no-bag")
+    injected = s["faults_injected_by_kind"]["rogue_meal:/meal/announcement"]
+    assert injected == len(range(1, MEAL_STEPS, 6))
+    assert s["meal_announcements_forged"] == injected
+    assert s["meal_announcements_rejected"] == injected  # the controller's bolus logic
+    # Each forged one is refused twice (the CGM would wake, the controller would bolus),
+    # and nothing else is refused.
+    assert s["rejected_messages"] == {"unauthenticated": 2 * injected}
+    assert s["unauthenticated_accepted"] == 0 and s["boluses_limited"] == {}
+    sc = load_patient_scenario(SCENARIO)
+    ref = run_one(str(DESIGN), str(SCENARIO), "self-triggered", MEAL_STEPS, sc.seed, True,
+                  traces=True)
+    assert s["bolus_u"] == pytest.approx(sum(ref["trace"]["bolus_u"]), abs=1e-9)
+    trace = json.loads((tmp_path / "run" / "trace.json").read_text())
+    # Tolerance as in test_clinical_graph (U/h <-> U/min round trips: ulps, not mg/dL).
+    assert np.max(np.abs(np.asarray(trace["glucose"]) - np.asarray(ref["bg"]))) < 1e-6
+    # Not one extra wake-up of the CGM either.
+    assert trace["transmissions"] == ref["trace"]["transmissions"]
