@@ -169,9 +169,10 @@ def _pareto(st: dict, designs: dict | None) -> list[str]:
                 if by[(p, pol)]["detection_delay_max_min"] is not None
                 and by[(p, "periodic")]["detection_delay_max_min"] is not None]
         und = sum(by[(p, pol)]["undetected_lows"] for p in pats)
+        und_p = sum(by[(p, "periodic")]["undetected_lows"] for p in pats)
         t(f"{pol}: max detection delay <= periodic's + 10 min (per patient)",
           (f"worst {max(late):+.0f} min over {len(late)} patients with lows" if late
-           else "no patient with detected lows under both") + f"; {und} lows undetected",
+           else "no patient with detected lows under both") + f"; {und} lows undetected (periodic {und_p})",
           (max(late) <= 10 if late else None))
         ex = sum(by[(p, pol)]["unguarded_band_exits"] for p in pats)
         t(f"{pol}: 0 steps with BG out of band and no transmission within one step",
@@ -182,6 +183,12 @@ def _pareto(st: dict, designs: dict | None) -> list[str]:
     al = [r["alpha"] for r in (designs or {}).get("rows", [])]
     if al:
         t("α differs across patients", f"{min(al)}-{max(al)} steps", max(al) > min(al))
+        from aps_design.design import ALPHA_CAP
+
+        caps = [r for r in designs["rows"] if r["alpha"] >= ALPHA_CAP]
+        t("α uncapped (`aps-offline safe-time --j-max 20`) for >= 25 of 30",
+          f"{len(caps)} of {len(al)} designs have α at the cap ({ALPHA_CAP}): X_j = C∞ there",
+          len(al) - len(caps) >= 25)
     return L + out
 
 
