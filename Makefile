@@ -10,7 +10,7 @@ STAMPS := .stamps
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
 ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_study aps_design aps_viz $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-.PHONY: all venv ros pkgs run test lint soak clean designs study studies
+.PHONY: all venv ros pkgs run test lint soak clean designs study studies foxglove-check
 
 all: pkgs
 
@@ -91,10 +91,20 @@ studies: pkgs
 	$(VENV)/bin/aps-study run studies/cohort_day.yaml --out results/studies/cohort_day
 	$(VENV)/bin/aps-study report results/studies/cohort_day --into docs/virtual_patients.md
 
+# Issue 24: Foxglove's own readers (@mcap/core, @foxglove/rosmsg, @foxglove/rosmsg2-serialization;
+# versions pinned by the lockfile) for tests/test_foxglove.py: node tools/foxglove-check/decode.mjs.
+FOXGLOVE_CHECK := tools/foxglove-check
+$(STAMPS)/foxglove-check: $(FOXGLOVE_CHECK)/package.json $(FOXGLOVE_CHECK)/package-lock.json
+	@mkdir -p $(STAMPS)
+	cd $(FOXGLOVE_CHECK) && npm ci --ignore-scripts --no-audit --no-fund
+	@touch $@
+
+foxglove-check: $(STAMPS)/foxglove-check
+
 lint: venv
 	$(VENV)/bin/ruff check offline tests bench ros2_ws/src
 
-test: pkgs lint
+test: pkgs lint foxglove-check
 	APS_REQUIRE_ROS=1 $(VPY) -m pytest -q tests
 
 # The whole fault matrix N times in a row (a flaky fault test is a product bug).
@@ -103,4 +113,4 @@ soak: pkgs
 	bash tools/soak.sh $(N)
 
 clean:
-	rm -rf $(STAMPS) ros2_ws/build ros2_ws/install ros2_ws/log runs
+	rm -rf $(STAMPS) ros2_ws/build ros2_ws/install ros2_ws/log runs $(FOXGLOVE_CHECK)/node_modules

@@ -76,7 +76,8 @@ def test_schema_definitions_are_complete():
         d = message_definition(msgtype)
         assert rosbags_type_hash(msgtype, d) == _rosidl_hash(msgtype), msgtype
         if msgtype.startswith("aps_msgs/"):
-            assert "\nMSG: builtin_interfaces/msg/Time\n" in d
+            # Dependency sections named as rosbag2 names them (the fixture's Log -> Time).
+            assert "\nMSG: builtin_interfaces/Time\n" in d and "/msg/" not in d
 
 
 # ----- round trip --------------------------------------------------------------------------

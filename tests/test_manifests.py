@@ -31,7 +31,7 @@ ROSDEP_FILE = ROOT / "ros2_ws" / "rosdep.yaml"
 # Imported top-level module -> the key that provides it.
 ROS_PACKAGES = {
     "rclpy", "std_msgs", "builtin_interfaces", "diagnostic_msgs", "lifecycle_msgs",
-    "rosgraph_msgs", "rcl_interfaces",
+    "rosgraph_msgs", "rcl_interfaces", "std_srvs", "launch", "launch_ros",
 }
 # rosdep keys present in ros/rosdistro rosdep/python.yaml (checked 2026-12-21).
 ROSDISTRO_KEYS = {

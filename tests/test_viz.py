@@ -44,7 +44,8 @@ def typestore_from_schema(name: str, schema: str):
     types = dict(get_types_from_msg(chunks[0], name))
     for chunk in chunks[1:]:
         head, _, body = chunk.partition("\n")
-        types.update(get_types_from_msg(body, head.removeprefix("MSG:").strip()))
+        pkg, _, tname = head.removeprefix("MSG:").strip().rpartition("/")
+        types.update(get_types_from_msg(body, f"{pkg.split('/')[0]}/msg/{tname}"))
     store.register(types)
     return store
 

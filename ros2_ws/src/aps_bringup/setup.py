@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "aps-run = aps_bringup.run:main",
             "aps-container = aps_bringup.container:main",
+            "aps-start = aps_bringup.supervisor:main",
         ],
     },
 )

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@example.org">APS maintainers</maintainer>
   <license>MIT</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>aps_msgs</exec_depend>
   <exec_depend>aps_offline</exec_depend>

@@ -211,8 +211,9 @@ class BagWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Close the current chunk and hand everything written so far to the OS."""
-        if self._pending:
+        """Close the current chunk and hand everything written so far to the OS (nothing
+        once the bag is finished)."""
+        if self._pending and not self.closed:
             self._mcap.flush()
             self._pending = 0
 
@@ -534,8 +535,10 @@ class BagReader:
         """True if the bag's schema of ``msgtype`` is the installed definition (messages of
         an older format decode with the bag's own schema, but cannot be replayed raw)."""
         def fields(text: str) -> list[str]:
-            return [ln.split("#")[0].strip() for ln in text.splitlines()
-                    if ln.split("#")[0].strip()]
+            # Bags of before the rosbag2-style short names say ``MSG: pkg/msg/Type``.
+            out = [ln.split("#")[0].strip() for ln in text.splitlines()]
+            return [f"MSG: {msgdefs.short_name(ln.removeprefix('MSG:'))}"
+                    if ln.startswith("MSG:") else ln for ln in out if ln]
         try:
             installed = msgdefs.message_definition(msgtype)
         except (ValueError, OSError):

@@ -2,7 +2,10 @@
 
 rosbag2 stores, per type, the *complete* ``ros2msg`` definition: the type's own ``.msg`` text,
 then every type it depends on (recursively), each preceded by a line of 80 ``=`` and a line
-``MSG: pkg/msg/Type`` (rosbag2's docs/message_definition_encoding.md). The ``.msg`` texts and
+``MSG: pkg/Type`` -- the short name, without ``msg/``, as rosbag2 writes it (compare
+``../shared/fixtures/rosbag2/talker``: ``MSG: builtin_interfaces/Time``); Foxglove's
+``@foxglove/rosmsg`` resolves a field ``std_msgs/Header header`` only against a section named
+``std_msgs/Header`` and fails on ``std_msgs/msg/Header``. The ``.msg`` texts and
 the RIHS01 type hashes come from the interface packages' share directories
 (``<prefix>/share/<pkg>/msg/<Type>.msg`` and ``<Type>.json``, written by rosidl); types not
 installed fall back to the rosbags type store (standard ROS 2 types only).
@@ -31,6 +34,12 @@ def normalize(msgtype: str) -> str:
     if len(parts) == 3:
         return msgtype.strip()
     raise ValueError(f"not a message type name: {msgtype!r}")
+
+
+def short_name(msgtype: str) -> str:
+    """``pkg/msg/Type`` or ``pkg/Type`` -> ``pkg/Type`` (the name in a ``MSG:`` line)."""
+    pkg, _, name = normalize(msgtype).split("/")
+    return f"{pkg}/{name}"
 
 
 def share_dirs() -> list[Path]:
@@ -107,7 +116,7 @@ def message_definition(msgtype: str) -> str:
         text = msg_text(dep)
         if text is None:  # a dependency only the type store knows: take its generated text
             text = _rosbags_definition(dep).split(f"\n{DELIMITER}\n", 1)[0]
-        parts.append(f"{DELIMITER}\nMSG: {dep}\n{text}")
+        parts.append(f"{DELIMITER}\nMSG: {short_name(dep)}\n{text}")
         queue.extend(field_types(text, dep.split("/")[0]))
     return "".join(p if p.endswith("\n") else p + "\n" for p in parts)
 

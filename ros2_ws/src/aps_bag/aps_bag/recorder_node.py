@@ -32,6 +32,12 @@ harness waits for these to cover everything published before it stops the other 
 Shutdown: SIGINT or SIGTERM stop the intake, the messages already delivered are drained
 (until none has arrived for 0.3 s, at most 3 s), the MCAP file is finished and ``metadata.yaml`` written.
 A SIGKILL leaves the chunks flushed so far; ``aps-bag reindex`` recovers them.
+
+``~/stop`` (``std_srvs/srv/Trigger``, as rosbag2's recorder has a ``~/stop`` service): finish
+the bag now, without stopping the process -- what a supervisor that did not start the
+recorder (``aps-start`` under ``ros2 launch``) calls at the end of the run, once the recorder
+has reported everything written. The messages already waiting in the subscriptions are taken
+first; what arrives afterwards is not recorded; the reply's ``message`` is the bag directory.
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ from aps_msgs.msg import StepSync
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 
 from . import msgdefs
 from .bagfile import DEFAULT_CHUNK_BYTES, BagError, BagWriter, qos_dict
@@ -95,7 +102,9 @@ class RecorderNode(GraphNode):
         super().__init__("recorder", **kwargs)
         if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
             self.set_parameters([Parameter("use_sim_time", value=True)])
-        p = declare(self, DEFAULTS)
+        # The flush period may change while recording (``ros2 param set /recorder
+        # flush_period_s 2.0``); everything else is read once (read-only).
+        p = declare(self, DEFAULTS, changeable={"flush_period_s": self._set_flush_period})
         output = p["output"] or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         if not isinstance(output, str):
             raise ParamError("output", "must be a directory path")
@@ -124,7 +133,21 @@ class RecorderNode(GraphNode):
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._status_timer = None
         self._status_sent: list[int] = []
+        self._closed = False
+        self.create_service(Trigger, "~/stop", self._on_stop)
         self.get_logger().info(f"recording {len(GRAPH_TOPICS)} topics to {self.writer.path}")
+
+    def _set_flush_period(self, value: Any) -> str | None:
+        """Validate and apply a new ``flush_period_s`` (the flush timer restarts with it)."""
+        try:
+            period = require_float({"flush_period_s": value}, "flush_period_s", positive=True)
+        except ParamError as exc:
+            return str(exc).partition(": ")[2]
+        self._flush_timer.cancel()
+        self.destroy_timer(self._flush_timer)
+        self._flush_timer = self.create_timer(period, self.writer.flush,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return None
 
     def on_start(self, info: Any) -> None:
         """Once the run has started: report progress (what the harness waits for before it
@@ -156,6 +179,8 @@ class RecorderNode(GraphNode):
             writer.write(topic, log, data, publish_time_ns=stamp if stamped else log)
 
         def cb(data: bytes) -> None:
+            if self._closed:  # after ~/stop: the bag is finished
+                return
             if topic not in self._qos_known:
                 self._learn_qos(topic)
             record(data)
@@ -174,6 +199,19 @@ class RecorderNode(GraphNode):
                                                  else DATA_QOS)])
         self._qos_known.add(topic)
 
+    def _on_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        """``~/stop``: take what the subscriptions already hold, then finish the bag."""
+        if not self._closed:
+            for topic, _, _ in GRAPH_TOPICS:
+                receive = self._receiver(topic)
+                while take_backlog(self._subs.get(topic), receive, TAKE_BATCH):
+                    pass
+            if self._status_timer is not None:
+                self._status_timer.cancel()
+            self.finish()
+        resp.success, resp.message = True, str(self.writer.path)
+        return resp
+
     def drain(self, executor: Any) -> None:
         """Take what DDS has already delivered: spin until nothing arrives for a while."""
         self._ready_reports = False
@@ -187,6 +225,8 @@ class RecorderNode(GraphNode):
 
     def finish(self) -> dict:
         """Finish the MCAP file and write metadata.yaml (idempotent)."""
+        self._closed = True
+        self._flush_timer.cancel()
         for topic, _, _ in GRAPH_TOPICS:
             if topic not in self._qos_known:
                 self._learn_qos(topic)

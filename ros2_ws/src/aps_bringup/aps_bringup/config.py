@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from aps_common.design_file import clinical_design_info
 from aps_common.faults import injector_roles, load_fault_plan
 from aps_common.policy import fixed_k
@@ -82,6 +83,23 @@ def run_budget(steps: int, mode: str, rate: float, sample_time_min: float) -> tu
 SIGNERS = ("cgm", "controller", "pump", "plant")
 PEERS = {"cgm": ("controller", "plant"), "controller": ("cgm", "pump", "plant"),
          "pump": ("controller",), "plant": ("pump",)}
+
+
+def key_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
+    """Where the run's key files are: one per sender in ``out`` (None without authentication)."""
+    return {n: str(out / f"{n}.key") for n in SIGNERS} if cfg.authenticate else None
+
+
+def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
+    """What the nodes of a run read at start: a fresh key per sender (each file 0600) and
+    ``out/params.yaml`` (:func:`node_params`). Returns the key files."""
+    from aps_common import auth
+
+    keys = key_files(cfg, out)
+    for f in (keys or {}).values():
+        auth.create_key_file(f)
+    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
+    return keys
 
 
 def node_params(cfg: RunConfig, keys: dict[str, str] | None,

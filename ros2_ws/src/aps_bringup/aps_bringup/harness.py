@@ -29,26 +29,31 @@ from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
-import yaml
 from aps_common.faults import injector_roles, load_fault_plan
 from aps_common.topology import BRIDGE, GRAPH, RECORDER
 
 from .accounting import bag_summary, check, drain, wait_for_recorder
-from .config import SIGNERS, HarnessError, RunConfig, node_params, run_budget
+from .config import HarnessError, RunConfig, key_files, run_budget, write_run_files
 from .killer import Killer
 from .lifecycle import DOWN, UP, LifecycleError, Supervisor
 from .monitor import Monitor
-from .processes import ComposedGraph, DomainLease, Graph, MemoryProbe, ros_env
+from .processes import ComposedGraph, DomainLease, Graph, LaunchedGraph, MemoryProbe, ros_env
 
 __all__ = ["HarnessError", "RunConfig", "run"]
 
 
-def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> dict:
+def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None,
+        launched: bool = False) -> dict:
     """Run the graph for ``cfg.steps`` steps and return the summary (see :class:`Monitor`).
 
     ``on_step(step, steps)`` is called as the plant advances (progress display). Writes
     ``summary.json``, ``trace.json``, ``params.yaml`` and node logs into ``cfg.out_dir``
     (a temporary directory if None).
+
+    ``launched``: the node processes are someone else's (``ros2 launch``, ``ros2 run``;
+    :mod:`aps_bringup.supervisor`): their key files and ``params.yaml`` are already in
+    ``out_dir`` (a composed run still writes its own), the domain is the environment's, and
+    the recorder's bag is finished through its ``~/stop`` service (:class:`LaunchedGraph`).
     """
     wall0 = time.monotonic()
     from aps_common.params import MAX_STEPS
@@ -57,24 +62,18 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         raise HarnessError(f"steps must be in 1..{MAX_STEPS}, got {cfg.steps}")
     out = Path(cfg.out_dir) if cfg.out_dir else Path(tempfile.mkdtemp(prefix="aps_run_"))
     out.mkdir(parents=True, exist_ok=True)
-    from aps_common import auth
-
-    keys = None
-    if cfg.authenticate:  # one key per sender, each file 0600
-        keys = {n: str(out / f"{n}.key") for n in SIGNERS}
-        for f in keys.values():
-            auth.create_key_file(f)
-    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
-    lease = DomainLease()
+    keys = key_files(cfg, out) if launched and not cfg.composed else write_run_files(cfg, out)
+    lease = None if launched else DomainLease()
     graph: Graph | ComposedGraph | None = None
     monitor: Monitor | None = None
     try:
-        env = ros_env(lease.domain_id)
-        os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
-                          ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        if "FASTRTPS_DEFAULT_PROFILES_FILE" in env:  # read at this process's first participant
-            os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
-                                  env["FASTRTPS_DEFAULT_PROFILES_FILE"])
+        if lease is not None:
+            env = ros_env(lease.domain_id)
+            os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"],
+                              ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+            if "FASTRTPS_DEFAULT_PROFILES_FILE" in env:  # read at the first participant
+                os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                      env["FASTRTPS_DEFAULT_PROFILES_FILE"])
         plan = load_fault_plan(cfg.faults_file)
         if cfg.composed and plan.kills:
             raise HarnessError("a composed run cannot kill nodes (the fault plan has kills): "
@@ -82,11 +81,13 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
         nodes = list(GRAPH) + ([RECORDER] if cfg.record else [])
         nodes += [BRIDGE] if cfg.viz else []
         nodes += injector_roles(plan)
-        if not cfg.composed:  # the processes start while this one builds its monitor
+        if not cfg.composed and not launched:  # they start while this builds its monitor
             graph = Graph(cfg, out, env, nodes)
         monitor = Monitor(cfg, plan=plan, keys=keys)
         if cfg.composed:
             graph = ComposedGraph(nodes, monitor, out)
+        elif launched:
+            graph = LaunchedGraph(monitor, nodes)
         deadline = time.monotonic() + cfg.connect_timeout_s
         while not monitor.connected(nodes):
             check(graph)
@@ -146,7 +147,9 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
                        connect_s=round(connect_s, 3),
                        first_step_s=round(first_step_s if first_step_s is not None
                                           else time.monotonic() - wall0, 3),
-                       domain_id=lease.domain_id, exit_codes=codes, config=asdict(cfg),
+                       domain_id=(lease.domain_id if lease is not None
+                                  else int(os.environ.get("ROS_DOMAIN_ID") or 0)),
+                       exit_codes=codes, config=asdict(cfg),
                        node_restarts=sum(killer.restarts.values()),
                        node_restarts_by_node=dict(killer.restarts),
                        recorder_down_steps=killer.recorder_down_steps, memory=memory,
@@ -168,4 +171,5 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None) -> di
             graph.stop(grace_s=5.0)
         if monitor is not None:
             monitor.close()
-        lease.release()
+        if lease is not None:
+            lease.release()

@@ -260,6 +260,75 @@ class ComposedGraph:
         return dict.fromkeys(self.nodes, 0)
 
 
+class LaunchedGraph:
+    """The nodes of a run started by someone else (``ros2 launch``, ``ros2 run``), seen only
+    through ROS: the same interface as :class:`Graph` for :func:`aps_bringup.harness.run`.
+
+    A node has failed when it has left the ROS graph after it was seen in it (its process
+    is not ours to poll); :meth:`stop` cannot signal processes, so it finishes the
+    recorder's bag through the recorder's ``~/stop`` service, and the processes stop when
+    their launcher does (``ros2 launch`` shuts down once the supervisor exits).
+    """
+
+    #: How often the node names are looked up (a graph query, not a poll of any process) [s].
+    LOOK_S = 0.5
+    STOP_TIMEOUT_S = 60.0
+
+    def __init__(self, monitor: Monitor, nodes: list[str]) -> None:
+        self.monitor, self.nodes = monitor, list(nodes)
+        self.procs: dict[str, subprocess.Popen] = {}  # none of ours: nothing to sample or kill
+        self.restarts: dict[str, int] = {}
+        self.down: set[str] = set()
+        self.seen: set[str] = set()
+        self._looked = -self.LOOK_S
+
+    def kill(self, name: str) -> None:
+        """Not possible: the process is the launcher's."""
+        raise HarnessError(f"cannot kill node '{name}': its process is the launcher's")
+
+    def failed(self, planned: set[str] = frozenset()) -> tuple[str, str] | None:
+        """The first node that was in the ROS graph and has left it, if any."""
+        now = time.monotonic()
+        if now - self._looked < self.LOOK_S:
+            return None
+        self._looked = now
+        present = set(self.monitor.node.get_node_names()) & set(self.nodes)
+        self.seen |= present
+        gone = sorted(self.seen - present - planned)
+        return (gone[0], "unknown (it left the ROS graph)") if gone else None
+
+    def log_tail(self, name: str, lines: int = 5) -> str:
+        """The launcher has the node's output."""
+        return "see the launcher's log"
+
+    def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
+        """Finish the recorder's bag (``/recorder/stop``); the processes stay the launcher's
+        (no exit codes)."""
+        if RECORDER in self.nodes:
+            from std_srvs.srv import Trigger
+
+            node = self.monitor.node
+            client = node.create_client(Trigger, f"/{RECORDER}/stop")
+            deadline = time.monotonic() + self.STOP_TIMEOUT_S
+            try:
+                while not client.service_is_ready():
+                    if time.monotonic() > deadline:
+                        raise HarnessError(f"no /{RECORDER}/stop service after "
+                                           f"{self.STOP_TIMEOUT_S:g} s")
+                    self.monitor.spin_once(0.05)
+                fut = client.call_async(Trigger.Request())
+                while not fut.done():
+                    if time.monotonic() > deadline:
+                        raise HarnessError(f"/{RECORDER}/stop did not answer in "
+                                           f"{self.STOP_TIMEOUT_S:g} s")
+                    self.monitor.spin_once(0.05)
+                if not fut.result().success:
+                    raise HarnessError(f"/{RECORDER}/stop failed: {fut.result().message}")
+            finally:
+                node.destroy_client(client)
+        return dict.fromkeys(self.nodes)
+
+
 def proc_memory_mb(pid: int | str = "self") -> dict[str, float] | None:
     """Resident set size of one process now and its peak (``VmRSS``, ``VmHWM`` from /proc,
     in MiB); None where /proc is missing."""

@@ -42,7 +42,7 @@ FAULT_KEYS = ("faults_injected", "deliveries_outside_U", "rejected_messages",
               "bag_messages_lost")
 
 
-def _progress(label: str):
+def progress(label: str):
     from tqdm import tqdm
 
     bar = tqdm(total=None, desc=f"{label:>15s}", unit="step", file=sys.stderr, leave=True,
@@ -212,6 +212,27 @@ def check_out_dir(out: Path) -> None:
         raise ConfigError("--out", f"{out} is not writable")
 
 
+def run_config(args: argparse.Namespace, schedule: list[int], policy: str | None = None,
+               out: Path | None = None) -> RunConfig:
+    """The run ``args`` (validated: :func:`validate_args`) ask for, with ``policy`` (default
+    the chosen one; another one is ``--compare``'s periodic run, without faults and viz)
+    into ``out`` (default ``--out``)."""
+    pol = policy or args.policy
+    main_run = pol == args.policy
+    return RunConfig(system_file=args.config, scenario_file=args.scenario, policy=pol,
+                     steps=args.steps, seed=args.seed, mode=args.mode, rate=args.rate,
+                     schedule=schedule, out_dir=str(out if out is not None else args.out),
+                     authenticate=not args.no_auth, record=not args.no_bag,
+                     faults_file=args.faults if main_run else None,
+                     sensor_error_mg_dl=args.sensor_error, composed=args.composed,
+                     extra_params={"plant": {"backend": "simglucose"}} if args.clinical
+                     else {},
+                     viz=args.viz and main_run, viz_host=args.viz_host,
+                     viz_port=args.viz_port, viz_wait_clients=args.viz_wait_clients,
+                     # waiting for a person to open Foxglove takes longer than a graph
+                     connect_timeout_s=600.0 if args.viz_wait_clients else 60.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-run``."""
     args = build_parser().parse_args(argv)
@@ -229,20 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, dict] = {}
     for pol in policies:
         run_out = out if pol == args.policy else out.parent / f"{out.name}_{pol}"
-        cfg = RunConfig(system_file=args.config, scenario_file=args.scenario, policy=pol,
-                        steps=args.steps, seed=args.seed, mode=args.mode, rate=args.rate,
-                        schedule=schedule, out_dir=str(run_out),
-                        authenticate=not args.no_auth, record=not args.no_bag,
-                        faults_file=args.faults if pol == args.policy else None,
-                        sensor_error_mg_dl=args.sensor_error, composed=args.composed,
-                        extra_params={"plant": {"backend": "simglucose"}} if args.clinical
-                        else {},
-                        viz=args.viz and pol == args.policy, viz_host=args.viz_host,
-                        viz_port=args.viz_port, viz_wait_clients=args.viz_wait_clients,
-                        # waiting for a person to open Foxglove takes longer than a graph
-                        connect_timeout_s=600.0 if args.viz_wait_clients else 60.0)
+        cfg = run_config(args, schedule, pol, run_out)
         try:
-            results[pol] = run(cfg, on_step=_progress(pol))
+            results[pol] = run(cfg, on_step=progress(pol))
         except HarnessError as exc:
             print(f"aps-run: error: {exc}", file=sys.stderr)
             return 1

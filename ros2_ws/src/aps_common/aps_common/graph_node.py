@@ -34,7 +34,7 @@ from rclpy.node import Node
 
 from .faults import FaultError, load_fault_plan
 from .lockstep import Barrier, decode_sync
-from .params import ParamError
+from .params import ParamError, declare
 from .stamp import step_time
 from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
 
@@ -92,8 +92,7 @@ class GraphNode(Node):
                                  event_callbacks=self._sub_events())
         # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
         # across a restart (its "non-volatile memory", a JSON file).
-        self.declare_parameter("faults_file", "")
-        self.declare_parameter("state_file", "")
+        declare(self, {"faults_file": "", "state_file": ""})
         try:
             self.faults = load_fault_plan(self.get_parameter("faults_file").value)
         except FaultError as exc:

@@ -8,6 +8,7 @@ them with plain functions; a bad value raises :class:`ParamError`, which
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +24,82 @@ class ParamError(ValueError):
         super().__init__(f"parameter '{name}': {problem}")
 
 
-def declare(node: Any, defaults: dict[str, Any]) -> dict[str, Any]:
-    """Declare ``defaults`` on ``node`` and return the values actually set."""
+#: What ``ros2 param describe`` says of a parameter that only takes effect at start.
+READ_ONLY_NOTE = "read at start-up only (read-only: restart the node to change it)"
+
+
+def declare(node: Any, defaults: dict[str, Any],
+            changeable: dict[str, Callable[[Any], str | None]] | None = None) -> dict[str, Any]:
+    """Declare ``defaults`` on ``node`` and return the values actually set.
+
+    As ROS users expect of a node:
+
+    - An integer given for a parameter whose default is a float (``-p rate:=600``,
+      ``rate: 600`` in a parameter file) is that float: rclpy would refuse the declaration
+      with InvalidParameterTypeException. Any other type mismatch is a :class:`ParamError`
+      (one line, exit 2), never a traceback.
+    - Every parameter is read-only (``ParameterDescriptor(read_only=True)``: ``ros2 param
+      set`` is refused, as for ROS's own nodes), except those in ``changeable``: name ->
+      ``apply(value)``, called from the node's set-parameters callback, which applies a new
+      value and returns None, or refuses it with the reason (the set then fails with it).
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import InvalidParameterTypeException
+    from rclpy.parameter import Parameter
+
+    changeable = changeable or {}
+    # The values given on the command line or in a parameter file (rclpy keeps them there
+    # until the parameter is declared; the recorder reads them the same way).
+    overrides = getattr(node, "_parameter_overrides", {})
     for name, value in defaults.items():
-        node.declare_parameter(name, value)
+        ro = name not in changeable
+        desc = ParameterDescriptor(name=name, read_only=ro,
+                                   description=READ_ONLY_NOTE if ro else "changeable at run time")
+        given = overrides.get(name)
+        if (isinstance(value, float) and given is not None
+                and given.type_ == Parameter.Type.INTEGER):
+            node.declare_parameter(name, float(given.value), desc, ignore_override=True)
+            continue
+        try:
+            node.declare_parameter(name, value, desc)
+        except InvalidParameterTypeException:
+            got = given.value if given is not None else "?"
+            raise ParamError(name, f"must be {_type_name(value)}, got {got!r} "
+                             f"({given.type_.name.lower() if given is not None else '?'})"
+                             ) from None
+    if changeable:
+        node.add_on_set_parameters_callback(_set_callback(changeable))
     return {name: node.get_parameter(name).value for name in defaults}
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true or false"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    return f"a {type(value).__name__}"
+
+
+def _set_callback(changeable: dict[str, Callable[[Any], str | None]]):
+    """The set-parameters callback of :func:`declare`: validates and applies the changeable
+    parameters (read-only ones never get here: rclpy refuses them first)."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    def cb(params: list) -> SetParametersResult:
+        for prm in params:
+            apply = changeable.get(prm.name)
+            if apply is None:
+                continue
+            reason = apply(prm.value)
+            if reason is not None:
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter '{prm.name}': {reason}")
+        return SetParametersResult(successful=True)
+    return cb
 
 
 def require_choice(params: dict, name: str, choices: tuple[str, ...]) -> str:
