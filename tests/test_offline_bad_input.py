@@ -141,18 +141,20 @@ def test_alpha_capped_and_bounded_cross_check(tmp_path):
     its budget without holding up the answer (results.json is complete either way)."""
     cfg = write(tmp_path, "two.yaml", TWO_STATE)
     out = tmp_path / "out"
+    # The projection method at j = 30 lifts to 32 dimensions: 1 s cannot finish it, so the
+    # cut-off is certain, not a matter of machine speed (C∞ and α keep the default budget).
     proc = run_cli("reproduce", "--config", cfg, "--out", out, "--j-max", "30",
-                   "--time-budget", "3")
+                   "--cross-check-budget", "1")
     assert "Traceback" not in proc.stderr, proc.stderr
     assert proc.returncode == 0, proc.stdout + proc.stderr
     res = json.loads((out / "results.json").read_text())
     assert res["alpha"] == 30 and res["alpha_capped"] is True
     assert "alpha_capped: true" in proc.stdout
     assert all(r["equals_C"] for r in res["safe_time_table"])
-    if not res["cross_check_complete"]:
-        j = res["cross_checked_up_to_j"]
-        assert f"not cross-checked beyond j = {j}" in proc.stdout
-        assert j < 30
+    assert res["cross_check_complete"] is False
+    j = res["cross_checked_up_to_j"]
+    assert f"not cross-checked beyond j = {j}" in proc.stdout and j < 30
+    assert "1 s budget (--cross-check-budget)" in proc.stdout
     assert res["methods_agree"] is True
 
 
@@ -167,3 +169,24 @@ def test_design_exposes_alpha_capped(tmp_path):
     assert capped.alpha_capped is True and capped.alpha == 20  # safe_time's default j_max
     paper = load_design(PAPER)
     assert paper.alpha_capped is False and paper.alpha == 3
+
+
+#: x2 doubles each step and no input reaches it: the iterates {|x2| <= 2^-k} flatten onto
+#: x2 = 0, which is no full-dimensional set (found in ~24 iterations, rtol 1e-7).
+FLAT = """name: flattening
+A: [[0.5, 0], [0, 2]]
+B: [[1], [0]]
+E: [[1], [0]]
+C: [[1, 0]]
+state: {lower: [-1, -1], upper: [1, 1]}
+input: {lower: [-1], upper: [1]}
+disturbance: {lower: [-0.1], upper: [0.1]}
+"""
+
+
+@pytest.mark.parametrize("cmd", ["invariant", "safe-time", "verify"])
+def test_lower_dimensional_iterate_is_reported_not_a_traceback(tmp_path, cmd):
+    proc = run_cli(cmd, "--config", write(tmp_path, "flat.yaml", FLAT))
+    assert "Traceback" not in proc.stderr + proc.stdout, proc.stderr
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert "lower-dimensional (flat)" in proc.stdout

@@ -233,8 +233,35 @@ def test_no_disturbance_columns(tmp_path):
     path = tmp_path / "no_w.yaml"
     path.write_text(yaml.safe_dump(doc))
     proc = run_cli("invariant", "--config", path)
-    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    assert proc.returncode in (0, 2, 3)
+    # Refused as bad input, naming E and the way to say "no disturbance"
+    assert_one_line_error(proc, "no_w.yaml", "E:", "zero column")
+    # ... which is a valid system: with W = {0} C∞ contains the paper's (W = [0, 10])
+    doc["E"] = [[0.0], [0.0], [1.0]]
+    doc["disturbance"] = {"lower": [0], "upper": [0]}
+    zero = tmp_path / "zero_w.yaml"
+    zero.write_text(yaml.safe_dump(doc))
+    proc = run_cli("invariant", "--config", zero, "--json", tmp_path / "c0.json")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    c0 = json.loads((tmp_path / "c0.json").read_text())
+    proc = run_cli("invariant", "--config", CONFIGS / "paper.yaml", "--json", tmp_path / "c.json")
+    c = json.loads((tmp_path / "c.json").read_text())
+    (H0, h0, V0), (H1, h1, V1) = _vertices(c0["H"], c0["h"]), _vertices(c["H"], c["h"])
+    assert np.all(V1 @ H0.T <= h0 + 1e-6)  # the paper's C∞ inside the one without W
+    assert np.any(V0 @ H1.T > h1 + 1e-3)  # and strictly smaller
+
+
+def _vertices(H: list, h: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalized rows and the vertices (Qhull from the Chebyshev centre, by scipy's HiGHS)
+    of ``{x : H x <= h}``, independently of aps_offline."""
+    H, h = np.asarray(H, float), np.asarray(h, float)
+    nrm = np.linalg.norm(H, axis=1)
+    Hn, hn = H / nrm[:, None], h / nrm
+    n = H.shape[1]
+    cheb = linprog(np.r_[np.zeros(n), -1.0], A_ub=np.hstack([Hn, np.ones((len(hn), 1))]),
+                   b_ub=hn, bounds=[(None, None)] * n + [(0, None)], method="highs")
+    assert cheb.status == 0 and cheb.x[-1] > 0
+    return Hn, hn, HalfspaceIntersection(np.hstack([Hn, -hn[:, None]]),
+                                         cheb.x[:n]).intersections
 
 
 def test_disturbance_channel_fixed_at_zero(tmp_path):

@@ -229,10 +229,12 @@ REGRESSIONS = {
 @pytest.mark.parametrize("name", sorted(REGRESSIONS))
 def test_regression_converged_set_is_certified(name):
     system = REGRESSIONS[name]
-    res = max_rci(system, max_iter=60, time_budget_s=20)
-    if res.converged:  # "not converged" is an honest answer; "converged" must be invariant
-        cert = certify_invariance(system, res.set)
-        assert cert.passed, cert
+    # Both converge within 20 iterations (well under a second of CPU): an answer that
+    # does not is a regression too, not a reason to skip the certificate.
+    res = max_rci(system, max_iter=60, time_budget_s=300)
+    assert res.converged, (res.status, res.reason, res.facets)
+    cert = certify_invariance(system, res.set)
+    assert cert.passed, cert
 
 
 # Found by test_alpha_methods_agree: A[0, 0] is small, FM combines two nearly parallel rows of
@@ -315,8 +317,10 @@ def test_containment_agrees_with_generating_points(pair, seed):
     if inside:
         assert np.all(samples @ HP.T <= hP + 1e-9 * s)
     else:
-        outside = np.any(samples @ HP.T > hP, axis=1)
-        assert outside.any() or np.any(np.max(VQ @ HP.T - hP, axis=1) > 0)
+        # contains() said no: the library must also place a point of Q outside P (the
+        # vertex of Q farthest outside, by the independent margin above)
+        worst = VQ[np.argmax(np.max(VQ @ HP.T - hP, axis=1))]
+        assert not P.contains_point(worst) and P.violation(worst) > 0
     assert Q.contains(Q) and P.contains(P)
     # equality: P versus a redundant, permuted description of P, and versus Q
     perm = rng.permutation(len(hP))

@@ -12,6 +12,13 @@ Tolerances (stated, scale-aware; the sets are at the scale s = 30 mg/dL of the s
   the vertex tests); checked with numpy only, not with the library's ``contains``;
 * vertices: each new vertex within ``TOL`` (max-norm) of a reference vertex and vice versa;
 * volume (Qhull of the vertices): relative 1e-8.
+
+The reference was captured from this library, so a bug present then would be in it too:
+:func:`test_reference_is_invariant_and_alpha_exact_by_independent_lps` checks the reference
+sets themselves from the YAML numbers with scipy's ``linprog`` (HiGHS through scipy, not the
+library's highspy model): every vertex has an input in U that keeps its successor in the set
+for every vertex of W (robust invariance), and the stacked open-loop LP of eq. (8) is feasible
+for every vertex at j = α and infeasible for some vertex at j = α + 1, within ``TOL``.
 """
 
 from __future__ import annotations
@@ -77,6 +84,7 @@ def test_alpha_identical_to_reference(case, method):
     ref = REF[name]
     st = safe_time(system, res.set, method)
     assert st.alpha == (ref["alpha"] if method == "vertex" else ref["alpha_projection"])
+    st = safe_time(system, res.set, method, full_table=True)  # the reference's full table
     table = ref["table"] if method == "vertex" else ref["table_proj"]
     got = [r.as_dict() for r in st.table]
     assert [{k: r[k] for k in table[0]} for r in got] == table
@@ -107,3 +115,57 @@ def _vertices(H: np.ndarray, h: np.ndarray) -> np.ndarray:
     V = hs.intersections
     keep = np.unique(np.round(V / TOL), axis=0, return_index=True)[1]
     return V[np.sort(keep)]
+
+
+def _box(doc: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(doc[key]["lower"], float), np.asarray(doc[key]["upper"], float)
+
+
+def _least_slack(doc: dict, H: np.ndarray, h: np.ndarray, v: np.ndarray, j: int) -> float:
+    """min over u_0..u_{j-1} in U of the largest robust violation of x_t in {H x <= h},
+    t = 1..j, from x_0 = v (eq. (8) built here from the YAML numbers; W by its corners)."""
+    from scipy.optimize import linprog
+
+    A, B, E = (np.asarray(doc[k], float) for k in ("A", "B", "E"))
+    n, m = B.shape
+    u_lo, u_up = _box(doc, "input")
+    w_lo, w_up = _box(doc, "disturbance")
+    corners = np.array(np.meshgrid(*zip(w_lo, w_up))).reshape(len(w_lo), -1).T
+    rows, rhs = [], []
+    Ap = [np.eye(n)]
+    for _ in range(j):
+        Ap.append(A @ Ap[-1])
+    for t in range(1, j + 1):
+        G = np.zeros((len(h), j * m))
+        g = h - H @ Ap[t] @ v
+        for i in range(t):
+            M = H @ Ap[t - 1 - i]
+            G[:, i * m:(i + 1) * m] = M @ B
+            g = g - np.max(M @ E @ corners.T, axis=1)
+        rows.append(np.hstack([G, -np.ones((len(h), 1))]))
+        rhs.append(g)
+    res = linprog(np.r_[np.zeros(j * m), 1.0], A_ub=np.vstack(rows), b_ub=np.concatenate(rhs),
+                  bounds=[(lo, up) for lo, up in zip(np.tile(u_lo, j), np.tile(u_up, j))]
+                  + [(None, None)], method="highs")
+    assert res.status == 0, res.message
+    return float(res.fun)
+
+
+@pytest.mark.parametrize("name", ["paper", "six_state"])
+def test_reference_is_invariant_and_alpha_exact_by_independent_lps(name):
+    import yaml
+
+    doc = yaml.safe_load((ROOT / "offline" / "configs" / f"{name}.yaml").read_text())
+    ref = REF[name]
+    H, h = _normalized(np.asarray(ref["H"], float), np.asarray(ref["h"], float))
+    V = np.asarray(ref["V"], float)
+    x_lo, x_up = _box(doc, "state")
+    assert np.all(V >= x_lo - TOL) and np.all(V <= x_up + TOL)  # inside X
+    alpha = ref["alpha"]
+    assert alpha >= 1
+    # j = 1 is robust control invariance (the certificate); j = alpha every vertex passes
+    for j in sorted({1, alpha}):
+        worst = max(_least_slack(doc, H, h, v, j) for v in V)
+        assert worst <= TOL, (j, worst)
+    worst = max(_least_slack(doc, H, h, v, alpha + 1) for v in V)
+    assert worst > TOL, worst  # alpha is not larger

@@ -8,6 +8,7 @@ shipped chains.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -75,17 +76,25 @@ def test_memory_budget_in_the_worker():
     assert res.set is not None and res.iterations >= 1
 
 
+SPIN_S = 20.0
+
+
 def _spin(progress):
-    """Never returns (busy, no sleep), after one progress message."""
+    """Busy (no sleep, no budget check) for SPIN_S seconds after one progress message: far
+    past the deadline, so a worker that is not stopped there returns "done" late."""
     progress("started")
-    x = 0
-    while True:
-        x += 1
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < SPIN_S:
+        pass
+    return "done"
 
 
 def test_worker_is_stopped_at_its_deadline():
     run = budget.run_bounded(_spin, (), time_s=0.5)
     assert run.status == "time" and run.progress == ["started"]
+    # Stopped at the deadline, not when the work ended: by 0.5 s + KILL_GRACE_S, plus up to
+    # 5 s for a loaded machine to schedule the parent (the work itself would take 20 s).
+    assert 0.5 <= run.elapsed_s <= 0.5 + budget.KILL_GRACE_S + 5.0, run.elapsed_s
 
 
 @pytest.mark.parametrize("bad", [float("nan"), -1.0, 0.0])

@@ -165,17 +165,19 @@ def test_minimal_keeps_a_thin_corner_cut(s):
     assert M.equals(P)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="library bug: scale() is max |h_i| over all rows, so one far-away "
-                   "redundant row sets every tolerance of the polytope")
-def test_far_redundant_row_does_not_change_tolerance():
-    """{-1 <= x1 <= 0.5, |x2| <= 1} plus the redundant row 1e-9 x2 <= 1 (i.e. x2 <= 1e9).
+@pytest.mark.parametrize("far", [[0.0, 1e-9], [1e-9, 1e-9]],
+                         ids=["parallel", "oblique"])
+def test_far_redundant_row_does_not_change_tolerance(far):
+    """{-1 <= x1 <= 0.5, |x2| <= 1} plus a redundant row far away: 1e-9 x2 <= 1 (x2 <= 1e9,
+    parallel to a facet) or 1e-9 (x1 + x2) <= 1 (oblique, x1 + x2 <= 1e9).
 
     Fourier-Motzkin produces such rows when it combines nearly parallel facets. The set is
-    unchanged, so every answer must be the same as without the row.
+    unchanged, so every answer must be the same as without the row: the tolerance follows
+    the set's own magnitude (1), not the far row's offset (which made it 1e9 * rtol = 100).
     """
     base = Polytope.from_box([-1, -1], [0.5, 1])
-    P = base.intersect(Polytope(np.array([[0.0, 1e-9]]), np.array([1.0])))
+    P = base.intersect(Polytope(np.array([far]), np.array([1.0])))
+    assert P.tol() == pytest.approx(base.tol())
     assert not P.contains_point([0.9, 0.0])  # 0.4 outside x1 <= 0.5
     assert not P.contains(Polytope.from_box([-1, -1], [0.9, 1]))
     M = P.minimal()

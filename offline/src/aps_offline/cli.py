@@ -135,12 +135,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     # The default method's answer is on disk before the cross-check starts.
     (out / "results.json").write_text(json.dumps(results, indent=2))
     t = time.perf_counter()
-    st_proj = _bounded_safe_time(system, C, "projection", args)
+    st_proj = _cross_check(system, C, st, args)
     timings["alpha_projection_s"] = time.perf_counter() - t
-    agree = _report_cross_check(st, st_proj)
-    results.update(safe_time_table_projection=[r.as_dict() for r in st_proj.table],
-                   methods_agree=agree, cross_check_complete=st_proj.complete,
-                   cross_checked_up_to_j=st_proj.last_j)
+    agree = _report_cross_check(st, st_proj, _cross_budget(args))
+    results.update(
+        safe_time_table_projection=[] if st_proj is None else [r.as_dict() for r in st_proj.table],
+        methods_agree=agree, cross_check_complete=st_proj is not None and st_proj.complete,
+        cross_checked_up_to_j=0 if st_proj is None else st_proj.last_j,
+        cross_check_budget_s=args.cross_check_budget)
     if system.n == 3 and not args.no_figures:
         from .figures import fig_feasible_sets, fig_invariant
 
@@ -160,14 +162,31 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _bounded_safe_time(system: System, C: Polytope, method: str,
-                       args: argparse.Namespace) -> SafeTimeResult:
+                       args: argparse.Namespace, time_budget: float | None = None) -> SafeTimeResult:
     """safe_time under the command line's time and memory budgets (forked worker)."""
-    return safe_time_bounded(system, C, method, args.j_max, args.time_budget,  # type: ignore[arg-type]
-                             args.memory_budget * 2**20)
+    return safe_time_bounded(system, C, method,  # type: ignore[arg-type]
+                             args.j_max, args.time_budget if time_budget is None else time_budget,
+                             args.memory_budget * 2**20, full_table=args.table)
 
 
-def _report_cross_check(st: SafeTimeResult, st_proj: SafeTimeResult) -> bool:
+def _cross_check(system: System, C: Polytope, st: SafeTimeResult,
+                 args: argparse.Namespace) -> SafeTimeResult | None:
+    """The projection cross-check (the paper's Algorithm 1, exponential in j) under its own
+    small budget ``--cross-check-budget`` (0: skipped). Prints its verdict; None if skipped."""
+    if args.cross_check_budget == 0:
+        print("projection method: cross-check skipped (--cross-check-budget 0): "
+              "not cross-checked beyond j = 0")
+        return None
+    st_proj = _bounded_safe_time(system, C, "projection", args,
+                                 min(args.cross_check_budget, args.time_budget))
+    return st_proj
+
+
+def _report_cross_check(st: SafeTimeResult, st_proj: SafeTimeResult | None,
+                        budget_s: float | None = None) -> bool:
     """Print the projection cross-check's verdict; True if it agrees where it got to."""
+    if st_proj is None:
+        return True
     agree = all(a.empty == b.empty and a.equals_C == b.equals_C
                 for a, b in zip(st.table, st_proj.table))
     if st_proj.complete:
@@ -175,9 +194,15 @@ def _report_cross_check(st: SafeTimeResult, st_proj: SafeTimeResult) -> bool:
         print(f"projection method: alpha = {st_proj.alpha} "
               f"({'agrees' if agree else 'DISAGREES'})")
     else:
-        print(f"projection method: {st_proj.reason}: not cross-checked beyond j = "
+        why = (f"cross-check stopped by its {budget_s:g} s budget (--cross-check-budget), "
+               f"{st_proj.reason}" if budget_s is not None else st_proj.reason)
+        print(f"projection method: {why}: not cross-checked beyond j = "
               f"{st_proj.last_j} ({'agrees' if agree else 'DISAGREES'} up to there)")
     return agree
+
+
+def _cross_budget(args: argparse.Namespace) -> float:
+    return min(args.cross_check_budget, args.time_budget)
 
 
 def cmd_invariant(args: argparse.Namespace) -> int:
@@ -278,8 +303,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
         print(f"vertex method: {a.reason}: not determined beyond j = {a.last_j}")
         return EXIT_NOT_CONVERGED
     print(f"alpha (vertex method): {a.alpha}{' (capped)' if a.capped else ''}")
-    b = _bounded_safe_time(system, res.set, "projection", args)
-    agree = _report_cross_check(a, b)
+    b = _cross_check(system, res.set, a, args)
+    agree = _report_cross_check(a, b, _cross_budget(args))
     return 0 if cert.passed and agree else EXIT_CHECK_FAILED
 
 
@@ -300,12 +325,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help="MiB a computation may allocate beyond its start (default 2048)")
         sp.add_argument("--j-max", type=int, default=20, help="largest horizon j examined")
         sp.add_argument("--progress", action="store_true", help="show iteration progress")
+        sp.add_argument("--table", action="store_true",
+                        help="the full per-j safe-time table, up to the first empty X_j "
+                             "(default: it stops at the first j with X_j != C∞, which fixes α)")
+
+    def cross_check(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--cross-check-budget", type=float, default=5.0,
+                        help="seconds for the projection cross-check of α (the paper's "
+                             "Algorithm 1, exponential in j; at most --time-budget); where it "
+                             "runs out the output says up to which j α was cross-checked; "
+                             "0 skips it (default 5)")
 
     sp = sub.add_parser("reproduce", help="C∞, α, schedules and figures, as in the paper")
     common(sp)
     sp.add_argument("--out", required=True, help="output directory")
     sp.add_argument("--horizon", type=int, default=288, help="steps for the energy figure")
     sp.add_argument("--no-figures", action="store_true")
+    cross_check(sp)
     sp.set_defaults(func=cmd_reproduce)
     sp = sub.add_parser("invariant", help="maximal robust control invariant set")
     common(sp)
@@ -327,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_schedule)
     sp = sub.add_parser("verify", help="invariance certificate and α cross-check")
     common(sp)
+    cross_check(sp)
     sp.set_defaults(func=cmd_verify)
     return p
 
@@ -353,6 +390,9 @@ def check_args(args: argparse.Namespace) -> None:
         v = getattr(args, name, None)
         if v is not None and (math.isnan(v) or v <= 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {v:g}")
+    v = getattr(args, "cross_check_budget", None)
+    if v is not None and (math.isnan(v) or v < 0):
+        raise UsageError(f"--cross-check-budget must be a number >= 0, got {v:g}")
     for name in ("j_max", "max_iter", "facet_budget", "horizon"):
         v = getattr(args, name, None)
         if v is not None and v < 1:
@@ -368,6 +408,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ScheduleError, UsageError) as exc:
         print(f"aps-offline: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except (ValueError, RuntimeError) as exc:
+        # A set computation that cannot go on (a degenerate or lower-dimensional set Qhull
+        # refuses, an LP HiGHS cannot solve): one line naming it, as for no convergence.
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"aps-offline: set computation failed: {first}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
 
 
 if __name__ == "__main__":

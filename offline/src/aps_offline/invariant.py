@@ -77,8 +77,12 @@ def pre_set(system: System, S: Polytope, within: Polytope | None = None) -> Poly
                 return SupportBound(Vx)
             return SupportBound(Vx, Vu[:, :r]) if box_u else None
 
-    return Polytope(H, h).project(list(range(n)), method="fm" if m <= 2 else "auto",
-                                  bounds=bounds)
+    lifted = Polytope(H, h)
+    if within is not None and within.is_bounded():
+        # lifted ⊆ within × U: the magnitude of its coordinates, known without the 2(n + m)
+        # bounding-box LPs that scale() would solve
+        lifted._cache["scale"] = max(within.scale(), system.U.scale())
+    return lifted.project(list(range(n)), method="fm" if m <= 2 else "auto", bounds=bounds)
 
 
 @dataclass
@@ -158,9 +162,13 @@ def _iterate(system: System, max_iter: int, max_facets: int, rtol: float,
     for k in range(1, max_iter + 1):
         # Pre(Ω) is computed within Ω, so it already is Ω ∩ Pre(Ω), irredundant.
         nxt = pre_set(system, omega, within=omega)
-        if nxt.is_empty(rtol) or not nxt.is_full_dim(rtol):
+        if nxt.is_empty(rtol):
             return InvariantResult("empty", None, k, facets, time.perf_counter() - t0,
                                    "an iterate became empty: no robust control invariant set")
+        if not nxt.is_full_dim(rtol):
+            return InvariantResult("empty", None, k, facets, time.perf_counter() - t0,
+                                   "an iterate became lower-dimensional (flat): no "
+                                   "full-dimensional robust control invariant set")
         facets.append(nxt.n_constraints)
         if on_iteration is not None:
             on_iteration(k, nxt.n_constraints, time.perf_counter() - t0)

@@ -88,6 +88,14 @@ def solve_lp(
     from scipy import sparse
 
     inf = highspy.kHighsInf
+    dense = isinstance(A_ub, np.ndarray) and (A_eq is None or np.shape(A_eq)[0] == 0)
+    if dense and A_ub.shape[0] > 0:
+        # A dense matrix (most LPs here): its column-wise nonzeros directly, without the
+        # scipy.sparse construction, which costs more than a small LP's solve
+        start, index, value = _colwise(A_ub)
+        b = np.asarray(b_ub, dtype=float).reshape(-1)
+        return _run(h, c, A_ub.shape[0], start, index, value, np.full(b.size, -inf), b,
+                    bounds)
     blocks, lo_r, up_r = [], [], []
     if A_ub is not None and np.shape(A_ub)[0] > 0:
         blocks.append(sparse.csr_matrix(A_ub))
@@ -100,14 +108,37 @@ def solve_lp(
         lo_r.append(b)
         up_r.append(b)
     A = sparse.vstack(blocks, format="csc") if blocks else sparse.csc_matrix((0, n))
+    return _run(h, c, A.shape[0], A.indptr, A.indices, A.data,
+                np.concatenate(lo_r) if lo_r else np.zeros(0),
+                np.concatenate(up_r) if up_r else np.zeros(0), bounds)
+
+
+def _colwise(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Column-wise (CSC) ``start, index, value`` of the nonzeros of a dense matrix."""
+    A = np.asarray(A, dtype=float)
+    AT = A.T
+    mask = AT != 0
+    start = np.zeros(A.shape[1] + 1, dtype=np.int32)
+    np.cumsum(mask.sum(axis=1), out=start[1:])
+    index = np.nonzero(mask)[1].astype(np.int32)
+    return start, index, AT[mask]
+
+
+def _run(h: highspy.Highs, c: np.ndarray, n_rows: int, start: np.ndarray, index: np.ndarray,
+         value: np.ndarray, row_lower: np.ndarray, row_upper: np.ndarray,
+         bounds: object) -> LPResult:
+    """Pass the LP to ``h``, solve it and read the result (see :func:`solve_lp`)."""
+    import highspy
+
+    n = c.size
     lo_c, up_c = _bounds(bounds, n)
     lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = n, A.shape[0]
+    lp.num_col_, lp.num_row_ = n, n_rows
     lp.col_cost_, lp.col_lower_, lp.col_upper_ = c, lo_c, up_c
-    lp.row_lower_ = np.concatenate(lo_r) if lo_r else np.zeros(0)
-    lp.row_upper_ = np.concatenate(up_r) if up_r else np.zeros(0)
+    lp.row_lower_ = row_lower
+    lp.row_upper_ = row_upper
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = start, index, value
     h.clearSolver()
     h.passModel(lp)
     h.setOptionValue("presolve", "choose")

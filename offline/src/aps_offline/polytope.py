@@ -87,15 +87,46 @@ class Polytope:
         return self.H.shape[0]
 
     def scale(self) -> float:
-        """Characteristic magnitude of the set: the largest |coordinate| of its vertices when
-        they are known (a property of the set: far-away redundant rows, which
-        Fourier-Motzkin makes many of, must not loosen every tolerance), else ``max_i |h_i|``
-        of the normalized rows."""
+        """Characteristic magnitude of the set: the largest |coordinate| of its points.
+
+        A property of the set, not of its description: far-away redundant rows (which
+        Fourier-Motzkin makes many of) must not loosen every tolerance. For a bounded set
+        it is ``max_i |v_i|`` over the vertices when they are known, else over the
+        bounding box (2n support LPs, cached); for an unbounded or empty set it falls back
+        to ``max_i |h_i|`` of the normalized rows.
+        """
         V = self._cache.get("vertices")
         if V is not None and V.size:
-            return max(float(np.max(np.abs(V))), _TINY)
+            return _points_scale(V)
+        if "scale" in self._cache:
+            return self._cache["scale"]
         P = self.normalized()
-        return max(float(np.max(np.abs(P.h))) if P.h.size else 0.0, _TINY)
+        if "scale" in P._cache:
+            out = P._cache["scale"]
+        elif P.n_constraints == 0:
+            out = _TINY
+        else:
+            lo, up = P._bbox()
+            if np.all(np.isfinite(lo)) and np.all(np.isfinite(up)) and np.all(lo <= up):
+                out = _points_scale(np.array([lo, up]))
+            else:
+                out = max(float(np.max(np.abs(P.h))), _TINY)
+        self._cache["scale"] = P._cache["scale"] = out
+        return out
+
+    def _bbox(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding box ``(lower, upper)``: the support in -e_i and e_i (``inf`` entries if
+        unbounded that way; ``+inf``/``-inf`` reversed if empty). Cached."""
+        if "bbox" not in self._cache:
+            box = self.box()
+            if box is not None:
+                self._cache["bbox"] = box
+            else:
+                eye = np.eye(self.dim)
+                up = np.array([self.support(e) for e in eye])
+                lo = np.array([-self.support(-e) for e in eye])
+                self._cache["bbox"] = (lo, up)
+        return self._cache["bbox"]
 
     def tol(self, rtol: float = DEFAULT_RTOL) -> float:
         """Absolute tolerance ``rtol * scale()`` for this polytope."""
@@ -113,6 +144,10 @@ class Polytope:
         else:
             keep = ~zero
             out = Polytope(self.H[keep] / norms[keep, None], self.h[keep] / norms[keep])
+            # the same set: what is known of it carries over
+            for k in ("vertices", "scale", "bbox"):
+                if k in self._cache:
+                    out._cache[k] = self._cache[k]
         out._cache["normalized"] = out
         self._cache["normalized"] = out
         return out
@@ -201,6 +236,9 @@ class Polytope:
     def is_empty(self, rtol: float = DEFAULT_RTOL) -> bool:
         """True if no point satisfies ``H x <= h + tol``."""
         key = ("empty", rtol)
+        V = self._cache.get("vertices")
+        if V is not None and V.size:
+            return False
         if key not in self._cache:
             P = self.normalized()
             self._cache[key] = P.n_constraints > 0 and solve_lp(
@@ -215,17 +253,19 @@ class Polytope:
     def is_bounded(self) -> bool:
         """True if the support function is finite in every coordinate direction (or empty)."""
         if "bounded" not in self._cache:
-            eye = np.eye(self.dim)
-            self._cache["bounded"] = self.is_empty() or all(
-                np.isfinite(self.support(s * e)) for e in eye for s in (1.0, -1.0))
+            if "vertices" in self._cache:
+                self._cache["bounded"] = True
+            else:
+                lo, up = self._bbox()
+                self._cache["bounded"] = bool(
+                    (np.all(np.isfinite(lo)) and np.all(np.isfinite(up))) or self.is_empty())
         return self._cache["bounded"]
 
     def contains_point(self, x: np.ndarray, rtol: float = DEFAULT_RTOL) -> bool:
         """True if ``H x <= h + tol``."""
         P = self.normalized()
-        # h + tol, asked for at every step of a run; tol follows scale(), which changes
-        # once the vertices are known
-        key = ("contains_bound", rtol, "vertices" in P._cache)
+        # h + tol, asked for at every step of a run (scale() is a property of the set)
+        key = ("contains_bound", rtol)
         bound = P._cache.get(key)
         if bound is None:
             bound = P._cache[key] = P.h + P.tol(rtol)
@@ -250,7 +290,12 @@ class Polytope:
             return False
         P = self.normalized()
         tol = rtol * max(P.scale(), other.scale())
-        V = other.vertices() if other.is_full_dim(rtol) and other.is_bounded() else None
+        V = None
+        if other.is_full_dim(rtol) and other.is_bounded():
+            try:
+                V = other.vertices()
+            except ValueError:  # Qhull refused a nearly flat set: the LPs below decide
+                V = None
         if V is not None and V.size:
             return bool(np.all(P.H @ V.T <= P.h[:, None] + tol))
         for Hi, hi in zip(P.H, P.h):
@@ -308,11 +353,22 @@ class Polytope:
         P = self.normalized()
         out = None
         c, r = P.chebyshev()
-        if c is not None and np.isfinite(r) and r > P.tol():
+        # Flat when the largest ball is below the tolerance of the set's scale; the scale
+        # is known from the vertices only once Qhull has run, so a ball that is tiny even
+        # against its own centre is refused first, and the rest checked after.
+        if c is not None and np.isfinite(r) and r > DEFAULT_RTOL * float(np.max(np.abs(c))):
             try:
                 out = HalfspaceIntersection(np.hstack([P.H, -P.h[:, None]]), c)
             except QhullError:
                 out = None
+            if out is not None:
+                pts = out.intersections
+                if not np.all(np.isfinite(pts)):
+                    pass  # unbounded: the callers check
+                elif r <= DEFAULT_RTOL * _points_scale(pts):
+                    out = None
+                elif "scale" not in P._cache:
+                    P._cache["scale"] = _points_scale(pts)
         self._cache["qhull"] = out
         return out
 
@@ -336,11 +392,10 @@ class Polytope:
             V = _unique_rows(np.array([[lo], [up]]), self.tol())
         else:
             hs = self._qhull()
-            if hs is None or not self.is_bounded():
+            if hs is None or not np.all(np.isfinite(hs.intersections)) or not self.is_bounded():
                 raise ValueError("vertex enumeration needs a bounded, full-dimensional polytope")
-            V = _unique_rows(hs.intersections, self.tol())
-            if not np.all(np.isfinite(V)):
-                raise ValueError("vertex enumeration needs a bounded polytope")
+            V = _unique_rows(hs.intersections,
+                             DEFAULT_RTOL * _points_scale(hs.intersections))
         self._cache["vertices"] = V
         return V
 
@@ -369,21 +424,32 @@ class Polytope:
         # Near-duplicate rows: normals compared without units (scaled by the set's scale, so
         # that the bin is rtol for normals and rtol * scale for offsets), and the tightest
         # row of each group is the one kept (sorted by offset first).
-        s = P.scale()
+        # Near-duplicate normals (binned at rtol, no units): the tightest row of each group
+        # is kept (sorted by offset first). No tolerance of the set's scale is needed here:
+        # that scale is known only from the vertices.
         order = np.argsort(P.h, kind="stable")
-        Hh = _unique_rows(np.hstack([P.H[order] * s, P.h[order, None]]), P.tol(rtol))
-        P = Polytope(Hh[:, :-1] / s, Hh[:, -1])
+        Hs, hs_ = P.H[order], P.h[order]
+        _, first = np.unique(np.round(Hs / (rtol * 10)), axis=0, return_index=True)
+        first = np.sort(first)
+        P = Polytope(Hs[first], hs_[first])
+        P._cache["normalized"] = P  # unit rows already
+        for k in ("scale", "bbox"):
+            if k in self._cache:
+                P._cache[k] = self._cache[k]
         budget.check("redundancy removal")
         hs = P._qhull()
         if hs is not None and np.all(np.isfinite(hs.intersections)):
-            V = _unique_rows(hs.intersections, P.tol(rtol))
-            tol = P.tol(rtol)
+            tol = rtol * _points_scale(hs.intersections)
+            V = _unique_rows(hs.intersections, tol)
             keep, touching = _facet_rows(P.H, P.h, V, tol)
             # The vertex test has an absolute tolerance: drop a row only if the kept rows
             # imply it (never enlarge the set by more than the tolerance).
             keep = _confirm_redundant(P, keep, touching, tol)
             out = Polytope(P.H[keep], P.h[keep])
             out._cache["vertices"] = V
+            # the same set, unit rows: its Chebyshev ball is P's
+            out._cache["normalized"] = out
+            out._cache["cheb"] = P.chebyshev()
             return out
         if P.is_empty(rtol):
             return Polytope(np.zeros((1, self.dim)), np.array([-1.0]))
@@ -473,6 +539,8 @@ class Polytope:
             except (ValueError, QhullError):
                 method = "fm"  # flat or unbounded: FM handles it
         P = Polytope(self.H[:, keep + drop], self.h)
+        if "scale" in self._cache:  # a permutation of the coordinates: the same magnitude
+            P._cache["scale"] = self._cache["scale"]
         for _ in drop:
             b = None if bounds is None else bounds(P.dim - 1 - len(keep))
             P = P.eliminate(P.dim - 1, b).minimal()
@@ -590,6 +658,11 @@ def _confirm_redundant(P: Polytope, keep: np.ndarray, touching: np.ndarray,
         keep[cand[worst]] = True
         cand = np.delete(cand, worst)
     return keep
+
+
+def _points_scale(V: np.ndarray) -> float:
+    """The largest |coordinate| of the points V (rows), at least tiny."""
+    return max(float(np.max(np.abs(V))), _TINY) if V.size else _TINY
 
 
 def _unique_rows(X: np.ndarray, tol: float) -> np.ndarray:

@@ -183,7 +183,8 @@ class SafeTimeRow:
 
 @dataclass
 class SafeTimeResult:
-    """α and the per-j table (rows up to the first empty X_j, or ``j_max``).
+    """α and the per-j table: rows up to the first j with X_j != C (which fixes α), or with
+    ``full_table`` up to the first empty X_j; at most ``j_max`` rows.
 
     ``capped``: X_j = C still held at the last horizon examined, ``j_max``, so α is only
     known to be ``>= alpha`` (``alpha == j_max``). ``complete`` is False when a budget
@@ -206,8 +207,13 @@ class SafeTimeResult:
 
 def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection"] = "vertex",
               j_max: int = 20, rtol: float = DEFAULT_RTOL,
-              on_row: Callable[[SafeTimeRow], None] | None = None) -> SafeTimeResult:
-    """α = max{j : X_j = C}, with the table of X_j for j = 1, 2, ... until X_j is empty.
+              on_row: Callable[[SafeTimeRow], None] | None = None,
+              full_table: bool = False) -> SafeTimeResult:
+    """α = max{j : X_j = C}, with the table of X_j for j = 1, 2, ...
+
+    The table stops at the first j with X_j != C: then α = j - 1 is known, since
+    X_{j+1} ⊆ X_j. With ``full_table`` it goes on until X_j is empty (the paper's Fig. 3
+    and Table I: how X_j shrinks past α).
 
     ``vertex``: a vertex v passes when its least slack is ``<= 10 * rtol * scale(C)``
     (tested at horizon j only if it passed at j - 1).
@@ -231,10 +237,9 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
     seqs = np.zeros((len(V), 0))  # each vertex's feasible sequence at the last horizon
     for j in range(1, j_max + 1):
         budget.check(f"safe time, horizon j = {j}")
-        empty, _ = feasible_set_empty(system, C, j, rtol)
-        if empty:
-            passed = 0
-        elif method == "vertex":
+        if method == "vertex":
+            # X_j = C when every vertex passes, so X_j is not empty then: the emptiness LP
+            # is needed only at a horizon where some vertex fails.
             if alive.any():
                 olc = open_loop_constraints(system, C, j)
                 idx = np.flatnonzero(alive)
@@ -248,9 +253,17 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
                     nxt[need] = sol
                 seqs = nxt
             passed = int(alive.sum())
+            empty = False
+            if passed < len(V):
+                empty, _ = feasible_set_empty(system, C, j, rtol)
+                passed = 0 if empty else passed
         elif method == "projection":
-            Xj = feasible_set(system, C, j)
-            passed = int(sum(Xj.contains_point(v, rtol * 10) for v in V))
+            empty, _ = feasible_set_empty(system, C, j, rtol)
+            if empty:
+                passed = 0
+            else:
+                Xj = feasible_set(system, C, j)
+                passed = int(sum(Xj.contains_point(v, rtol * 10) for v in V))
         else:
             raise ValueError(f"unknown method {method!r}")
         eq = passed == len(V)
@@ -259,20 +272,21 @@ def safe_time(system: System, C: Polytope, method: Literal["vertex", "projection
             on_row(rows[-1])
         if eq and alpha == j - 1:
             alpha = j
-        if empty:
+        if empty or (not eq and not full_table):
             break
     return SafeTimeResult(alpha, rows, method, capped=alpha == j_max)
 
 
 def _safe_time_in_worker(system: System, C: Polytope, method: str, j_max: int, rtol: float,
-                         progress: Callable[[object], None]) -> SafeTimeResult:
-    return safe_time(system, C, method, j_max, rtol, on_row=progress)  # type: ignore[arg-type]
+                         full_table: bool, progress: Callable[[object], None]) -> SafeTimeResult:
+    return safe_time(system, C, method, j_max, rtol, on_row=progress,  # type: ignore[arg-type]
+                     full_table=full_table)
 
 
 def safe_time_bounded(system: System, C: Polytope,
                       method: Literal["vertex", "projection"], j_max: int, time_budget_s: float,
                       memory_budget_bytes: float = budget.DEFAULT_MEMORY_BYTES,
-                      rtol: float = DEFAULT_RTOL) -> SafeTimeResult:
+                      rtol: float = DEFAULT_RTOL, full_table: bool = False) -> SafeTimeResult:
     """:func:`safe_time` in a forked worker killed after ``time_budget_s`` seconds.
 
     The projection method's Qhull calls cannot be interrupted in-process; here the answer
@@ -280,7 +294,7 @@ def safe_time_bounded(system: System, C: Polytope,
     ``complete=False``, the rows finished so far, and α computed from them (a lower bound
     unless a row already failed).
     """
-    run = budget.run_bounded(_safe_time_in_worker, (system, C, method, j_max, rtol),
+    run = budget.run_bounded(_safe_time_in_worker, (system, C, method, j_max, rtol, full_table),
                              time_budget_s, memory_budget_bytes)
     if run.status == "done":
         return run.result
