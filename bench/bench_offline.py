@@ -95,6 +95,10 @@ PEER_J_MAX = 20
 #: ``polytope.projection`` solvers tried in turn for the peer's Algorithm 1 (None = auto).
 #: "esp" needs cvxopt.glpk (not installed); "exthull"/"iterhull" are what auto picks.
 PEER_PROJECTIONS: tuple[str | None, ...] = (None, "fm")
+#: For the large cases only Fourier-Motzkin: the automatic choice (vertex/iterated hulls in
+#: 6 + j dimensions) never finished a warm-up run there, and waiting for its time limit
+#: was a third of the bench's time.
+PEER_PROJECTIONS_LARGE: tuple[str | None, ...] = ("fm",)
 
 logging.getLogger("polytope").setLevel(logging.ERROR)  # "failed to import cvxopt.glpk"
 
@@ -473,7 +477,7 @@ def run_peer(task: str, path: Path, C_HH: tuple[np.ndarray, np.ndarray] | None,
 
 
 def bench_peer(path: Path, ours: dict, C: Polytope, repeats: int, limit_s: float,
-               budget_s: float) -> dict:
+               budget_s: float, projections: tuple[str | None, ...] = PEER_PROJECTIONS) -> dict:
     """Peer timings for one system file, checked against our results."""
     out: dict = {}
     rci = run_peer("rci", path, None, None, repeats, limit_s, budget_s)
@@ -498,7 +502,7 @@ def bench_peer(path: Path, ours: dict, C: Polytope, repeats: int, limit_s: float
         out["peer_alpha_on"] = "peer C∞"
     # polytope.projection's automatic choice first; Fourier-Motzkin if that fails or hangs.
     attempts = []
-    for solver in PEER_PROJECTIONS:
+    for solver in projections:
         log(f"  peer alpha: projection solver {solver or 'auto'}")
         al = run_peer("alpha", path, C_peer, solver, repeats, limit_s, budget_s)
         attempts.append({"solver": solver or "auto", "median_s": al.median_s,
@@ -545,7 +549,8 @@ def bench_case(name: str, repeats: int, limit_s: float, budget_s: float,
     ours.update(n=system.n, m=system.m, p=system.p)
     log(f"  ours: rci {ours['rci_s']:.4f} s, alpha {ours['alpha']} (vertex "
         f"{ours['alpha_vertex_s']:.4f} s, projection {fmt(ours['alpha_projection_s'], 's')})")
-    peer = bench_peer(path, ours, C, repeats, limit_s, budget_s)
+    peer = bench_peer(path, ours, C, repeats, limit_s, budget_s,
+                      PEER_PROJECTIONS_LARGE if large else PEER_PROJECTIONS)
     out = {"config": str(path.relative_to(REPO)), **ours, **peer}
     out["speedup_rci"] = ratio_or_none(out["peer_rci_s"], out["rci_s"])
     out["speedup_alpha"] = ratio_or_none(out["peer_alpha_s"], out["alpha_vertex_s"])
@@ -672,6 +677,7 @@ def profile_paper(name: str = "paper") -> None:
     from unittest import mock
 
     import aps_offline.polytope as poly_mod
+    import scipy.spatial
 
     path = CONFIGS[name]
 
@@ -689,8 +695,8 @@ def profile_paper(name: str = "paper") -> None:
                    (st_mod, "solve_lp_family"),
                "solve_lp_family (HiGHS, hot-started), from invariant":
                    (inv_mod, "solve_lp_family"),
-               "HalfspaceIntersection (Qhull)": (poly_mod, "HalfspaceIntersection"),
-               "ConvexHull (Qhull)": (poly_mod, "ConvexHull")}
+               "HalfspaceIntersection (Qhull)": (scipy.spatial, "HalfspaceIntersection"),
+               "ConvexHull (Qhull)": (scipy.spatial, "ConvexHull")}
     counts = dict.fromkeys(targets, 0)
 
     def counting(label: str, orig: Callable[..., Any]) -> Callable[..., Any]:
@@ -722,22 +728,31 @@ def profile_paper(name: str = "paper") -> None:
         print(f"  {label}: {c}")
 
 
+def _cpu_with_children() -> float:
+    """CPU seconds of this process and of its finished (forked) children."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
-    ap.add_argument("--peer-time-limit", type=float, default=60.0,
-                    help="seconds allowed for one run of a peer task (default 60)")
-    ap.add_argument("--peer-budget", type=float, default=300.0,
-                    help="seconds after which a peer task stops starting new runs")
+    ap.add_argument("--peer-time-limit", type=float, default=20.0,
+                    help="seconds allowed for one run of a peer task (default 20)")
+    ap.add_argument("--peer-budget", type=float, default=40.0,
+                    help="seconds after which a peer task stops starting new runs (default 40)")
     ap.add_argument("--clock", choices=list(CLOCKS), default="wall",
                     help="wall time (default) or this process's CPU time, less sensitive to "
                          "other load on the machine")
     ap.add_argument("--large-repeats", type=int, default=1,
                     help="timed runs per figure for the large cases chain6, chain8 (default 1)")
-    ap.add_argument("--projection-budget", type=float, default=60.0,
-                    help="seconds for the projection cross-check of the large cases")
+    ap.add_argument("--projection-budget", type=float, default=5.0,
+                    help="seconds for the projection cross-check of the large cases (default "
+                         "5, as aps-offline's --cross-check-budget)")
     ap.add_argument("--cases", default="paper,six_state,chain6,chain8",
                     help="comma-separated subset of: " + ", ".join(CONFIGS))
     ap.add_argument("--profile", action="store_true",
@@ -754,10 +769,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile:
         profile_paper(cases[0])
         return 0
+    t_start = time.perf_counter()
     results = {c: bench_case(c, args.repeats, args.peer_time_limit, args.peer_budget,
                              args.large_repeats, args.projection_budget)
                for c in cases}
     info = meta(args.repeats, args.peer_time_limit, args.peer_budget, args.clock)
+    info["bench_wall_s"] = time.perf_counter() - t_start
+    info["bench_cpu_s_self_and_children"] = _cpu_with_children()
     if args.json:
         doc: dict = {"meta": info}
         if "paper" in results:
@@ -765,6 +783,8 @@ def main(argv: list[str] | None = None) -> int:
         doc.update({c: r for c, r in results.items() if c != "paper"})
         print(json.dumps(doc, indent=2))
     else:
+        print(f"# bench wall time {info['bench_wall_s']:.1f} s (CPU incl. forked children "
+              f"{info['bench_cpu_s_self_and_children']:.1f} s)")
         print(f"# {info['statistic']}; clock: {info['clock']}; load average "
               + " ".join(f"{x:.2f}" for x in info["load_average_1_5_15"])
               + f" on {info['cpu_count']} CPUs; library at {info['git_commit']}"
