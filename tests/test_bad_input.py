@@ -216,5 +216,9 @@ def test_bad_input(name: str, tmp_path: Path, recorded: Path) -> None:
     line = assert_one_line_error(cli(case.tool, *args), *case.needles)
     for a in case.absent:
         assert a not in line, line
-    if case.tool == "aps-run":  # refused before any node started
-        assert not (d / "out" / "params.yaml").exists()
+    if case.tool == "aps-run":  # refused before any node started, nothing written
+        out = Path(args[len(args) - 1 - args[::-1].index("--out") + 1])  # the last --out wins
+        given = dict(case.files).get(out.name) if out.parent == d else None
+        if given is not None:  # --out names a file of the case: left as it was
+            assert out.is_file() and out.read_text() == given
+        assert not (out / "params.yaml").exists()

@@ -123,7 +123,10 @@ def test_iob_curve() -> None:
 def test_bolus_logic() -> None:
     calc = BolusCalculator(cr_g_per_u=10.0, cf_mg_dl_per_u=40.0)
     assert calc.bolus(60.0, 120.0) == pytest.approx(6.0)          # meal only
-    assert calc.bolus(60.0, 120.0) == pytest.approx(6.0)          # no correction 100..150
+    for g in (100.0, 101.0, 125.0, 149.0, 150.0):                 # no correction 100..150
+        assert calc.bolus(60.0, g) == pytest.approx(6.0), g
+    assert calc.bolus(60.0, 151.0) == pytest.approx(6.0 + 11.0 / 40)  # just above: (151-140)/40
+    assert calc.bolus(60.0, 99.0) == pytest.approx(6.0 - 1.0 / 40)    # just below: (99-100)/40
     assert calc.bolus(60.0, 200.0) == pytest.approx(6.0 + 1.5)    # + (200-140)/40
     assert calc.bolus(60.0, 80.0) == pytest.approx(6.0 - 0.5)     # (80-100)/40: less when low
     calc.record(1.5)                                              # 1.5 U just given
@@ -196,9 +199,12 @@ def test_robust_state_is_exact() -> None:
     for _ in range(50):
         z0 = st.z
         u = rng.uniform(-1, 2)
-        w = st.update(u, rng.uniform(60, 300))
+        cgm = rng.uniform(60, 300)
+        w = st.update(u, cgm)
         assert np.allclose(st.z, s.A @ z0 + s.B[:, 0] * u + s.E[:, 0] * w)
-        assert st.e + st.r + des.gb == pytest.approx(st.r + st.e + des.gb)
+        # the split is exact: insulin effect + residual + basal glucose is the CGM value
+        assert st.e + st.r + des.gb == pytest.approx(cgm, abs=1e-9)
+        assert st.e == pytest.approx(des.pe * z0[0] + des.ke * u)
 
 
 # ----- the study runner -----------------------------------------------------------------------
@@ -469,8 +475,14 @@ def test_unannounced_rise_gets_a_partial_correction_once() -> None:
         if meal_at is not None:
             loop.announce(meal_at, 40.0)
         boluses = []
+        calc = loop.calc
         for k, g in enumerate(glucose[1:]):
-            expect = UAM_FRACTION * loop.calc.bolus(0.0, loop.pred.glucose())
+            # The correction as the module docstring states it, written out here: a fraction
+            # of the pump-rounded full correction of the filtered glucose to the target, less
+            # the insulin on board (not the calculator's own bolus()).
+            full = max(0.0, (loop.pred.glucose() - calc.target) / calc.cf
+                       - max(calc.iob(), 0.0))
+            expect = UAM_FRACTION * calc.pump.bolus_units(calc.factor * full, 5.0)
             plan = loop.decide(k, glucose[k])
             boluses.append(plan.bolus_u)
             if plan.bolus_u > 0 and k != meal_at:

@@ -6,6 +6,7 @@ test: what a plan injects is counted here from the plan itself.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -46,6 +47,11 @@ def test_loss_guarantee_and_loss_tolerant_policy(tmp_path, name):
         assert s["state_violations"]["outside_W"] == 0
         assert s["faults_injected"] > 0
         assert s["bag_messages_lost"] == 0
+        # ... a check only as strong as the steps it covers: reported, and at least one
+        # whole plan (α + 1 steps); at 30 % the loop is lost and little more is covered
+        guaranteed = STEPS - s["unguaranteed_steps"]
+        print(f"{name} {s['policy']}: {guaranteed} of {STEPS} steps guaranteed")
+        assert guaranteed >= 4, (guaranteed, s["state_violations"])
     if name == "loss10":
         # At 30 % loss on every link both policies lose the loop (the pump's basal fallback
         # lets this model's near-triple-integrator dynamics run away; see the README), so
@@ -86,8 +92,15 @@ def test_controller_killed_and_restarted(tmp_path):
     assert s["node_restarts"] == len(plan.kills) == 1
     assert s["state_violations"]["inside_W_guaranteed"] == 0
     assert s["bag_messages_lost"] == 0
-    # While the controller is down the CGM keeps transmitting (retries), no schedule comes.
-    assert s["transmissions"] >= STEPS // 3
+    # While the controller is down the CGM keeps transmitting (retries: no acknowledgment
+    # comes), so around the kill it transmits on consecutive steps, which a clean
+    # self-triggered day (every gap α = 3, STEPS // 3 transmissions) never does.
+    kill, alpha = plan.kills[0], 3
+    lo, hi = kill["at_step"], kill["at_step"] + kill["restart_after"] + alpha
+    tx = s["transmission_steps"]
+    retried = [b for a, b in itertools.pairwise(tx) if b - a == 1 and lo <= b <= hi]
+    assert len(retried) >= 2, (retried, [t for t in tx if lo - alpha <= t <= hi])
+    assert s["transmissions"] > STEPS // 3
 
 
 def test_disturbance_outside_W_switches_to_every_step(tmp_path):

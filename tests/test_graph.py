@@ -128,6 +128,11 @@ def test_realtime_mode(tmp_path, design):
     assert s["deliveries"] == 20
     assert s["state_violations"]["inside_W_guaranteed"] == 0
     assert s["deliveries_outside_U"] == 0
+    # ... and that check covered most of the run: 0.5 s per step is ~100 times what a
+    # decision takes, so even on a loaded machine at most a few late schedules fall back
+    guaranteed = 20 - s["unguaranteed_steps"]
+    print(f"realtime: {guaranteed} of 20 steps guaranteed, {s['fallback_steps']} fallback")
+    assert guaranteed >= 10, (guaranteed, s["fallback_steps"], s["deliveries_not_applied"])
 
 
 def _node(module: str, params: dict, tmp_path: Path) -> subprocess.CompletedProcess:

@@ -10,6 +10,7 @@ directly with the same insulin, and the cohort's metrics recomputed from its tra
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import os
 import subprocess
@@ -113,7 +114,10 @@ def test_model_gain_against_the_simulator():
     drop = row.Gb - p.observation.Gsub
     tdi = float(QUEST.loc[QUEST.Name == "adolescent#001", "TDI"].iloc[0])
     model_drop = -mapping.steady_state_gain_per_u_per_h(mapping.vh_gain(tdi)) * 0.1
-    assert 1.0 < drop / model_drop < 4.0
+    assert model_drop == pytest.approx(1800.0 / tdi * 0.1, rel=1e-12)  # one CF per U/h
+    # simglucose's drop is 2.3 CF (11.3 / 4.9 mg/dL, deterministic: no sensor noise in
+    # Gsub); +-13 % around it, so that a gain off by a third (a 1200 or 2400 rule) fails
+    assert 2.0 < drop / model_drop < 2.6, (drop, model_drop)
 
 
 def test_fast_patient_is_simglucose_patient():
@@ -273,11 +277,19 @@ def test_cohort_two_patients_two_hours(tmp_path, design, capsys):
             assert tr["transmissions"] == list(range(24))
         else:
             assert np.all(np.diff(tr["transmissions"]) <= design.alpha)
-        # Transmissions are every step exactly while the state is outside C∞.
+        # Transmissions are every step exactly while the state is outside C∞: a
+        # transmission whose state is outside is followed by one at the next step, and
+        # (self-triggered) one whose state is inside by a gap of alpha.
         P = design.C.normalized()
-        n_out = sum(bool(np.any(P.H @ np.asarray(x) > P.h + 1e-6 * np.max(np.abs(P.h))))
-                    for x in tr["state"])
-        assert int(r["outside_cinf_steps"]) == n_out
+        outside = [bool(np.any(P.H @ np.asarray(x) > P.h + 1e-6 * np.max(np.abs(P.h))))
+                   for x in tr["state"]]
+        assert int(r["outside_cinf_steps"]) == sum(outside)
+        txs = tr["transmissions"]
+        for a, b in itertools.pairwise(txs):
+            if outside[a]:
+                assert b == a + 1, (a, b)
+            elif r["policy"] == "self-triggered":
+                assert b == a + design.alpha, (a, b)
     med = [r for r in rows if r["patient"] == "median"]
     assert [m["policy"] for m in med] == ["periodic", "self-triggered"]
     for m in med:

@@ -5,7 +5,6 @@ from an impulse response simulated here with scipy, the pump's limits from simgl
 
 from __future__ import annotations
 
-import copy
 import itertools
 from pathlib import Path
 
@@ -128,17 +127,40 @@ def _loop(design: Path, g0: float, meal_at: int | None = None):
     return des, loop
 
 
+def _docstring_bolus(uam, recent: list[float], iob: float, factor: float,
+                     since_last: int) -> float:
+    """Steps 1-4 of aps_controller.uam's docstring, written out here from the text (not the
+    module's code): the correction [U] for the filtered glucose ``recent`` (oldest first)."""
+    c = uam.cfg
+    n, m = c.rise_steps, c.recent_steps
+    if len(recent) <= n or since_last < c.gap_steps:
+        return 0.0
+    g = recent[-1]
+    r, r_recent = (g - recent[-1 - n]) / n, (g - recent[-1 - m]) / m
+    if not (g >= c.above_mg_dl and r >= c.rise_mg_dl_per_step
+            and r_recent >= c.rise_mg_dl_per_step):
+        return 0.0
+    projected = min(g + min(r, r_recent) * c.project_steps / 2, c.cap_mg_dl) \
+        - uam.cf * max(iob, 0.0)
+    units = min(factor * c.fraction * (projected - c.target_mg_dl) / uam.cf,
+                uam.max_iob_u - iob)
+    return uam.pump.bolus_units_at_most(units, 5.0) if units > 0 else 0.0
+
+
 def _run(loop, glucose: list[float], basal: float, meal_at: int | None = None) -> list[float]:
     boluses = []
+    last = -10 ** 9  # step of the last correction
     for k, g in enumerate(glucose[1:]):
         expect = None
         if k != meal_at:
-            probe = copy.deepcopy(loop.uam)  # what the loop's correction would give now
-            expect = probe.bolus(k, loop._recent, loop.calc.iob(), loop.calc.factor)
+            expect = _docstring_bolus(loop.uam, list(loop._recent), loop.calc.iob(),
+                                      loop.calc.factor, k - last)
         plan = loop.decide(k, glucose[k])
         boluses.append(plan.bolus_u)
         if expect is not None and k - loop._last_meal_step >= np.ceil(DIA_MIN / 5.0):
-            assert plan.bolus_u == pytest.approx(expect)
+            assert plan.bolus_u == pytest.approx(expect), k
+            if plan.bolus_u > 0:
+                last = k
         loop.advance(basal, plan.bolus_u / 5.0, g)
     return boluses
 
@@ -150,6 +172,8 @@ def test_loop_corrects_an_unannounced_rise_but_not_an_announced_meals() -> None:
     given_ = [k for k, b in enumerate(_run(loop, rise, basal)) if b > 0]
     assert given_, "a 10 mg/dL per 5 min rise is an unannounced meal"
     assert all(b - a >= loop.uam.cfg.gap_steps for a, b in itertools.pairwise(given_))
+    # (in the loop these corrections are set by step 4's insulin-on-board bound, which the
+    # comparison with the docstring's steps checks; steps 2-3 are unit-tested above)
     # The same rise after an announced meal's bolus is that meal's: no correction within DIA.
     des, loop = _loop(DESIGNS[0], 150.0, meal_at=0)
     b_meal = _run(loop, [150.0] * 20 + rise, basal, meal_at=0)
