@@ -5,6 +5,7 @@ from __future__ import annotations
 import faulthandler
 import signal
 import sys
+import traceback
 from collections.abc import Callable
 from typing import Any
 
@@ -49,19 +50,33 @@ def enable_stack_dumps() -> None:
     faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
 
 
+#: How long after SIGINT/SIGTERM a node may still be inside a callback (or its construction)
+#: before it leaves without waiting for it [s]: a node busy in a long computation (a design
+#: whose safe time is searched up to a huge cap, a solver that does not converge) would
+#: otherwise honour the signal only when the computation ends, and a harness that is gone
+#: (its SIGKILL never comes) would leave it spinning.
+STOP_GRACE_S = 1.5
+
+
 class StopRequest:
-    """SIGINT and SIGTERM as a flag that wakes the executor (no polling, no rclpy handler).
+    """SIGINT and SIGTERM as a flag that wakes the executor (no polling, no rclpy handler),
+    with a deadline on the node's answer.
 
     A Python signal handler runs only between bytecodes of the main thread, never while it
     waits inside the executor. So the handler only records the signal; the C-level part of
     Python's signal module also writes the signal number to a pipe (``set_wakeup_fd``), and a
     small thread blocked on that pipe hands the executor an empty task (``create_task`` is
     thread-safe and wakes any rclpy executor, the events executor too), which ends the wait.
-    Install before the node exists (a signal during start-up is kept), :meth:`attach` the
-    executor once it exists, :meth:`detach` before it is shut down.
+    The same thread then gives the main thread :data:`STOP_GRACE_S` to get out of its spin
+    loop (:meth:`leaving`); a main thread still inside a callback or still building the node
+    then is a computation nobody waits for: the process exits at once with 128 + the signal
+    number, as if the signal had killed it (nothing of it was persisted half-way: outputs are
+    written only after :meth:`leaving`). Install before the node exists (a signal during
+    start-up is kept and bounded too), :meth:`attach` the executor once it exists,
+    :meth:`detach` before it is shut down.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, grace_s: float = STOP_GRACE_S) -> None:
         import os
         import threading
 
@@ -70,26 +85,37 @@ class StopRequest:
         # node sees the flag and tears down before the thread wakes).
         self._lock = threading.Lock()
         self._executor: Any = None
+        self._left = threading.Event()
+        self._grace_s = grace_s
         self._r, w = os.pipe()
         os.set_blocking(w, False)
         signal.set_wakeup_fd(w, warn_on_full_buffer=False)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda s, _f: self.signals.append(s))
+        threading.Thread(target=self._watch, name="stop-request", daemon=True).start()
+
+    def _watch(self) -> None:
+        import os
+
+        signum = os.read(self._r, 1)[0]  # blocks, GIL released, until the first signal
+        with self._lock:
+            if self._executor is not None:
+                self._executor.create_task(lambda: None)
+        if not self._left.wait(self._grace_s):
+            print(f"[node_main] {signal.strsignal(signum)}: still busy {self._grace_s:g} s later (inside a "
+                  "callback or the node's construction); exiting without waiting for it",
+                  file=sys.stderr, flush=True)
+            os._exit(128 + signum)
 
     def attach(self, executor: Any) -> None:
-        """Wake ``executor`` when a signal arrives (now, if one came already)."""
-        import os
-        import threading
+        """Wake ``executor`` when a signal arrives."""
+        with self._lock:
+            self._executor = executor
 
-        self._executor = executor
-
-        def wake() -> None:
-            os.read(self._r, 1)  # blocks, GIL released, until the first signal
-            with self._lock:
-                if self._executor is not None:
-                    self._executor.create_task(lambda: None)
-
-        threading.Thread(target=wake, name="stop-request", daemon=True).start()
+    def leaving(self) -> None:
+        """The main thread is out of its spin loop: what follows (drain, finish) is the
+        node's orderly exit, which the grace deadline does not cut."""
+        self._left.set()
 
     def detach(self) -> None:
         """No more wake-ups: the executor is about to be shut down."""
@@ -98,6 +124,39 @@ class StopRequest:
 
     def __bool__(self) -> bool:
         return bool(self.signals)
+
+
+def leave(code: int) -> None:
+    """End a node process once its outputs are persisted: flush Python's streams and
+    ``os._exit(code)``, without tearing down rclpy (executor, node, context).
+
+    Why not ``destroy_node`` and ``rclpy.shutdown``: the last node of a context destroys the
+    DDS participant, and rmw_fastrtps's ``destroy_participant`` starts with Fast DDS's
+    ``DomainParticipant::set_listener(nullptr)``, which waits, with an infinite timeout, for
+    the discovery callbacks in flight to return. In the PyPI wheels (Fast DDS 2.14, built for
+    glibc 2.28, which has no ``pthread_cond_clockwait``) that wait on a ``steady_clock``
+    deadline of ``time_point::max()`` becomes an overflowed ``system_clock`` deadline: each
+    ``wait_until`` returns at once and the predicate loop spins, re-taking the participant's
+    ``mtx_gs_``, while the receive thread whose callback is in flight needs that very mutex to
+    count itself out (``MyRTPSParticipantListener::Sentry``'s destructor) and is starved
+    (eProsima/Fast-DDS#6513). A callback is in flight whenever a peer's departure is being
+    processed, i.e. exactly when the other nodes of the run stop at the same moment: the hang
+    seen in tests/test_loss_levels.py (main thread in ``set_listener``, a ``dds.udp`` thread
+    waiting on a mutex in ``onWriterDiscovery``). A node that leaves by ``_exit`` never calls
+    ``set_listener``; it also sends no departure announcements, so the harness's own
+    participant, destroyed once every node process has exited, is destroyed in a silent
+    domain with no callback in flight. The kernel closes the sockets; the peers forget the
+    participant when its lease ends. What is skipped is only rclpy's bookkeeping (and the
+    last seconds of the spdlog file under ~/.ros/log; the node's stderr has every line).
+    """
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 #: Longest single wait of a node's spin loop [s] (see run_node: a work-around, not a poll).
@@ -111,7 +170,9 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     SIGINT, SIGTERM and the parent's death (:func:`die_with_parent`) end the spin loop
     between two callbacks (:class:`StopRequest`); then ``node.drain(executor)`` (if defined:
     the recorder and the bridge take what DDS has already delivered) and ``node.finish()`` (if
-    defined) run, and only then is the context torn down, all on this thread.
+    defined) run, all on this thread, and the process ends without tearing rclpy down
+    (:func:`leave`: why that is what makes shutdown unable to hang). A node still inside a
+    callback :data:`STOP_GRACE_S` after the signal is not waited for (:class:`StopRequest`).
 
     Why not rclpy's own handlers (``SignalHandlerOptions.ALL``): on SIGINT they raise
     KeyboardInterrupt in this thread *and* call ``rcl_shutdown`` on the context from rclpy's
@@ -133,8 +194,7 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         node = factory()
     except ParamError as exc:
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {exc}")
-        rclpy.try_shutdown()
-        return EXIT_BAD_PARAMS
+        leave(EXIT_BAD_PARAMS)
     # rclpy's C++ events executor: the wait-set executors rebuild their wait set over every
     # entity of the node at each wait, about half of a node's CPU per lockstep step (the
     # recorder and bridge subscribe to every topic: more). Its spin(), and spin_once()
@@ -144,23 +204,26 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     executor = EventsExecutor()
     executor.add_node(node)
     stop.attach(executor)
+    code = 0
     try:
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        stop.leaving()
         drain = getattr(node, "drain", None)
         if drain is not None:
             drain(executor)
     except ExternalShutdownException:
         pass
-    finally:
-        stop.detach()
-        finish = getattr(node, "finish", None)
-        if finish is not None:
-            finish()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    except Exception:  # a callback failed: its traceback, then the same exit (code 1)
+        traceback.print_exc()
+        code = 1
+    stop.leaving()
+    stop.detach()
+    finish = getattr(node, "finish", None)
+    if finish is not None:
+        finish()
+    leave(code)  # every output is written: no rclpy teardown (see leave)
+    return code
 
 
 def take_backlog(sub: Any, callback: Callable[[Any], None], limit: int) -> int:
