@@ -104,8 +104,12 @@ foxglove-check: $(STAMPS)/foxglove-check
 lint: venv
 	$(VENV)/bin/ruff check offline tests bench ros2_ws/src
 
+# The test files run on two pytest-xdist workers, each file whole on one worker (its module
+# fixtures made once); graph runs lease distinct ROS domains, so two run at once. TEST_WORKERS=0
+# runs them in this process, one after another.
+TEST_WORKERS ?= 2
 test: pkgs lint foxglove-check
-	APS_REQUIRE_ROS=1 $(VPY) -m pytest -q tests
+	APS_REQUIRE_ROS=1 $(VPY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile tests
 
 # The whole fault matrix N times in a row (a flaky fault test is a product bug).
 N ?= 10

@@ -15,7 +15,7 @@ import os
 import time
 from pathlib import Path
 
-import aps_study.tasks as tasks
+from aps_study import tasks
 
 _execute = tasks.execute
 GATE_ENV = "APS_TEST_GATE"

@@ -3,7 +3,8 @@
 One table: each row is a command (``aps-run`` or ``aps-bag``), the files it is given and what
 the single error line must name. ``aps-run`` rows must fail before any node starts (the
 harness writes ``params.yaml`` just before it starts the nodes, so it must not exist). The
-``aps-bag`` rows use a bag recorded here by a short ``aps-run``; the truncated-bag row
+``aps-bag`` rows use a copy of the bag of the session's shared self-triggered day
+(tests/conftest.py, ``paper_run``: a real recorded run); the truncated-bag row
 instead checks that ``aps-bag count`` says the bag is incomplete and counts only over the
 steps it covers, compared with the complete bag's own transmissions.
 """
@@ -24,7 +25,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "offline/configs/paper.yaml"
 DAY = ROOT / "scenarios/paper_day.yaml"
-BAG_STEPS = 120  # long enough for several MCAP chunks, so a cut file loses whole steps
+BAG_STEPS = 288  # the shared day: several MCAP chunks, so a cut file loses whole steps
 MODULES = {"aps-run": "aps_bringup.run", "aps-bag": "aps_bag.cli"}
 
 
@@ -46,13 +47,11 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> s
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory) -> Path:
-    """A bag recorded by a real run (the directory of that run)."""
-    out = tmp_path_factory.mktemp("bag_run") / "run"
-    p = cli("aps-run", "--config", PAPER, "--scenario", DAY, "--steps", BAG_STEPS,
-            "--policy", "self-triggered", "--out", out)
-    assert p.returncode == 0, p.stderr[-2000:]
-    return out
+def recorded(paper_run) -> Path:
+    """A bag recorded by a real run (the directory of that run; shared: copy before use)."""
+    s = paper_run("self-triggered")
+    assert s["steps"] == BAG_STEPS
+    return Path(s["out_dir"])
 
 
 # ----- the table ------------------------------------------------------------------------------

@@ -42,13 +42,9 @@ def _run(out: Path, policy: str, steps: int = STEPS, **kw) -> dict:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> dict[str, dict]:
-    base = tmp_path_factory.mktemp("bag_runs")
-    return {
-        "self-triggered": _run(base / "st", "self-triggered"),
-        "periodic": _run(base / "periodic", "periodic"),
-        "lambda1": _run(base / "lambda1", "schedule", steps=60, schedule=LAMBDA1),
-    }
+def runs(paper_run) -> dict[str, dict]:
+    """The session's shared recorded runs (tests/conftest.py; copy a bag before changing it)."""
+    return {name: paper_run(name) for name in ("self-triggered", "periodic", "lambda1")}
 
 
 def _bag(summary: dict) -> Path:

@@ -45,8 +45,8 @@ def _in_set(C, x: np.ndarray) -> bool:
     return bool(np.all(P.H @ x <= P.h + 1e-6 * np.max(np.abs(P.h))))
 
 
-def test_self_triggered_day(tmp_path, design):
-    s = _run(tmp_path, "self-triggered")
+def test_self_triggered_day(paper_run, design):
+    s = paper_run("self-triggered")  # the session's shared run (tests/conftest.py)
     alpha = design.alpha
     assert alpha == 3  # the paper's safe time
     tx = s["transmission_steps"]
@@ -90,16 +90,17 @@ def test_self_triggered_day(tmp_path, design):
         assert (Path(s["out_dir"]) / f).is_file()
 
 
-def test_periodic_day(tmp_path):
-    s = _run(tmp_path, "periodic")
+def test_periodic_day(paper_run):
+    s = paper_run("periodic")
     assert s["transmissions"] == STEPS
     assert s["transmission_steps"] == list(range(STEPS))
     assert s["state_violations_total"] == 0 and s["fallback_steps"] == 0
 
 
-def test_lambda1_schedule(tmp_path, design):
+def test_lambda1_schedule(paper_run, design):
     lam1 = [0, 2, 4, 7, 10]
-    s = _run(tmp_path, "schedule", steps=60, schedule=lam1)
+    s = paper_run("lambda1")
+    assert s["config"]["schedule"] == lam1 and s["steps"] == 60
     assert s["transmission_steps"] == extend_schedule(lam1, 60)
     assert s["max_gap"] <= design.alpha
     assert s["state_violations_total"] == 0 and s["fallback_steps"] == 0

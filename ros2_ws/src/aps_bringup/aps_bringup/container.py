@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 from collections.abc import Iterable
 from typing import Any
 
@@ -89,7 +90,7 @@ def destroy_nodes(nodes: dict[str, Any], executor: Any | None = None) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-container``: build the listed nodes, spin until SIGINT/SIGTERM."""
     import rclpy
-    from aps_common.node_main import StopRequest, enable_stack_dumps
+    from aps_common.node_main import StopRequest, die_with_parent, enable_stack_dumps, leave
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -108,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=[argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()  # as a node process stops (aps_common.node_main.run_node)
     enable_stack_dumps()
+    die_with_parent()
     executor = SingleThreadedExecutor()
     stop.attach(executor)
     nodes: dict[str, Any] = {}
@@ -116,17 +118,19 @@ def main(argv: list[str] | None = None) -> int:
         build_nodes(names, executor, nodes)
         while not stop and rclpy.ok():
             executor.spin_once()
+        stop.leaving()
         if "recorder" in nodes:
             nodes["recorder"].drain(executor)
     except ComposeError as exc:
         print(f"aps-container: error: {exc}", file=sys.stderr)
         code = 2
-    finally:
-        stop.detach()
-        stop_nodes(nodes, executor)
-        executor.shutdown()
-        destroy_nodes(nodes)
-        rclpy.try_shutdown()
+    except Exception:  # noqa: BLE001 - a callback failed: its traceback, the same exit
+        traceback.print_exc()
+        code = 1
+    stop.leaving()
+    stop.detach()
+    stop_nodes(nodes, executor)  # the recorder's bag is finished here
+    leave(code)  # as a node process ends: no rclpy teardown (aps_common.node_main.leave)
     return code
 
 

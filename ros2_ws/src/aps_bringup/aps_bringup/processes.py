@@ -94,19 +94,19 @@ class Graph:
             self.down.discard(name)
             if name == RECORDER:  # a restarted recorder writes a second bag
                 cmd += ["-p", f"output:={self.workdir / f'bag_{self.restarts[name]}'}"]
+        # The node stays in this process's process group (no new session): whatever ends
+        # the run from outside as a group (a terminal's Ctrl-C, `timeout`, kill -- -PGID)
+        # reaches every node too; and it dies with this process (aps_common.node_main's
+        # die_with_parent) if this one is killed alone.
         with open(log, "ab") as f:
             self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=f,
-                                                stderr=subprocess.STDOUT,
-                                                start_new_session=True)
+                                                stderr=subprocess.STDOUT)
         self.logs[name] = log
 
     def kill(self, name: str) -> None:
         """SIGKILL a node (fault injection); it counts as down until :meth:`start`."""
         p = self.procs[name]
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+        p.kill()  # the node's pid (it shares this process's group)
         p.wait(timeout=30)
         self.down.add(name)
 
@@ -151,10 +151,7 @@ class Graph:
             if sig == signal.SIGKILL:
                 _dump_stacks(alive, logs or {})
             for p in alive:
-                try:
-                    os.killpg(p.pid, sig)
-                except ProcessLookupError:
-                    pass
+                p.send_signal(sig)  # the node's pid: it shares this process's group
             deadline = time.monotonic() + grace_s
             for p in alive:
                 try:

@@ -214,7 +214,7 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
             drain(executor)
     except ExternalShutdownException:
         pass
-    except Exception:  # a callback failed: its traceback, then the same exit (code 1)
+    except Exception:  # noqa: BLE001 - a callback failed: its traceback, then exit 1
         traceback.print_exc()
         code = 1
     stop.leaving()
