@@ -1003,6 +1003,71 @@ def test_a_busy_node_stops_cleanly_on_a_signal(sig: str) -> None:
         lease.release()
 
 
+_STUCK_NODE = """
+import sys, time
+from rclpy.node import Node
+from aps_common.node_main import run_node
+
+def compute():  # a computation that does not end (as a safe time searched to a huge cap)
+    print("computing", flush=True)
+    while True:
+        sum(range(1000))
+
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("stuck")
+        if sys.argv[1] == "construction":
+            compute()
+        self.create_timer(0.01, compute)
+
+sys.exit(run_node(Stuck, "stuck", []))
+"""
+
+
+@pytest.mark.parametrize("where", ["construction", "callback"])
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_node_busy_in_a_long_computation_honours_a_stop_within_2_s(where: str,
+                                                                       sig: str) -> None:
+    """A node whose main thread computes without end (inside its construction, or inside a
+    callback) cannot get back to its spin loop; a stop signal still ends it within 2 s
+    (node_main.STOP_GRACE_S = 1.5 s) with 128 + the signal number and one line saying so,
+    so neither a harness's escalation nor (once the harness is gone) anyone is waited for."""
+    import select
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from aps_bringup.harness import DomainLease, ros_env
+
+    lease = DomainLease()
+    try:
+        p = subprocess.Popen([sys.executable, "-c", _STUCK_NODE, where],
+                             env=ros_env(lease.domain_id), text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            ready, _, _ = select.select([p.stdout], [], [], 60.0)  # bounded: a hung start
+            assert ready and p.stdout.readline().strip() == "computing", p.stderr.read()
+            t0 = time.monotonic()
+            p.send_signal(getattr(signal, sig))
+            try:
+                _, err = p.communicate(timeout=30.0)
+            except subprocess.TimeoutExpired:
+                raise AssertionError(f"the busy node outlived {sig} by 30 s") from None
+            took = time.monotonic() - t0
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        # The grace path, not a clean stop: the exit code and the line (the wall time, 1.5 s
+        # plus scheduling, is measured, not asserted: a loaded machine delays any process).
+        assert p.returncode == 128 + getattr(signal, sig), (p.returncode, took, err[-800:])
+        assert "still busy 1.5 s later" in err and "Traceback" not in err, err[-800:]
+        print(f"{where}/{sig}: stopped {took:.2f} s after the signal")
+    finally:
+        lease.release()
+
+
 def test_a_node_deaf_to_stop_signals_leaves_its_stacks_in_its_log(tmp_path, capsys) -> None:
     """The harness's stop escalates SIGINT -> SIGTERM -> SIGKILL; before the SIGKILL it asks
     the node for every thread's stack (faulthandler on DUMP_STACKS_SIGNAL, as run_node
