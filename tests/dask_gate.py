@@ -17,7 +17,7 @@ from pathlib import Path
 
 from aps_study import tasks
 
-_execute = tasks.execute
+_execute = getattr(tasks.execute, "ungated", tasks.execute)  # imported twice: gate once
 GATE_ENV = "APS_TEST_GATE"
 
 
@@ -70,4 +70,5 @@ def execute(task: dict) -> dict:
     return _execute(task)
 
 
+execute.ungated = _execute  # type: ignore[attr-defined]
 tasks.execute = execute

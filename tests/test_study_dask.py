@@ -32,11 +32,14 @@ TIMEOUT_S = 120.0
 GATE_PRELOAD = str(Path(__file__).with_name("dask_gate.py"))
 
 
-def _gated_env(gate: Path) -> dict[str, str]:
-    """Environment of processes whose Dask workers (their own, or a LocalCluster's) run each
-    task behind ``gate``."""
-    return dict(os.environ, **{GATE_ENV: str(gate),
-                               "DASK_DISTRIBUTED__WORKER__PRELOAD": repr([GATE_PRELOAD])})
+def _gated_env(gate: Path, preload: bool = True) -> dict[str, str]:
+    """Environment of processes whose Dask workers run each task behind ``gate``: a client's
+    LocalCluster workers get the preload from Dask's configuration (``preload``); a ``dask
+    worker`` started here gets ``--preload`` instead (not both: it would gate twice)."""
+    env = dict(os.environ, **{GATE_ENV: str(gate)})
+    if preload:
+        env["DASK_DISTRIBUTED__WORKER__PRELOAD"] = repr([GATE_PRELOAD])
+    return env
 
 
 def _study(tmp: Path, name: str, seeds: list[int], policies: list[str], **extra) -> Path:
@@ -108,7 +111,7 @@ def cluster(tmp_path):
                 [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
                  "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}",
                  "--preload", GATE_PRELOAD],
-                stdout=log, stderr=log, env=_gated_env(gate)))
+                stdout=log, stderr=log, env=_gated_env(gate, preload=False)))
         _wait(lambda: _n_workers(address) == 2, "two workers")
         yield address, procs, gate
     finally:
@@ -155,7 +158,7 @@ def test_worker_killed_mid_study_every_task_once(tmp_path, cluster):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait(lambda: len(Dataset(out).status()) >= 2 and held(gate) >= 1,
-              "two finished tasks and one held", proc=client)
+              "two finished tasks and one held", TIMEOUT_S, proc=client)
         n_at_kill = len(Dataset(out).status())
         procs[1].send_signal(signal.SIGKILL)
         procs[1].wait(timeout=10)
@@ -198,7 +201,7 @@ def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
         signal.signal(signal.SIGINT, prev)
     try:
         _wait(lambda: len(Dataset(out).status()) >= 2 and held(gate) >= 1,
-              "two finished tasks and one held", proc=client)
+              "two finished tasks and one held", TIMEOUT_S, proc=client)
         client.send_signal(signal.SIGINT)
         _, stderr = client.communicate(timeout=60)
     finally:
