@@ -56,12 +56,20 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], dict]
     def get(name: str) -> dict:
         if name not in memo:
             out = shared / name
+            failed = shared / f"{name}.failed"
             with open(shared / f"{name}.lock", "w") as lock:
                 fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
                 done = out / "summary.json"
+                if failed.is_file():  # made once: a failed run fails its readers, not reruns
+                    pytest.fail(f"the shared run {name!r} failed: {failed.read_text()}")
                 if not done.is_file():  # summary.json is written last by the harness
-                    run(RunConfig(system_file=PAPER, scenario_file=DAY, out_dir=str(out),
-                                  record=True, connect_timeout_s=120.0, **PAPER_RUNS[name]))
+                    try:
+                        run(RunConfig(system_file=PAPER, scenario_file=DAY, out_dir=str(out),
+                                      record=True, connect_timeout_s=120.0,
+                                      **PAPER_RUNS[name]))
+                    except Exception as exc:
+                        failed.write_text(f"{type(exc).__name__}: {exc}")
+                        raise
                 memo[name] = {**json.loads(done.read_text()), "out_dir": str(out)}
         return memo[name]
 
