@@ -10,7 +10,7 @@ STAMPS := .stamps
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
 ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_study aps_design aps_viz $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-.PHONY: all venv ros pkgs run test lint soak clean designs study studies foxglove-check
+.PHONY: all venv ros oref0 pkgs run test lint soak clean designs study studies foxglove-check
 
 all: pkgs
 
@@ -45,7 +45,16 @@ $(STAMPS)/ros: $(STAMPS)/venv tools/build_ros.sh $(ROS_SOURCES)
 
 ros: $(STAMPS)/ros
 
-$(STAMPS)/pkgs: $(STAMPS)/ros $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
+# Issue 22: OpenAPS oref0 0.7.1 from npm, pinned by tools/oref0/package-lock.json (the oref0
+# and oref1 policies of aps-study run it through tools/oref0/worker.js).
+$(STAMPS)/oref0: tools/oref0/package.json tools/oref0/package-lock.json
+	@mkdir -p $(STAMPS)
+	cd tools/oref0 && npm ci --no-audit --no-fund --ignore-scripts --loglevel=error
+	@touch $@
+
+oref0: $(STAMPS)/oref0
+
+$(STAMPS)/pkgs: $(STAMPS)/ros $(STAMPS)/oref0 $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
 	$(PIP_INSTALL) -q --no-deps --no-build-isolation $(foreach p,$(ROS_PY_PKGS),-e ros2_ws/src/$(p))
 	@touch $@
 
@@ -70,6 +79,13 @@ UNANNOUNCED_DAYS ?= 2
 PARETO_PATIENTS ?= adolescent\#001,adolescent\#004,adolescent\#007,adolescent\#010,adult\#003,adult\#006,adult\#009,child\#002,child\#005,child\#008
 PARETO_DAYS ?= 2
 PARETO_POLICIES ?= periodic,fixed-2,fixed-3,fixed-4,fixed-6,fixed-8,fixed-12,self-triggered,self-triggered+guard,adaptive,adaptive+guard,bb,basal
+# Issue 22: OpenAPS oref0/oref1 (a Node decision every 5 min, ~40 ms CPU each: 12 s per
+# patient-day) on OREF_DAYS announced days, paired with our policies on the same days
+# (announced_oref_days), and on UNANNOUNCED_DAYS unannounced ones.
+OREF_DAYS ?= 1
+# On a shared 2-core machine the 30-patient oref runs did not fit the time budget: 12 patients
+# (#001-#003 of each group and the four worst of issue 22); OREF_PATIENTS=all for the cohort.
+OREF_PATIENTS ?= adolescent\#001,adolescent\#002,adolescent\#003,adolescent\#007,adult\#001,adult\#002,adult\#003,adult\#009,child\#001,child\#002,child\#003,child\#008
 designs: pkgs
 	$(VENV)/bin/aps-design identify --patient all --out designs
 
@@ -77,6 +93,14 @@ study: pkgs
 	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --out results/clinical/announced
 	$(VENV)/bin/aps-study --days $(UNANNOUNCED_DAYS) --no-announce \
 		--policies periodic,self-triggered,adaptive,basal --out results/clinical/unannounced
+	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies self-triggered,bb \
+		--patients '$(OREF_PATIENTS)' --out results/clinical/announced_oref_days
+	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies oref1 --patients '$(OREF_PATIENTS)' \
+		--out results/clinical/oref/announced
+	$(VENV)/bin/aps-study --days $(UNANNOUNCED_DAYS) --no-announce --policies oref1 \
+		--patients '$(OREF_PATIENTS)' --out results/clinical/oref/unannounced
+	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies oref0 --patients '$(OREF_PATIENTS)' \
+		--out results/clinical/oref/announced_oref0
 	$(VENV)/bin/python bench/bench_study.py --clinical --from results/clinical/announced/study.json
 	$(VENV)/bin/python bench/bench_study.py --clinical --json > results/clinical/bench_study.json
 	$(VENV)/bin/aps-study --patients $(PARETO_PATIENTS) --days $(PARETO_DAYS) \

@@ -191,6 +191,96 @@ def _pareto(st: dict, designs: dict | None) -> list[str]:
           len(al) - len(caps) >= 25)
     return L + out
 
+#: The international consensus's per-patient targets (Battelino et al. 2019, adults with type 1
+#: diabetes): (row key, comparison, limit, label).
+CONSENSUS = (("tir_70_180_pct", ">", 70.0, "TIR > 70 %"), ("below_70_pct", "<", 4.0, "< 70 < 4 %"),
+             ("below_54_pct", "<", 1.0, "< 54 < 1 %"), ("above_180_pct", "<", 25.0,
+                                                        "> 180 < 25 %"),
+             ("above_250_pct", "<", 5.0, "> 250 < 5 %"), ("cv_pct", "<=", 36.0, "CV <= 36 %"))
+
+
+def _meets(r: dict, key: str, op: str, lim: float) -> bool:
+    v = r[key]
+    return v > lim if op == ">" else v < lim if op == "<" else v <= lim
+
+
+def consensus_table(studies: list[tuple[str, dict]]) -> list[str]:
+    """Patients meeting each consensus target, per policy of each study (label, study)."""
+    out = ["| study | policy | patients | " + " | ".join(c[3] for c in CONSENSUS)
+           + " | all six | min TIR % | max < 70 % | max < 54 % |",
+           "|---|---|---|" + "---|" * (len(CONSENSUS) + 4)]
+    for label, st in studies:
+        for pol in st["meta"]["policies"]:
+            rows = [r for r in st["rows"] if r["policy"] == pol]
+            if not rows:
+                continue
+            n = [sum(_meets(r, *c[:3]) for r in rows) for c in CONSENSUS]
+            both = sum(all(_meets(r, *c[:3]) for c in CONSENSUS) for r in rows)
+            out.append(f"| {label} | {pol} | {len(rows)} | " + " | ".join(map(str, n))
+                       + f" | {both} | {min(r['tir_70_180_pct'] for r in rows):.1f} | "
+                       f"{max(r['below_70_pct'] for r in rows):.2f} | "
+                       f"{max(r['below_54_pct'] for r in rows):.2f} |")
+    return out
+
+
+def _rows(st: dict, pol: str) -> dict[str, dict]:
+    return {r["patient"]: r for r in st["rows"] if r["policy"] == pol}
+
+
+def _same_days(a: dict, b: dict) -> bool:
+    keys = ("seed", "days", "announce", "scenario", "designs")
+    return all(a["meta"].get(k) == b["meta"].get(k) for k in keys)
+
+
+def oref_comparison(ours: dict, oref: dict, unannounced: bool) -> list[str]:
+    """Self-triggered against oref1 on the same patients and days (paired over patients)."""
+    if not _same_days(ours, oref):
+        raise SystemExit("clinical_report: the oref and our study files differ in seed, days, "
+                         "scenario, designs or announce: no paired comparison")
+    st, o1 = _rows(ours, "self-triggered"), _rows(oref, "oref1")
+    pats = sorted(set(st) & set(o1))
+    out = [("| quantity | self-triggered | oref1 | paired median (ours − oref1), patients "
+           "worse / better |"), "|---|---|---|---|"]
+    worse = {"tir_70_180_pct": -1, "below_70_pct": 1, "below_54_pct": 1, "above_180_pct": 1,
+             "above_250_pct": 1, "cv_pct": 1}
+    for key, name in (("tir_70_180_pct", "TIR 70-180 %"), ("below_70_pct", "< 70 %"),
+                      ("below_54_pct", "< 54 %"), ("above_180_pct", "> 180 %"),
+                      ("above_250_pct", "> 250 %"), ("cv_pct", "CV %"),
+                      ("insulin_u_per_day", "insulin U/day"), ("transmissions", "transmissions")):
+        d = np.array([st[p][key] - o1[p][key] for p in pats])
+        wb = ""
+        if key in worse:
+            wb = f" ({int(np.sum(worse[key] * d > 0))} / {int(np.sum(worse[key] * d < 0))})"
+        out.append(f"| {name} | {np.median([st[p][key] for p in pats]):.2f} | "
+                   f"{np.median([o1[p][key] for p in pats]):.2f} | {np.median(d):+.2f}{wb} |")
+    dt = float(np.median([st[p]["tir_70_180_pct"] - o1[p]["tir_70_180_pct"] for p in pats]))
+    m70 = (float(np.median([st[p]["below_70_pct"] for p in pats])),
+           float(np.median([o1[p]["below_70_pct"] for p in pats])))
+    red = float(np.median([100 * (1 - st[p]["transmissions"] / o1[p]["transmissions"])
+                           for p in pats]))
+    out += ["", "| target | measured | met |", "|---|---|---|"]
+
+    def t(name: str, val: str, ok: bool) -> None:
+        out.append(f"| {name} | {val} | {'met' if ok else 'NOT met'} |")
+
+    if unannounced:
+        mt = (float(np.median([st[p]["tir_70_180_pct"] for p in pats])),
+              float(np.median([o1[p]["tir_70_180_pct"] for p in pats])))
+        t("self-triggered median TIR >= 70 %", f"{mt[0]:.1f} %", mt[0] >= 70)
+        t("self-triggered median TIR >= oref1's - 1 point",
+          f"{mt[0]:.1f} % vs {mt[1]:.1f} %", mt[0] >= mt[1] - 1)
+    else:
+        t("paired TIR (self-triggered − oref1) >= −1 point", f"{dt:+.2f}", dt >= -1)
+        t("median time < 70: self-triggered <= oref1", f"{m70[0]:.2f} % vs {m70[1]:.2f} %",
+          m70[0] <= m70[1])
+        t(">= 90 % fewer transmissions than oref1 (5-min CGM)",
+          f"{red:.1f} % fewer (median over patients)", red >= 90)
+    m = oref["meta"]
+    out += ["", (f"{len(pats)} patients x {m['days']:g} days, seed {m['seed']}. oref "
+                 f"command: `{m['command']}` ({m['wall_s']:.0f} s); ours: "
+                 f"`{ours['meta']['command']}`.")]
+    return out
+
 
 def main() -> int:
     des = _load(ROOT / "designs" / "summary.json")
@@ -247,9 +337,71 @@ def main() -> int:
     if par is not None and "pareto" in par:
         L += ["## Sleeping CGM: fixed-K, self-triggered and the guard (issue 21)", ""]
         L += _pareto(par, des) + [""]
+
+    L += oref_sections(ann, una)
     (ROOT / "docs" / "clinical_results.md").write_text("\n".join(L))
     print(f"wrote {ROOT / 'docs' / 'clinical_results.md'}")
     return 0
+
+
+def oref_sections(ann: dict | None, una: dict | None) -> list[str]:
+    """OpenAPS oref0/oref1 (issue 22): per-patient consensus targets of every policy, and
+    self-triggered against oref1, announced and unannounced."""
+    res = ROOT / "results" / "clinical"
+    ann2 = _load(res / "announced_oref_days" / "study.json")
+    oa = _load(res / "oref" / "announced" / "study.json")
+    ou = _load(res / "oref" / "unannounced" / "study.json")
+    o0 = _load(res / "oref" / "announced_oref0" / "study.json")
+    L = ["## Per-patient consensus targets (issue 22)", "",
+         ("Patients (of 30) meeting each target of the international consensus on CGM "
+          "metrics (Battelino et al. 2019), per policy; computed from the study files above "
+          "and `results/clinical/{announced_oref_days,oref/announced,oref/announced_oref0,"
+          "oref/unannounced}/study.json`."),
+         ""]
+    studies = [(f"announced {st['meta']['days']:g} d", st) for st in (ann, ann2, oa, o0) if st]
+    studies += [(f"unannounced {st['meta']['days']:g} d", st) for st in (una, ou) if st]
+    L += consensus_table(studies) + [""]
+    if ann is not None:
+        L += ["Targets for our policies (announced, 30 x 7 days):", "",
+              "| target | policy | measured | met |", "|---|---|---|---|"]
+        for pol in ("self-triggered", "periodic"):
+            rows = list(_rows(ann, pol).values())
+            if not rows:
+                continue
+            for name, val, ok in (
+                    ("every patient < 70 < 4 %",
+                     f"max {max(r['below_70_pct'] for r in rows):.2f} %",
+                     all(r["below_70_pct"] < 4 for r in rows)),
+                    ("every patient < 54 < 1 %",
+                     f"max {max(r['below_54_pct'] for r in rows):.2f} %",
+                     all(r["below_54_pct"] < 1 for r in rows)),
+                    (">= 28 of 30 patients TIR > 70 %",
+                     f"{sum(r['tir_70_180_pct'] > 70 for r in rows)} of {len(rows)}",
+                     sum(r["tir_70_180_pct"] > 70 for r in rows) >= 28),
+                    ("no patient TIR < 50 %",
+                     f"min {min(r['tir_70_180_pct'] for r in rows):.1f} %",
+                     min(r["tir_70_180_pct"] for r in rows) >= 50)):
+                L.append(f"| {name} | {pol} | {val} | {'met' if ok else 'NOT met'} |")
+        L.append("")
+    for name, ours, oref, unann in (("announced", ann2, oa, False),
+                                    ("unannounced", una, ou, True)):
+        L += [f"## Self-triggered against OpenAPS oref1, meals {name} (issue 22)", ""]
+        if ours is None or oref is None:
+            L += ["(no result file)", ""]
+            continue
+        L += oref_comparison(ours, oref, unann) + [""]
+        if not unann and o0 is not None and _same_days(o0, oref):
+            oref = {"meta": {"policies": ["oref0", "oref1"]},
+                    "medians": {**o0["medians"], **oref["medians"]}}
+            L += [f"oref0 / oref1 medians ({name}):", "", ("| policy | TIR % | < 70 % | < 54 % "
+                  "| > 250 % | insulin U/day |"), "|---|---|---|---|---|---|"]
+            for pol in oref["meta"]["policies"]:
+                md = oref["medians"][pol]
+                L.append(f"| {pol} | {md['tir_70_180_pct']:.1f} | {md['below_70_pct']:.2f} | "
+                         f"{md['below_54_pct']:.2f} | {md['above_250_pct']:.1f} | "
+                         f"{md['insulin_u_per_day']:.1f} |")
+            L.append("")
+    return L
 
 
 if __name__ == "__main__":

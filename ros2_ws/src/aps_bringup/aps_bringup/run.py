@@ -31,8 +31,10 @@ from aps_offline.system import ConfigError, load_system
 from .harness import HarnessError, RunConfig, run
 
 POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
-#: Policies of the clinical controller (a design file as --config): aps_common.policy's.
-CLINICAL_POLICIES = CLINICAL_BASE + FIXED_POLICIES
+#: Policies of the clinical controller (a design file as --config): aps_common.policy's,
+#: and OpenAPS's oref0 / oref1 (aps_controller.oref_policy).
+OREF_POLICIES = ("oref0", "oref1")
+CLINICAL_POLICIES = CLINICAL_BASE + FIXED_POLICIES + OREF_POLICIES
 TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
               "min_gap", "max_gap", "state_violations_total", "fallback_steps", "safety_events",
               "unguaranteed_steps", "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
@@ -88,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aps-run", description=__doc__.splitlines()[0])
     p.add_argument("--config", default="offline/configs/paper.yaml", help="system YAML file")
     p.add_argument("--scenario", default="scenarios/paper_day.yaml", help="meal scenario file")
-    p.add_argument("--policy", default=None, choices=POLICIES + FIXED_POLICIES,
+    p.add_argument("--policy", default=None, choices=POLICIES + FIXED_POLICIES + OREF_POLICIES,
                    help="default: the fault file's policy, else self-triggered")
     p.add_argument("--faults", default=None, help="fault file (scenarios/faults/*.yaml)")
     p.add_argument("--schedule", default="0,2,4,7,10",

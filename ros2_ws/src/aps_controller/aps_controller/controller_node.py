@@ -31,12 +31,17 @@ the plant's step, which publishes them), and sends two-channel schedules (temp b
 above basal], bolus [U] at the first step) to the pump. ``meals``: ``announced`` (the patient
 announces meals; default) or ``unannounced`` (meals are detected from the glucose rise and
 corrected, :mod:`aps_controller.uam`); the harness sets it from the scenario's ``announce``.
+Policies ``oref0`` / ``oref1`` (a design file only): OpenAPS's oref0 decides instead
+(:mod:`aps_controller.oref_policy`, through this process's Node worker), at every step (the
+CGM is asked for every sample, as an OpenAPS rig reads every one); the robust state and the
+IOB are still advanced for the diagnostics.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -110,6 +115,10 @@ def parse_initial_state(value: object, n: int) -> list[float]:
     return x0
 
 
+#: OpenAPS's policies (a design file only), :mod:`aps_controller.oref_policy`.
+OREF_POLICIES = ("oref0", "oref1")
+
+
 class ControllerNode(ManagedGraphNode):
     """The controller of the artificial pancreas (a managed node: it starts the run only once
     ``active``, and plans only while active)."""
@@ -118,8 +127,9 @@ class ControllerNode(ManagedGraphNode):
         super().__init__("controller", upstream=("cgm", "pump", "plant"), **kwargs)
         p = declare(self, DEFAULTS)
         policy = p["policy"]
-        if policy not in POLICIES and not is_clinical(policy):
-            require_choice(p, "policy", POLICIES + FIXED_POLICIES)  # the error it raises
+        if policy not in POLICIES and not is_clinical(policy) and policy not in OREF_POLICIES:
+            require_choice(p, "policy", POLICIES + FIXED_POLICIES + OREF_POLICIES)  # its error
+        self._policy_param = policy
         try:
             info = clinical_design_info(require_file(p, "system_file"))
             design = load_design(p["system_file"])
@@ -200,9 +210,10 @@ class ControllerNode(ManagedGraphNode):
 
         from .clinical_model import PatientDesign
 
-        if not is_clinical(policy):
+        if not is_clinical(policy) and policy not in OREF_POLICIES:
             raise ParamError("policy", f"{policy!r} with a design file; expected one of "
-                             f"{', '.join(CLINICAL_BASE)} or fixed-K (K = 2..12)")
+                             f"{', '.join(CLINICAL_BASE + OREF_POLICIES)} or fixed-K "
+                             "(K = 2..12)")
         if self.state_file is not None:
             raise ParamError("state_file", "a restarted clinical controller cannot resume yet "
                              "(its predictor state is not persisted); no controller kills with "
@@ -211,13 +222,24 @@ class ControllerNode(ManagedGraphNode):
         self.mode = require_choice(p, "mode", ("lockstep", "realtime"))
         des = PatientDesign.load(p["system_file"])
         meals = require_choice(p, "meals", ("announced", "unannounced"))
+        pump = PumpModel.named(des.pump)
         try:
-            self.clinical = ClinicalLoop(des, design.C.minimal(), design.alpha, policy,
-                                         pump=PumpModel.named(des.pump),
-                                         meals_announced=meals == "announced")
+            self.clinical = ClinicalLoop(des, design.C.minimal(), design.alpha,
+                                         None if policy in OREF_POLICIES else policy,
+                                         pump=pump, meals_announced=meals == "announced")
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
         self.ctrl = self.clinical.ctrl  # its policy and robust system, as in the paper's mode
+        self.oref = None
+        if policy in OREF_POLICIES:
+            from .oref_policy import OrefPolicy
+            from .oref_worker import OrefWorkerError
+
+            try:
+                self.oref = OrefPolicy(des.basal_u_per_h, des.cf, des.cr, pump,
+                                       smb=policy == "oref1")
+            except OrefWorkerError as exc:
+                raise ParamError("policy", str(exc)) from None
         self._init_auth(p)
         self.sample_time_min = design.system.sample_time_min
         self.sequence = 0
@@ -309,6 +331,9 @@ class ControllerNode(ManagedGraphNode):
     def _handle_clinical(self, msg: CgmMeasurement) -> None:
         loop = self.clinical
         self._advance_clinical(msg.step)
+        if self.oref is not None:
+            self._handle_oref(msg)
+            return
         t0 = time.perf_counter()
         limited, cut = loop.bolus_limited, loop.bolus_cut_u
         plan = loop.decide(msg.step, self.samples[msg.step])
@@ -334,8 +359,33 @@ class ControllerNode(ManagedGraphNode):
                         "robust state outside C∞: transmitting every step until back inside")
         self._send(msg, inputs, 2, plan.next_transmission_step, 1)
 
+    @property
+    def policy_name(self) -> str:
+        """The policy schedules carry: the controller's (canonical) one, else oref0/oref1."""
+        return self.ctrl.policy if self.ctrl is not None else self._policy_param
+
+    def _handle_oref(self, msg: CgmMeasurement) -> None:
+        """oref0 / oref1 at this sample: a one-step plan (temp basal above basal, bolus) and
+        the next sample at the next step. An OrefWorkerError propagates: the node fails
+        rather than leave the patient on basal unannounced."""
+        loop = self.clinical
+        t0 = time.perf_counter()
+        rate, bolus = self.oref.step(msg.step, self.samples[msg.step],
+                                     loop.announced.get(msg.step))
+        self.latency_ms.append((time.perf_counter() - t0) * 1e3)
+        u = rate - loop.des.basal_u_per_h
+        self.planned[msg.step] = (u, bolus)
+        inside = bool(loop.C.contains_point(loop.z, 1e-6))
+        self.expected_step = msg.step + 1
+        self.last_decision = OrefDecision(inside, msg.step + 1)
+        self.publish(ESTIMATE, StateEstimate(
+            stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
+            state=loop.z.tolist(), estimator="clinical", assumed_inputs=self.assumed_inputs,
+            samples_used=msg.step + 1, inside_invariant=inside))
+        self._send(msg, [u, bolus], 2, msg.step + 1, 1)
+
     def _status(self) -> list[Status]:
-        out = controller_status(self.ctrl.policy, self.last_decision, self.latency_ms)
+        out = controller_status(self.policy_name, self.last_decision, self.latency_ms)
         self.latency_ms = []
         return out
 
@@ -465,7 +515,7 @@ class ControllerNode(ManagedGraphNode):
     def _send(self, msg: CgmMeasurement, inputs: list[float], input_dim: int,
               next_step: int, copies: int) -> None:
         """The schedule (``copies`` messages) to the pump and the request to the CGM."""
-        policy = self.ctrl.policy
+        policy = self.policy_name
         for _ in range(copies):  # copies: one plan, each with its own sequence and tag
             self.sequence += 1
             sched = InsulinSchedule(
@@ -540,6 +590,14 @@ def realtime_step(anchor_step: int, anchor_s: float, now_s: float, rate: float,
     wall clock carries it over silences (a CGM asleep, a pump down), where the anchor alone
     would leave every later genuine message outside the window."""
     return anchor_step + int(max(now_s - anchor_s, 0.0) * rate / (sample_time_min * 60.0))
+
+
+@dataclass(frozen=True)
+class OrefDecision:
+    """What the diagnostics read of an oref decision (as of a :class:`Decision`)."""
+
+    inside_invariant: bool
+    next_transmission_step: int
 
 
 def controller_status(policy: str, last: Decision | None,

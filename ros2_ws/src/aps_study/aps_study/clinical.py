@@ -13,6 +13,10 @@ clinical decision, the bolus calculator, the pump model), 5-min steps, simglucos
 * ``bb``: simglucose's own ``BBController`` (basal, and at an announced meal its bolus from the
   announced carbs), through the same pump model; it reads the CGM every step.
 * ``basal``: the basal rate only.
+* ``oref0``, ``oref1``: OpenAPS's oref0 0.7.1 ``determine-basal`` (oref1: super micro-boluses
+  enabled) every 5 min through one long-lived Node worker per process
+  (:mod:`aps_controller.oref_policy`, :mod:`aps_controller.oref_worker`); a meal is a carb
+  entry and a bolus-wizard bolus. A worker that cannot answer fails the run (never basal).
 
 The runs go to the study engine (:func:`aps_study.client.map_local`, an embedded Dask
 LocalCluster); ``aps-study run`` with a study file of ``model: clinical`` runs the same
@@ -43,10 +47,12 @@ from .paired import by_patient
 from .paired import table as paired_table
 from .paths import repo_root, select_patients
 
-#: The default policies; ``--policies`` also takes every fixed-K (:mod:`aps_common.policy`).
+#: The default policies; ``--policies`` also takes every fixed-K (:mod:`aps_common.policy`)
+#: and OpenAPS's oref0 / oref1 (they need Node and `make pkgs`'s npm ci).
 POLICIES = ("periodic", "self-triggered", "adaptive", "bb", "basal")
+OREF = ("oref0", "oref1")
 #: Reference controllers that are not the clinical controller.
-REFERENCES = ("bb", "basal")
+REFERENCES = ("bb", "basal") + OREF
 COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct",
            "above_180_pct", "above_250_pct", "cv_pct", "mean_bg_mg_dl", "transmissions",
            "reduction_pct", "outside_cinf_steps", "residual_exit_steps",
@@ -105,6 +111,11 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         from simglucose.controller.basal_bolus_ctrller import BBController
 
         bb = BBController()
+    oref = None
+    if policy in OREF:
+        from aps_controller.oref_policy import OrefPolicy
+
+        oref = OrefPolicy(des.basal_u_per_h, des.cf, des.cr, pump, smb=policy == "oref1")
     cgm = float(sensor.measure(patient))
     bg = [float(patient.observation.Gsub)]
     cgms = [cgm]
@@ -127,6 +138,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
     statuses: list[str] = []
     dec_times: list[float] = []
     dec_cpu: list[float] = []
+    oref_times: list[float] = []
     outside = exits = unexplained = 0
     inside_prev = C.contains_point(loop.z, 1e-6)
     t_ode = t_dec = t_est = 0.0
@@ -161,6 +173,14 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
                             meal=(a.announced_g / 5.0 if a is not None else 0.0), sample_time=5)
             u = (act.basal - basal) * 60.0
             bolus = act.bolus * 5.0
+            tx.append(t)
+        elif oref is not None:
+            # oref0's decision time (the worker's round trip) is kept apart from our
+            # controller's decision latency (a Node process, not a QP solve).
+            t0 = time.perf_counter()
+            rate_abs, bolus = oref.step(t, cgm, a.announced_g if a is not None else None)
+            oref_times.append(time.perf_counter() - t0)
+            u = (rate_abs / 60.0 - basal) * 60.0
             tx.append(t)
         rate_basal = pump.basal(basal + u / 60.0)
         rate_bolus = pump.bolus_rate(bolus / 5.0)
@@ -212,7 +232,7 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
             "cpu_s": time.process_time() - cpu0,
             "timing": {"setup_s": setup_s, "ode_s": t_ode, "decision_s": t_dec,
                        "estimator_s": t_est, "decision_times_s": dec_times,
-                       "decision_cpu_s": dec_cpu,
+                       "decision_cpu_s": dec_cpu, "oref_decision_s": oref_times,
                        "solver_fallbacks": loop.ctrl.solver_fallbacks if loop.ctrl else 0}}
 
 
@@ -244,7 +264,7 @@ def _f(v) -> str:
 def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -> dict:
     """study.csv, study.md; returns the medians and paired differences."""
     med = medians(rows, policies)
-    pair = {b: paired(rows, policies, b) for b in ("periodic", "bb")}
+    pair = {b: paired(rows, policies, b) for b in ("periodic", "bb", "oref1")}
     with open(out / "study.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)
@@ -319,7 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--designs", default=str(root / "designs"), help="aps-design output dir")
     p.add_argument("--scenario", default=str(root / "scenarios" / "patient_week.yaml"))
     p.add_argument("--patients", default="all", help="all, a group or a comma list")
-    p.add_argument("--policies", default=",".join(POLICIES))
+    p.add_argument("--policies", default=",".join(POLICIES),
+                   help=f"comma list among {', '.join(POLICIES + OREF)} or fixed-K")
     p.add_argument("--days", type=float, default=7.0)
     p.add_argument("--seed", type=int, default=-1, help="-1: the scenario's")
     ann = p.add_mutually_exclusive_group()
@@ -346,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         bad = [p for p in policies if not valid_policy(p)]
         if bad or not policies:
-            raise ConfigError("--policies", f"must be among {', '.join(POLICIES)} or fixed-K "
+            raise ConfigError("--policies", f"must be among {', '.join(POLICIES + OREF)} or fixed-K "
                               f"(K = 2..12), got {bad[0] if bad else 'none'}")
         if not args.days > 0 or args.workers < 1:
             raise ConfigError("--days/--workers", "must be > 0 / >= 1")
@@ -374,12 +395,19 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(p, pol) for p in patients for pol in policies]
     t0 = time.monotonic()
+    from aps_controller.oref_worker import OrefWorkerError
+
     from .client import map_local
 
-    res = dict(zip(jobs, map_local(
-        run_one, [(str(files[p]), args.scenario, pol, steps, seed, announce, args.traces,
-                   settings) for p, pol in jobs], args.workers, "patient-runs",
-        progress=not args.quiet)))
+    try:
+        res = dict(zip(jobs, map_local(
+            run_one, [(str(files[p]), args.scenario, pol, steps, seed, announce, args.traces,
+                       settings) for p, pol in jobs], args.workers, "patient-runs",
+            progress=not args.quiet)))
+    except OrefWorkerError as exc:
+        # A run whose oref0 worker could not decide fails the study (never basal instead).
+        print(f"aps-study: error: {exc}", file=sys.stderr)
+        return 1
     wall = time.monotonic() - t0
     rows = [res[j]["row"] for j in jobs]
     if args.traces:
@@ -421,6 +449,10 @@ def main(argv: list[str] | None = None) -> int:
                             "solver_fallbacks": int(sum(res[j]["timing"]["solver_fallbacks"]
                                                         for j in jobs))},
             "cpu_count": os.cpu_count(), "versions": _versions()}
+    ot = [x for j in jobs for x in res[j]["timing"].get("oref_decision_s", [])]
+    if ot:  # OpenAPS decisions (the Node worker's round trip), apart from ours
+        meta["oref_decision_ms"] = {"n": len(ot), "median": float(np.median(ot) * 1e3),
+                                    "p99": float(np.percentile(ot, 99) * 1e3)}
     summ = write_tables(out, rows, policies, meta)
     from collections import Counter
 
