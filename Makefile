@@ -85,6 +85,8 @@ PARETO_POLICIES ?= periodic,fixed-2,fixed-3,fixed-4,fixed-6,fixed-8,fixed-12,sel
 OREF_DAYS ?= 1
 # On a shared 2-core machine the 30-patient oref runs did not fit the time budget: 12 patients
 # (#001-#003 of each group and the four worst of issue 22); OREF_PATIENTS=all for the cohort.
+# Unannounced (2 days each): #001 of each group only, for the same reason.
+OREF_UNANNOUNCED_PATIENTS ?= adolescent\#001,adult\#001,child\#001
 OREF_PATIENTS ?= adolescent\#001,adolescent\#002,adolescent\#003,adolescent\#007,adult\#001,adult\#002,adult\#003,adult\#009,child\#001,child\#002,child\#003,child\#008
 designs: pkgs
 	$(VENV)/bin/aps-design identify --patient all --out designs
@@ -98,7 +100,7 @@ study: pkgs
 	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies oref1 --patients '$(OREF_PATIENTS)' \
 		--out results/clinical/oref/announced
 	$(VENV)/bin/aps-study --days $(UNANNOUNCED_DAYS) --no-announce --policies oref1 \
-		--patients '$(OREF_PATIENTS)' --out results/clinical/oref/unannounced
+		--patients '$(OREF_UNANNOUNCED_PATIENTS)' --out results/clinical/oref/unannounced
 	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies oref0 --patients '$(OREF_PATIENTS)' \
 		--out results/clinical/oref/announced_oref0
 	$(VENV)/bin/python bench/bench_study.py --clinical --from results/clinical/announced/study.json

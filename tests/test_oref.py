@@ -237,3 +237,13 @@ def test_study_run_fails_instead_of_basal(tmp_path: Path, monkeypatch) -> None:
     assert p.returncode == 1, p.stderr
     assert "oref0" in p.stderr and "Traceback" not in p.stderr
     assert not (out / "study.json").exists()
+
+
+def test_oref_policies_are_study_policies() -> None:
+    """Flag form and study files take oref0/oref1 (the clinical model's reference policies)."""
+    from aps_study.clinical import build_parser, valid_policy
+    from aps_study.spec import _policy_ok
+
+    assert valid_policy("oref0") and valid_policy("oref1") and not valid_policy("oref2")
+    assert _policy_ok("clinical", "oref1") and not _policy_ok("patient", "oref1")
+    assert "oref1" in build_parser().format_help()
