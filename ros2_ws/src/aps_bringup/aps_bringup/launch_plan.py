@@ -183,7 +183,7 @@ GRAPH_CONFIG_HEADER = """\
 # system, one day, self-triggered, lockstep, keys and bag in runs/latest). Paths are relative
 # to the working directory: start the nodes from the repository root, e.g.
 #   CFG=$(ros2 pkg prefix aps_bringup)/share/aps_bringup/config/graph.yaml
-#   ros2 run aps_bringup aps-start --keygen              # runs/latest/{cgm,controller,pump}.key
+#   ros2 run aps_bringup aps-start --keygen        # runs/latest/{cgm,controller,pump,plant}.key
 #   ros2 run aps_plant plant --ros-args --params-file $CFG     (likewise cgm, controller, pump,
 #   ros2 run aps_bag recorder --ros-args --params-file $CFG     the recorder; the bridge: viz)
 #   ros2 run aps_bringup aps-start                       # the start signal; waits for the end

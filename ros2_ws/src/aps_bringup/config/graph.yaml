@@ -2,7 +2,7 @@
 # system, one day, self-triggered, lockstep, keys and bag in runs/latest). Paths are relative
 # to the working directory: start the nodes from the repository root, e.g.
 #   CFG=$(ros2 pkg prefix aps_bringup)/share/aps_bringup/config/graph.yaml
-#   ros2 run aps_bringup aps-start --keygen              # runs/latest/{cgm,controller,pump}.key
+#   ros2 run aps_bringup aps-start --keygen        # runs/latest/{cgm,controller,pump,plant}.key
 #   ros2 run aps_plant plant --ros-args --params-file $CFG     (likewise cgm, controller, pump,
 #   ros2 run aps_bag recorder --ros-args --params-file $CFG     the recorder; the bridge: viz)
 #   ros2 run aps_bringup aps-start                       # the start signal; waits for the end
@@ -12,6 +12,7 @@ plant:
     system_file: offline/configs/paper.yaml
     steps: 288
     mode: lockstep
+    auth_key_file: runs/latest/plant.key
     peer_key_files: pump=runs/latest/pump.key
     scenario_file: scenarios/paper_day.yaml
     seed: -1
@@ -23,7 +24,7 @@ cgm:
     steps: 288
     mode: lockstep
     auth_key_file: runs/latest/cgm.key
-    peer_key_files: controller=runs/latest/controller.key
+    peer_key_files: controller=runs/latest/controller.key,plant=runs/latest/plant.key
     use_sim_time: true
 controller:
   ros__parameters:
@@ -31,7 +32,7 @@ controller:
     steps: 288
     mode: lockstep
     auth_key_file: runs/latest/controller.key
-    peer_key_files: cgm=runs/latest/cgm.key,pump=runs/latest/pump.key
+    peer_key_files: cgm=runs/latest/cgm.key,pump=runs/latest/pump.key,plant=runs/latest/plant.key
     policy: self-triggered
     schedule:
     - 0
@@ -40,6 +41,7 @@ controller:
     - 7
     - 10
     sensor_error_mg_dl: 0.0
+    rate: 600.0
     use_sim_time: true
 pump:
   ros__parameters:
