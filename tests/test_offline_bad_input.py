@@ -101,16 +101,57 @@ CASES: list[tuple[str, Callable[[Path], list], tuple[str, ...]]] = [
     ("horizon-zero", lambda t: ["reproduce", "--config", PAPER, "--horizon", "0",
                                 "--out", t / "o"], ("--horizon",)),
     ("unknown-subcommand", lambda t: ["solve", "--config", PAPER], ("invalid choice",)),
+    # issue 19, item 9: numbers out of range, integer overflow, outputs that cannot be written
+    ("A-400-digit-integer", lambda t: ["invariant", "--config", with_A(t, "1" + "0" * 400)],
+     ("A", "entries must be in [-1e+06, 1e+06]")),
+    ("A-1e308", lambda t: ["invariant", "--config", with_A(t, "1.0e+308")],
+     ("A", "[-1e+06, 1e+06]")),
+    ("A-1e200-verify", lambda t: ["verify", "--config", with_A(t, "1.0e+200")], ("A",)),
+    ("bound-minus-1e308", lambda t: ["invariant", "--config", write(
+        t, "b.yaml", PAPER.read_text().replace("input:       {lower: [-10]",
+                                               "input:       {lower: [-1.0e+308]"))],
+     ("input.lower", "[-1e+09, 1e+09]")),
+    ("bound-400-digits", lambda t: ["invariant", "--config", write(
+        t, "b.yaml", TWO_STATE.replace("upper: [0.1]", "upper: [" + "9" * 400 + "]"))],
+     ("disturbance.upper",)),
+    ("json-dev-full", lambda t: ["invariant", "--config", PAPER, "--json", "/dev/full"],
+     ("--json", "/dev/full", "No space left")),
+    ("json-missing-dir", lambda t: ["invariant", "--config", PAPER, "--json",
+                                    t / "nowhere" / "c.json"], ("--json", "does not exist")),
+    ("reproduce-out-is-a-file", lambda t: ["reproduce", "--config", PAPER, "--out",
+                                           write(t, "file", "x")], ("--out", "not a directory")),
+    ("memory-budget-1e-6", lambda t: ["verify", "--config", PAPER, "--memory-budget", "1e-6"],
+     ("--memory-budget", "[256, 1.04858e+06]", "1e-06")),
+    ("time-budget-inf", lambda t: ["invariant", "--config", PAPER, "--time-budget", "inf"],
+     ("--time-budget", "(0, 604800]", "inf")),
+    ("schedule-horizon-1e12", lambda t: ["schedule", "--alpha", "3", "--horizon",
+                                         str(10**12), "0", "3"], ("--horizon", "[1, 1000000]")),
+    ("schedule-step-400-digits", lambda t: ["schedule", "--alpha", "3", "0", "9" * 400],
+     ("steps", "[0, 1000000]")),
+    ("j-max-huge", lambda t: ["safe-time", "--config", PAPER, "--j-max", str(10**9)],
+     ("--j-max", "[1, 10000]")),
 ]
+
+
+#: Cases whose output fails only when it is written, after the computation has printed.
+WRITES_AFTER_COMPUTING = {"json-dev-full"}
+
+
+def with_A(tmp: Path, value: str) -> Path:
+    """The paper's system file with A[0][0] replaced by ``value`` (written as given)."""
+    text = PAPER.read_text()
+    assert "A: [[2.91," in text
+    return write(tmp, "a.yaml", text.replace("A: [[2.91,", f"A: [[{value},"))
 
 
 @pytest.mark.parametrize(("build", "needles"), [c[1:] for c in CASES],
                          ids=[c[0] for c in CASES])
-def test_bad_input_one_line_exit_2(tmp_path, build, needles):
+def test_bad_input_one_line_exit_2(tmp_path, build, needles, request):
     proc = run_cli(*build(tmp_path))
     assert "Traceback" not in proc.stderr, proc.stderr
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert proc.stdout == ""
+    if request.node.callspec.id not in WRITES_AFTER_COMPUTING:
+        assert proc.stdout == ""
     lines = proc.stderr.strip("\n").splitlines()
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("aps-offline: error: "), lines[0]

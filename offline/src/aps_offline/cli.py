@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -88,7 +89,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Everything the paper computes, with results.json and the figures."""
     system = load_system(args.config)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out: cannot create {out} ({exc.strerror or exc})") from None
     timings: dict[str, float] = {}
     res = compute_invariant(system, args)
     timings["rci_s"] = res.elapsed_s
@@ -102,7 +106,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         "timings_s": timings,
     }
     if not res.converged:
-        (out / "results.json").write_text(json.dumps(results, indent=2))
+        write_output(out / "results.json", json.dumps(results, indent=2), "--out")
         print(f"wrote {out / 'results.json'}")
         return EXIT_NOT_CONVERGED
     C = res.set
@@ -112,7 +116,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if not st.complete:
         print(f"safe time: {st.reason}; alpha not determined beyond j = {st.last_j}")
         results.update(status="alpha_not_determined", reason=st.reason)
-        (out / "results.json").write_text(json.dumps(results, indent=2))
+        write_output(out / "results.json", json.dumps(results, indent=2), "--out")
         print(f"wrote {out / 'results.json'}")
         return EXIT_NOT_CONVERGED
     cert = certify_invariance(system, C)
@@ -133,7 +137,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                      "tol": cert.tol},
     )
     # The default method's answer is on disk before the cross-check starts.
-    (out / "results.json").write_text(json.dumps(results, indent=2))
+    write_output(out / "results.json", json.dumps(results, indent=2), "--out")
     t = time.perf_counter()
     st_proj = _cross_check(system, C, st, args)
     timings["alpha_projection_s"] = time.perf_counter() - t
@@ -156,7 +160,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         timings["figures_s"] = time.perf_counter() - t
     elif system.n != 3:
         print("figures skipped: they are drawn for 3-state systems")
-    (out / "results.json").write_text(json.dumps(results, indent=2))
+    write_output(out / "results.json", json.dumps(results, indent=2), "--out")
     print(f"wrote {out / 'results.json'} and figures in {out}")
     return 0 if (cert.passed and agree) else EXIT_CHECK_FAILED
 
@@ -211,7 +215,7 @@ def cmd_invariant(args: argparse.Namespace) -> int:
     res = compute_invariant(system, args)
     _print_invariant(system, res)
     if args.json and res.converged:
-        Path(args.json).write_text(json.dumps(_set_json(res.set), indent=2))
+        write_output(args.json, json.dumps(_set_json(res.set), indent=2), "--json")
     return 0 if res.converged else EXIT_NOT_CONVERGED
 
 
@@ -261,7 +265,7 @@ def _sensor_error_table(system, C, args: argparse.Namespace) -> int:
     if args.json:
         doc = {"config": str(args.config), "C_inf_facets": C.minimal().n_constraints,
                "solver": "HiGHS (highspy)", "rows": [r.as_dict() for r in results]}
-        Path(args.json).write_text(json.dumps(doc, indent=2, default=float))
+        write_output(args.json, json.dumps(doc, indent=2, default=float), "--json")
         print(f"written: {args.json}")
     return 0
 
@@ -383,20 +387,68 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(EXIT_BAD_INPUT)
 
 
+#: Ranges of the numeric options: (smallest, largest). The memory budget's floor is what the
+#: worker's own libraries need (measured: at 128 MiB OpenBLAS cannot start its threads, at
+#: 16 MiB scipy cannot be mapped); the time budget's ceiling is a week; the horizons' a
+#: million steps (9.5 years at 5 min: a schedule of that length is still a few MB).
+FLOAT_RANGES = {"time_budget": (0.0, 7 * 86400.0), "memory_budget": (256.0, 2.0**20)}
+INT_RANGES = {"j_max": (1, 10_000), "max_iter": (1, 100_000), "facet_budget": (1, 10**7),
+              "horizon": (1, 10**6), "alpha": (1, 10**6)}
+
+
 def check_args(args: argparse.Namespace) -> None:
-    """Refuse out-of-range budgets and horizons (UsageError, one line): a NaN budget would
-    disable every comparison with it, a j_max below 1 would report alpha = 0."""
-    for name in ("time_budget", "memory_budget"):
+    """Refuse out-of-range budgets, horizons and output paths (UsageError, one line, with the
+    limits): a NaN budget would disable every comparison with it, an infinite one overflows
+    the worker's deadline, a j_max below 1 would report alpha = 0, a horizon of 10^12 steps
+    would build a schedule without bound."""
+    for name, (lo, hi) in FLOAT_RANGES.items():
         v = getattr(args, name, None)
-        if v is not None and (math.isnan(v) or v <= 0):
-            raise UsageError(f"--{name.replace('_', '-')} must be a positive number, got {v:g}")
+        ok = v is None or (math.isfinite(v) and (v > 0 if lo == 0 else v >= lo) and v <= hi)
+        if not ok:
+            rng = f"in (0, {hi:g}]" if lo == 0 else f"in [{lo:g}, {hi:g}]"
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive number {rng}, "
+                             f"got {v:g}")
     v = getattr(args, "cross_check_budget", None)
-    if v is not None and (math.isnan(v) or v < 0):
-        raise UsageError(f"--cross-check-budget must be a number >= 0, got {v:g}")
-    for name in ("j_max", "max_iter", "facet_budget", "horizon"):
+    if v is not None and not (math.isfinite(v) and 0 <= v <= FLOAT_RANGES["time_budget"][1]):
+        raise UsageError(f"--cross-check-budget must be a number in [0, "
+                         f"{FLOAT_RANGES['time_budget'][1]:g}], got {v:g}")
+    for name, (lo, hi) in INT_RANGES.items():
         v = getattr(args, name, None)
-        if v is not None and v < 1:
-            raise UsageError(f"--{name.replace('_', '-')} must be an integer >= 1, got {v}")
+        if v is not None and not lo <= v <= hi:
+            shown = str(v) if len(str(v)) <= 20 else str(v)[:17] + "..."
+            raise UsageError(f"--{name.replace('_', '-')} must be an integer in [{lo}, {hi}], "
+                             f"got {shown}")
+    for name in ("json", "out"):
+        v = getattr(args, name, None)
+        if v is None:
+            continue
+        p = Path(v)
+        if name == "out" and p.exists() and not p.is_dir():
+            raise UsageError(f"--out: {v} exists and is not a directory")
+        if name == "json" and p.is_dir():
+            raise UsageError(f"--json: {v} is a directory")
+        parent = p.parent if name == "json" or not p.exists() else p
+        if name == "json" and not parent.is_dir():
+            raise UsageError(f"--json: the directory {parent} does not exist")
+    steps = getattr(args, "steps", None)
+    if isinstance(steps, list):
+        hi = INT_RANGES["horizon"][1]
+        bad = [s for s in steps if not 0 <= s <= hi]
+        if bad:
+            shown = str(bad[0]) if len(str(bad[0])) <= 20 else str(bad[0])[:17] + "..."
+            raise UsageError(f"steps must be integers in [0, {hi}], got {shown}")
+
+
+def write_output(path: str | Path, text: str, option: str) -> None:
+    """Write an output file; a full disk, a missing directory or no permission is a
+    UsageError naming the option (never a traceback, never a reported success)."""
+    try:
+        with open(path, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        raise UsageError(f"{option}: cannot write {path} ({exc.strerror or exc})") from None
 
 
 def main(argv: list[str] | None = None) -> int:

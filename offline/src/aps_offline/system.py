@@ -25,6 +25,15 @@ MAX_YAML_BYTES = 4 * 1024**2
 #: whose parsed form is small but expands exponentially.
 MAX_YAML_NODES = 1_000_000
 
+#: Largest magnitude of a matrix entry (A, B, E, C, H) and of a bound (lower, upper, h) of a
+#: system file. The set computations are LPs solved to a relative tolerance of ~1e-9: with
+#: entries beyond these, products such as A^j x overflow or lose every significant digit
+#: (A with 1e308 "converged" to a wrong set, 1e200 overflowed in verify).
+MAX_MATRIX_ENTRY = 1e6
+MAX_BOUND = 1e9
+#: Largest state, input or disturbance dimension (a 10^4-state file is a typo or an attack).
+MAX_DIM = 1000
+
 #: The model's glucose set point: states are deviations from 110 mg/dL (van Heusden et al.).
 GLUCOSE_SETPOINT_MG_DL = 110.0
 
@@ -101,6 +110,8 @@ def _matrix(doc: dict, key: str, rows: int | None, cols: int | None, src: str | 
     val = doc[key]
     if not isinstance(val, list) or not val or not all(isinstance(r, list) for r in val):
         raise ConfigError(key, "must be a non-empty list of rows (a matrix)", src)
+    if len(val) > MAX_DIM or any(len(r) > MAX_DIM for r in val):
+        raise ConfigError(key, f"more than {MAX_DIM} rows or columns", src)
     M = _numeric(val, key, src)
     if M.ndim != 2:
         raise ConfigError(key, "rows have different lengths", src)
@@ -111,19 +122,24 @@ def _matrix(doc: dict, key: str, rows: int | None, cols: int | None, src: str | 
     return M
 
 
-def _numeric(val: object, key: str, src: str | None) -> np.ndarray:
+def _numeric(val: object, key: str, src: str | None, limit: float = MAX_MATRIX_ENTRY
+             ) -> np.ndarray:
     def bad(x: object) -> bool:
         return isinstance(x, bool) or not isinstance(x, (int, float))
 
     flat = val if not isinstance(val, list) else _flatten(val)
     if any(bad(x) for x in flat):
         raise ConfigError(key, "entries must be numbers", src)
+    if any(isinstance(x, int) and abs(x) > limit for x in flat):  # before float(): no overflow
+        raise ConfigError(key, f"entries must be in [-{limit:g}, {limit:g}]", src)
     try:
         M = np.array(val, dtype=float)
     except ValueError:
         raise ConfigError(key, "rows have different lengths", src) from None
     if not np.all(np.isfinite(M)):
         raise ConfigError(key, "entries must be finite (no inf or nan)", src)
+    if M.size and float(np.max(np.abs(M))) > limit:
+        raise ConfigError(key, f"entries must be in [-{limit:g}, {limit:g}]", src)
     return M
 
 
@@ -140,7 +156,7 @@ def _vector(spec: dict, key: str, field: str, dim: int, src: str | None) -> np.n
     val = spec[key]
     if not isinstance(val, list) or any(isinstance(v, list) for v in val):
         raise ConfigError(f"{field}.{key}", "must be a list of numbers", src)
-    v = _numeric(val, f"{field}.{key}", src)
+    v = _numeric(val, f"{field}.{key}", src, MAX_BOUND)
     if v.size != dim:
         raise ConfigError(f"{field}.{key}", f"has {v.size} entries, expected {dim}", src)
     return v
@@ -189,8 +205,8 @@ def system_from_dict(doc: object, src: str | None = None) -> System:
     if not isinstance(name, str):
         raise ConfigError("name", "must be a string", src)
     ts = doc.get("sample_time_min", 5)
-    if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not np.isfinite(ts) or ts <= 0:
-        raise ConfigError("sample_time_min", "must be a positive number", src)
+    if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not 0 < ts <= 1440:
+        raise ConfigError("sample_time_min", "must be a number in (0, 1440] (minutes)", src)
     A = _matrix(doc, "A", None, None, src)
     n = A.shape[0]
     if A.shape[1] != n:
@@ -207,27 +223,32 @@ def system_from_dict(doc: object, src: str | None = None) -> System:
     return System(name, float(ts), A, B, E, C, X, U, W)
 
 
-def read_yaml(path: str | Path) -> tuple[object, str, str]:
-    """Read a YAML file: ``(document, text, source name)``; problems are ConfigErrors.
+def read_capped(path: str | Path, limit: int = MAX_YAML_BYTES) -> tuple[str, str]:
+    """``(text, source name)`` of a UTF-8 text file of at most ``limit`` bytes.
 
-    The one YAML reader of the project. Refused with a ConfigError: files larger than
-    :data:`MAX_YAML_BYTES` (only that much is read), invalid UTF-8, invalid YAML, and
-    documents that expand to more than :data:`MAX_YAML_NODES` nodes through aliases or are
-    nested too deeply. Only YAML's safe types are constructed.
+    Only ``limit + 1`` bytes are ever read, so ``/dev/zero`` or a 40 MB file costs no more
+    than a file at the limit. Problems are ConfigErrors that never quote the file's content.
     """
     path = Path(path)
     src = str(path)
     try:
         with path.open("rb") as f:
-            raw = f.read(MAX_YAML_BYTES + 1)
+            raw = f.read(limit + 1)
     except OSError as exc:
-        raise ConfigError("<file>", f"cannot read ({exc.strerror})", src) from None
-    if len(raw) > MAX_YAML_BYTES:
-        raise ConfigError("<file>", f"larger than the limit of {MAX_YAML_BYTES} bytes", src)
+        raise ConfigError("<file>", f"cannot read ({exc.strerror or exc})", src) from None
+    if len(raw) > limit:
+        raise ConfigError("<file>", f"larger than the limit of {limit} bytes", src)
     try:
-        text = raw.decode("utf-8")
+        return raw.decode("utf-8"), src
     except UnicodeDecodeError:
         raise ConfigError("<file>", "not a text file (invalid UTF-8)", src) from None
+
+
+def parse_yaml(text: str, src: str = "<yaml>") -> object:
+    """Parse YAML text with the caps of :func:`read_yaml` (size, alias expansion, nesting,
+    safe types only); problems are ConfigErrors naming ``src``, never quoting the text."""
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError("<file>", f"larger than the limit of {MAX_YAML_BYTES} bytes", src)
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
@@ -236,7 +257,7 @@ def read_yaml(path: str | Path) -> tuple[object, str, str]:
             if size > MAX_YAML_NODES:
                 raise ConfigError("<yaml>", f"expands to more than {MAX_YAML_NODES} nodes "
                                   "(aliases count as copies)", src)
-        doc = None if node is None else loader.construct_document(node)
+        return None if node is None else loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
@@ -245,7 +266,18 @@ def read_yaml(path: str | Path) -> tuple[object, str, str]:
         raise ConfigError("<yaml>", "nested too deeply", src) from None
     finally:
         loader.dispose()
-    return doc, text, src
+
+
+def read_yaml(path: str | Path) -> tuple[object, str, str]:
+    """Read a YAML file: ``(document, text, source name)``; problems are ConfigErrors.
+
+    The one YAML reader of the project. Refused with a ConfigError: files larger than
+    :data:`MAX_YAML_BYTES` (only that much is read), invalid UTF-8, invalid YAML, and
+    documents that expand to more than :data:`MAX_YAML_NODES` nodes through aliases or are
+    nested too deeply. Only YAML's safe types are constructed.
+    """
+    text, src = read_capped(path)
+    return parse_yaml(text, src), text, src
 
 
 def _expanded_size(node: yaml.Node, memo: dict[int, int], limit: int) -> int:

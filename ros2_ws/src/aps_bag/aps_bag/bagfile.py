@@ -30,6 +30,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from . import msgdefs
+from .integrity import ClampedFile, Layout, McapCorrupt, check_mcap
 
 METADATA_FILE = "metadata.yaml"
 METADATA_VERSION = 9
@@ -85,10 +86,12 @@ def parse_qos(value: Any) -> list[dict[str, Any]]:
     numbers) as a list of dicts with lower-case names."""
     if not value:
         return []
+    from aps_offline.system import ConfigError, parse_yaml
+
     try:
-        items = yaml.safe_load(value) if isinstance(value, str) else value
-    except yaml.YAMLError:
-        raise BagError("offered_qos_profiles: not valid YAML") from None
+        items = parse_yaml(value, "offered_qos_profiles") if isinstance(value, str) else value
+    except ConfigError as exc:
+        raise BagError(f"offered_qos_profiles: {exc.problem}") from None
     if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
         raise BagError("offered_qos_profiles: must be a list of QoS mappings")
     numbers = {
@@ -154,7 +157,7 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self.topics: dict[str, TopicRecord] = {}
         self._schemas: dict[str, int] = {}
-        self._stream = open(self.file, "wb")  # noqa: SIM115 - closed in close()
+        self._stream = open_new(self.file)  # closed in close()
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}.get(compression)
         if comp is None:
@@ -277,9 +280,22 @@ def write_metadata(bag: Path, info: dict[str, Any]) -> Path:
     """Write ``metadata.yaml`` atomically (temporary file, then rename)."""
     out = Path(bag) / METADATA_FILE
     tmp = out.with_suffix(".yaml.tmp")
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+    with open_new(tmp) as f:
+        f.write(yaml.safe_dump({"rosbag2_bagfile_information": info},
+                               sort_keys=False).encode())
     tmp.replace(out)
     return out
+
+
+def open_new(path: Path, mode: int = 0o600):
+    """A new file at ``path`` for binary writing: a stale file or a planted symlink there is
+    removed (never followed) and the file created with O_EXCL|O_NOFOLLOW, mode 0600."""
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, mode)
+    return os.fdopen(fd, "wb")
 
 
 # ----- reading --------------------------------------------------------------------------------
@@ -307,10 +323,13 @@ class Scan:
     readable_bytes: int = 0
 
 
-def scan_mcap(path: str | Path) -> Scan:
-    """Read an MCAP file record by record, keeping everything up to the first damaged or
-    missing byte: a complete file yields all its messages, a truncated one (writer killed)
-    the messages of its complete chunks (chunk CRCs checked)."""
+def scan_mcap(path: str | Path, checked: bool = False) -> Scan:
+    """Read an MCAP file record by record, keeping everything up to the first missing byte:
+    a complete file yields all its messages, a truncated one (writer killed) the messages of
+    its complete chunks. The file is first checked by :func:`check_mcap_file` (sizes, CRCs:
+    a damaged chunk is a BagError, never decoded) unless ``checked``."""
+    if not checked:
+        check_mcap_file(Path(path))
     out = Scan()
     with open(path, "rb") as f:
         data = f.read()
@@ -329,7 +348,7 @@ def scan_mcap(path: str | Path) -> Scan:
             elif hasattr(rec, "profile"):
                 out.header_profile = rec.profile
             out.readable_bytes = stream.tell()
-    except (McapError, EOFError, struct.error, ValueError, OSError) as exc:
+    except (McapError, EOFError, struct.error, ValueError, OSError, KeyError) as exc:
         out.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     return out
 
@@ -337,19 +356,16 @@ def scan_mcap(path: str | Path) -> Scan:
 def load_metadata(bag: str | Path) -> dict[str, Any] | None:
     """The ``rosbag2_bagfile_information`` of a bag directory (None if it has no
     ``metadata.yaml``); a file that is not valid metadata is a one-line :class:`BagError`."""
+    from aps_offline.system import ConfigError, parse_yaml, read_capped
+
     f = Path(bag) / METADATA_FILE
     if not f.is_file():
         return None
     try:
-        doc = yaml.safe_load(f.read_text())
-    except UnicodeDecodeError:
-        raise BagError(f"{f}: not a text file (invalid UTF-8)") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark is not None else ""
-        raise BagError(f"{f}: not valid YAML{line}") from None
-    except OSError as exc:
-        raise BagError(f"{f}: cannot read ({exc.strerror})") from None
+        text, src = read_capped(f)
+        doc = parse_yaml(text, src)
+    except ConfigError as exc:
+        raise BagError(f"{f}: {exc.problem}") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise BagError(f"{f}: no rosbag2_bagfile_information mapping")
@@ -378,6 +394,10 @@ def check_metadata(info: dict[str, Any], where: str) -> None:
             isinstance(x, str) and x and not Path(x).is_absolute() and ".." not in Path(x).parts
             for x in paths):
         raise bad("relative_file_paths", "must be a list of paths inside the bag directory")
+    custom = info.get("custom_data")
+    if custom is not None and not (isinstance(custom, dict) and all(
+            isinstance(k, str) and isinstance(v, str) for k, v in custom.items())):
+        raise bad("custom_data", "must be a mapping of strings to strings")
     topics = info.get("topics_with_message_count", [])
     if not isinstance(topics, list):
         raise bad("topics_with_message_count", "must be a list")
@@ -400,16 +420,36 @@ def check_metadata(info: dict[str, Any], where: str) -> None:
                           "must be a string")
 
 
-def check_mcap_magic(f: Path) -> None:
-    """Refuse a file that does not start like an MCAP file (random bytes, a text file): it
-    would otherwise read as an empty, "truncated" bag."""
+def check_mcap_file(f: Path) -> Layout:
+    """Refuse a file that is not an MCAP file (random bytes, a text file: it would otherwise
+    read as an empty, "truncated" bag) or whose records are damaged or hostile (a chunk CRC
+    mismatch, a size claim beyond the file or the limits): :mod:`aps_bag.integrity`."""
     try:
-        with open(f, "rb") as s:
-            head = s.read(len(MCAP_MAGIC))
+        return check_mcap(f)
     except OSError as exc:
         raise BagError(f"{f}: cannot read ({exc.strerror})") from None
-    if head != MCAP_MAGIC:
-        raise BagError(f"{f}: not an MCAP file (no MCAP magic at its start)")
+    except McapCorrupt as exc:
+        raise BagError(f"{f}: {exc}") from None
+
+
+def inside(bag: Path, f: Path) -> bool:
+    """Whether ``f``, symlinks resolved, is a file inside the bag directory ``bag``."""
+    try:
+        return f.resolve().is_relative_to(bag.resolve()) and f.resolve() != bag.resolve()
+    except (OSError, RuntimeError):
+        return False
+
+
+def _bag_files(bag: Path, names: list[str] | None = None) -> list[Path]:
+    """The storage files of a bag directory (metadata's relative_file_paths, else every
+    ``*.mcap``), each refused if it resolves outside the directory (a planted symlink)."""
+    files = [bag / p for p in names] if names else []
+    if not (files and all(f.is_file() for f in files)):
+        files = sorted(bag.glob("*.mcap"))
+    for f in files:
+        if not inside(bag, f):
+            raise BagError(f"{f}: resolves outside the bag directory {bag} (a symlink?)")
+    return files
 
 
 class BagReader:
@@ -426,8 +466,7 @@ class BagReader:
         self.files = self._files()
         if not self.files:
             raise BagError(f"{self.path}: no .mcap file")
-        for f in self.files:
-            check_mcap_magic(f)
+        self.layouts = {f: check_mcap_file(f) for f in self.files}
         self.truncated: list[Path] = []
         self._scans: dict[Path, Scan] = {}
         self.topics: dict[str, TopicRecord] = self._topics()
@@ -435,23 +474,35 @@ class BagReader:
     def _files(self) -> list[Path]:
         if self.path.is_file():
             return [self.path]
-        if self.metadata is not None:
-            files = [self.path / p for p in self.metadata.get("relative_file_paths", [])]
-            if files and all(f.is_file() for f in files):
-                return files
-        return sorted(self.path.glob("*.mcap"))
+        return _bag_files(self.path, (self.metadata or {}).get("relative_file_paths"))
 
     def _summary(self, f: Path):
-        """The file's MCAP summary, or None for a file without one (truncated)."""
-        with open(f, "rb") as s:
+        """The file's MCAP summary, or None for a file without one (truncated); a summary
+        whose chunk indexes point anywhere but at the chunks the check found is a BagError
+        (the seeking reader would decode whatever is there)."""
+        with ClampedFile(f) as s:
             try:
-                return make_reader(s).get_summary()
-            except (McapError, EOFError, struct.error, ValueError):
+                summary = make_reader(s).get_summary()
+            except (McapError, EOFError, struct.error, ValueError, KeyError):
                 return None
+        if summary is None:
+            return None
+        chunks = self.layouts[f].chunks
+        for ci in summary.chunk_indexes:
+            if chunks.get(ci.chunk_start_offset) is None or \
+                    ci.chunk_length != chunks[ci.chunk_start_offset] + 9:
+                raise BagError(f"{f}: the summary's chunk index points at byte "
+                               f"{ci.chunk_start_offset}, where no such chunk is: the bag is "
+                               "corrupt")
+        for cid, ch in summary.channels.items():
+            if ch.schema_id and ch.schema_id not in summary.schemas:
+                raise BagError(f"{f}: channel {cid} names schema {ch.schema_id}, which the "
+                               "summary does not hold: the bag is corrupt")
+        return summary
 
     def _scan(self, f: Path) -> Scan:
         if f not in self._scans:
-            self._scans[f] = scan_mcap(f)
+            self._scans[f] = scan_mcap(f, checked=True)
         return self._scans[f]
 
     def _topics(self) -> dict[str, TopicRecord]:
@@ -507,13 +558,17 @@ class BagReader:
                     yield BagMessage(ch.topic, sch.name if sch else "", m.log_time,
                                      m.publish_time, bytes(m.data))
                 continue
-            with open(f, "rb") as s:
+            with ClampedFile(f) as s:
                 reader = make_reader(s)
-                for sch, ch, m in reader.iter_messages(
-                        topics=list(wanted) if wanted is not None else None,
-                        log_time_order=True):
-                    yield BagMessage(ch.topic, sch.name if sch else "", m.log_time,
-                                     m.publish_time, bytes(m.data))
+                try:
+                    for sch, ch, m in reader.iter_messages(
+                            topics=list(wanted) if wanted is not None else None,
+                            log_time_order=True):
+                        yield BagMessage(ch.topic, sch.name if sch else "", m.log_time,
+                                         m.publish_time, bytes(m.data))
+                except (McapError, EOFError, struct.error, ValueError, KeyError) as exc:
+                    raise BagError(f"{f}: damaged records ({type(exc).__name__}): the bag is "
+                                   "corrupt") from None
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
         """Messages with their decoded content (``mcap_ros2`` dynamic decoder, no ROS types
@@ -581,11 +636,11 @@ def reindex(bag: str | Path, repair: bool = True) -> dict[str, Any]:
     ``<file>.truncated``. Returns the new metadata.
     """
     bag = Path(bag)
-    files = sorted(bag.glob("*.mcap"))
+    files = _bag_files(bag)
     if not files:
         raise BagError(f"{bag}: no .mcap file to reindex")
     for f in files:
-        check_mcap_magic(f)
+        check_mcap_file(f)
     old = None
     try:
         old = load_metadata(bag)
@@ -598,7 +653,7 @@ def reindex(bag: str | Path, repair: bool = True) -> dict[str, Any]:
     start_all: int | None = None
     end_all: int | None = None
     for f in files:
-        scan = scan_mcap(f)
+        scan = scan_mcap(f, checked=True)
         if not scan.complete and repair:
             _rewrite(f, scan)
         first = min((m.log_time for m in scan.messages), default=None)
@@ -614,7 +669,8 @@ def reindex(bag: str | Path, repair: bool = True) -> dict[str, Any]:
                 ch.message_encoding))
         by_channel = {cid: ch.topic for cid, ch in scan.channels.items()}
         for m in scan.messages:
-            topics[by_channel[m.channel_id]].count += 1
+            if m.channel_id in by_channel:  # a message of no declared channel is not counted
+                topics[by_channel[m.channel_id]].count += 1
         for rec in topics.values():
             if not rec.type_hash and rec.type:
                 try:
@@ -644,7 +700,7 @@ def reindex(bag: str | Path, repair: bool = True) -> dict[str, Any]:
 def _rewrite(f: Path, scan: Scan) -> None:
     """Rewrite a truncated MCAP file from what a scan recovered (original kept)."""
     tmp = f.with_suffix(".mcap.tmp")
-    with open(tmp, "wb") as s:
+    with open_new(tmp) as s:
         w = McapWriter(s, compression=CompressionType.ZSTD)
         w.start(profile=scan.header_profile or "ros2", library=f"{LIBRARY} (reindex)")
         schema_ids = {}
@@ -656,6 +712,8 @@ def _rewrite(f: Path, scan: Scan) -> None:
                                                   schema_ids.get(ch.schema_id, 0),
                                                   dict(ch.metadata))
         for m in scan.messages:
+            if m.channel_id not in channel_ids:
+                continue
             w.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.publish_time,
                           m.sequence)
         w.finish()

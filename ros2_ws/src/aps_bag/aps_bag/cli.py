@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from aps_offline.system import ConfigError
+
 from .bagfile import BagError, BagReader, reindex
 
 EXIT_BAD_INPUT = 2
@@ -239,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
                       for t in meta["topics_with_message_count"]}
             print(f"{Path(args.bag) / 'metadata.yaml'}: {meta['message_count']} messages "
                   f"{json.dumps(counts)}")
-    except BagError as exc:
+    except (BagError, ConfigError) as exc:
         print(f"aps-bag: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0

@@ -22,7 +22,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import yaml
 
 from .analysis import SOURCE_FALLBACK, RunData, count, load_run, samples_of
 from .bagfile import BagError, BagReader
@@ -32,9 +31,10 @@ FIGURES = ("glucose", "insulin", "invariant_3d", "invariant_2d", "gaps")
 
 def _design(info: Any):
     from aps_offline.design import compute_design
-    from aps_offline.system import system_from_dict
+    from aps_offline.system import parse_yaml, system_from_dict
 
-    return compute_design(system_from_dict(yaml.safe_load(info.config_yaml), "RunInfo"))
+    return compute_design(system_from_dict(parse_yaml(info.config_yaml, "RunInfo.config_yaml"),
+                                           "RunInfo"))
 
 
 def _hours(steps: list[int] | np.ndarray, ts_min: float) -> np.ndarray:

@@ -28,7 +28,6 @@ only ``by`` whole steps later. Dropped or delayed messages are faults the summar
 from __future__ import annotations
 
 import hashlib
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -120,12 +119,19 @@ ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps", "carbs_g")
 ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay", "meal")
 
 
+#: Every integer of a fault file (steps, seeds, counts) is within +-MAX_INT (a seed numpy
+#: takes; a step count far beyond any run), every number within +-MAX_VALUE (disturbance
+#: units): a 400-digit integer or 1e308 is refused at load, never overflowed later.
+MAX_INT = 2**32 - 1
+MAX_VALUE = 1e6
+
+
 def _is_int(v: object) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
+    return isinstance(v, int) and not isinstance(v, bool) and -MAX_INT <= v <= MAX_INT
 
 
 def _is_number(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= MAX_VALUE
 
 
 def _mapping(v: object, where: str, keys: tuple[str, ...]) -> dict:
@@ -164,8 +170,8 @@ def parse_fault_plan(doc: object) -> FaultPlan:
         raise FaultError("<top>: the fault file must be a mapping")
     _mapping(doc, "<top>", TOP_KEYS)
     seed = doc.get("seed", 0)
-    if not _is_int(seed):
-        raise FaultError("seed: must be an integer")
+    if not _is_int(seed) or seed < 0:
+        raise FaultError(f"seed: must be an integer in [0, {MAX_INT}]")
     if not isinstance(doc.get("name", "faults"), str):
         raise FaultError("name: must be a string")
     links = {}
@@ -198,7 +204,8 @@ def parse_fault_plan(doc: object) -> FaultPlan:
             raise FaultError(f"disturbance[{i}].step: must be an integer >= 0")
         w = d.get("w")
         if not isinstance(w, list) or not w or not all(_is_number(v) for v in w):
-            raise FaultError(f"disturbance[{i}].w: must be a non-empty list of finite numbers")
+            raise FaultError(f"disturbance[{i}].w: must be a non-empty list of numbers in "
+                             f"[-{MAX_VALUE:g}, {MAX_VALUE:g}]")
         dist.append(dict(d))
     mal = []
     for i, m in enumerate(_list(doc.get("malformed"), "malformed")):

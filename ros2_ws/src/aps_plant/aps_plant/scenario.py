@@ -33,6 +33,14 @@ from aps_offline.system import ConfigError, System, read_yaml_mapping
 KINDS = ("random", "meals", "worst_case")
 TOP_KEYS = ("name", "seed", "initial_state", "disturbance")
 DISTURBANCE_KEYS = ("type", "meals", "period", "noise", "value", "allow_outside_W")
+#: Ranges checked at load (with the limits in the error): seeds as numpy's SeedSequence
+#: takes them from every node, the initial state in mg/dL deviation (glucose itself is
+#: below 10^3 mg/dL; 1e308 stalled the controller's LPs), meal values and noise bounds in
+#: the model's disturbance units, and steps (10^7 steps = 95 years of 5-minute steps).
+MAX_SEED = 2**32 - 1
+MAX_STATE = 1e4
+MAX_VALUE = 1e6
+MAX_STEP = 10**7
 
 
 @dataclass(frozen=True)
@@ -53,17 +61,18 @@ def load_scenario(path: str | Path) -> Scenario:
     if unknown:  # a typo ("seeds:") must not silently run the default
         raise ConfigError(unknown[0], f"unknown key (known: {', '.join(TOP_KEYS)})", src)
     seed = doc.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ConfigError("seed", "must be an integer", src)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError("seed", f"must be an integer in [0, {MAX_SEED}]", src)
     x0 = doc.get("initial_state")
     if x0 is not None:
         if not isinstance(x0, list) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in x0
         ):
             raise ConfigError("initial_state", "must be a list of numbers", src)
+        if not all(abs(v) <= MAX_STATE for v in x0):  # also NaN; before float(): no overflow
+            raise ConfigError("initial_state", f"entries must be finite and in [-{MAX_STATE:g}, "
+                              f"{MAX_STATE:g}] (mg/dL deviation)", src)
         x0 = np.array(x0, dtype=float)
-        if not np.all(np.isfinite(x0)):
-            raise ConfigError("initial_state", "entries must be finite", src)
     dist = doc.get("disturbance")
     if not isinstance(dist, dict):
         raise ConfigError("disturbance", "missing or not a mapping", src)
@@ -81,18 +90,23 @@ def load_scenario(path: str | Path) -> Scenario:
             f = f"disturbance.meals[{i}]"
             if not isinstance(m, dict) or not {"step", "value"} <= set(m):
                 raise ConfigError(f, "needs step and value", src)
-            if not _is_int(m["step"]) or m["step"] < 0:
-                raise ConfigError(f"{f}.step", "must be an integer >= 0", src)
-            if not _is_int(m.get("duration", 1)) or m.get("duration", 1) < 1:
-                raise ConfigError(f"{f}.duration", "must be an integer >= 1", src)
+            if not _is_int(m["step"]) or not 0 <= m["step"] <= MAX_STEP:
+                raise ConfigError(f"{f}.step", f"must be an integer in [0, {MAX_STEP}]", src)
+            if not _is_int(m.get("duration", 1)) or not 1 <= m.get("duration", 1) <= MAX_STEP:
+                raise ConfigError(f"{f}.duration", f"must be an integer in [1, {MAX_STEP}]",
+                                  src)
             if not _is_vector(m["value"]):
-                raise ConfigError(f"{f}.value", "must be a number or a list of numbers", src)
-        if not _is_int(dist.get("period", 0)) or dist.get("period", 0) < 0:
-            raise ConfigError("disturbance.period", "must be an integer >= 0", src)
+                raise ConfigError(f"{f}.value", "must be a number or a list of numbers in "
+                                  f"[-{MAX_VALUE:g}, {MAX_VALUE:g}]", src)
+        if not _is_int(dist.get("period", 0)) or not 0 <= dist.get("period", 0) <= MAX_STEP:
+            raise ConfigError("disturbance.period", f"must be an integer in [0, {MAX_STEP}]",
+                              src)
         noise = dist.get("noise")
-        if noise is not None and (not isinstance(noise, dict) or not all(
-                _is_vector(noise.get(k, 0.0)) for k in ("low", "high"))):
-            raise ConfigError("disturbance.noise", "must be {low: number, high: number}", src)
+        if noise is not None and (not isinstance(noise, dict) or set(noise) - {"low", "high"}
+                                  or not all(_is_vector(noise.get(k, 0.0))
+                                             for k in ("low", "high"))):
+            raise ConfigError("disturbance.noise", "must be {low: number, high: number}, "
+                              f"numbers in [-{MAX_VALUE:g}, {MAX_VALUE:g}]", src)
     if dist["type"] == "worst_case":
         v = dist.get("value", "upper")
         if v not in ("upper", "lower") and not (isinstance(v, list) and _is_vector(v)):
@@ -129,10 +143,12 @@ def _is_int(v: object) -> bool:
 
 
 def _is_vector(v: object) -> bool:
-    """A finite number or a non-empty list of finite numbers."""
+    """A number or a non-empty list of numbers, each in [-MAX_VALUE, MAX_VALUE] (so finite;
+    compared as Python numbers: a 400-digit integer is refused, not overflowed)."""
     items = v if isinstance(v, list) else [v]
     return bool(items) and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in items)
+        isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= MAX_VALUE
+        for x in items)
 
 
 def _box(W: Polytope) -> tuple[np.ndarray, np.ndarray]:

@@ -45,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tasks in flight (default: 2 per worker thread)")
     r.add_argument("--dashboard", action="store_true", help="LocalCluster dashboard on :8787")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--max-tasks", type=int, default=None, metavar="N",
+                   help="refuse a grid of more than N tasks before expanding it (default "
+                        "100000)")
     g = sub.add_parser("report", help="tables, figures and report.html from DIR")
     g.add_argument("dir", help="dataset directory written by 'aps-study run'")
     g.add_argument("--baseline", default=None, help="policy of the paired differences "
@@ -65,7 +68,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .client import close, open_client
     from .engine import run_study
     from .spec import StudyError, load_study
-    from .store import Dataset
+    from .store import Dataset, DatasetError
 
     if args.retries < 0:
         return _err("--retries: must be >= 0")
@@ -77,8 +80,12 @@ def cmd_run(args: argparse.Namespace) -> int:
                                                          "ucx://")):
         return _err(f"--scheduler: must be an address like tcp://HOST:PORT, got "
                     f"{args.scheduler!r}")
+    from .spec import MAX_TASKS
+
+    if args.max_tasks is not None and args.max_tasks < 1:
+        return _err("--max-tasks: must be >= 1")
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, args.max_tasks or MAX_TASKS)
     except StudyError as exc:
         return _err(str(exc))
     out = Path(args.out)
@@ -98,7 +105,10 @@ def cmd_run(args: argparse.Namespace) -> int:
          # the report keeps to these: rows of an older study file or code version stay in
          # the dataset (a rerun of that version skips them) but are not this study's
          "keys": [t["key"] for t in study.tasks]}, indent=1))
-    status = data.status()
+    try:
+        status = data.status()
+    except DatasetError as exc:
+        return _err(str(exc))
     left = sum(status.get(t["key"]) != "ok" for t in study.tasks)
     if left == 0:  # nothing to run: no cluster needed
         print(f"{study.name}: {len(study.tasks)} tasks: {len(study.tasks)} already in {out}, "

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .paired import WORSE, cell, difference
-from .store import Dataset, is_run_column
+from .store import Dataset, DatasetError, is_run_column
 
 #: Columns that identify a task but are not study axes (replicates or bookkeeping).
 ID_COLUMNS = ("key", "study", "model", "graph", "policy", "patient", "seed", "steps",
@@ -240,6 +240,24 @@ def embed(md: str, name: str, target: Path) -> None:
     target.write_text(head + begin + "\n" + body + "\n" + end + rest.split(end, 1)[1])
 
 
+def _study_meta(f: Path) -> dict:
+    """``study.json`` written by ``aps-study run`` ({} if absent); a damaged one is a
+    ReportError naming the file."""
+    if not f.is_file():
+        return {}
+    try:
+        meta = json.loads(f.read_bytes()[:16 * 2**20])
+    except (ValueError, OSError) as exc:
+        raise ReportError(f"{f}: not a study.json written by aps-study run "
+                          f"({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("keys", []), list) or not all(
+            isinstance(meta.get(k, ""), str) for k in ("name", "command", "baseline")) or not (
+            isinstance(meta.get("policies", []), list)
+            and all(isinstance(p, str) for p in meta.get("policies", []))):
+        raise ReportError(f"{f}: not a study.json written by aps-study run")
+    return meta
+
+
 def write_report(out: Path, baseline: str | None = None, figures: bool = True,
                  into: Path | None = None) -> list[Path]:
     """report.md, report.json, report.html (+ figures) in ``out``, and the tables into the
@@ -247,11 +265,17 @@ def write_report(out: Path, baseline: str | None = None, figures: bool = True,
     data = Dataset(out)
     if not data.results.is_dir() or not any(data.results.glob("*.parquet")):
         raise ReportError(f"{out}: no results dataset (run 'aps-study run STUDY --out {out}')")
-    meta = json.loads((out / "study.json").read_text()) if (out / "study.json").is_file() \
-        else {}
-    rows = data.rows()
+    meta = _study_meta(out / "study.json")
+    try:
+        rows = data.rows()
+    except DatasetError as exc:
+        raise ReportError(str(exc)) from None
+    for r in rows:
+        if not isinstance(r.get("policy"), str):
+            raise ReportError(f"{data.results / (str(r['key']) + '.parquet')}: not a row of "
+                              "aps-study (no policy); move it away or delete it")
     if "keys" in meta:  # only the current study's tasks (see cli.cmd_run)
-        keep = set(meta["keys"])
+        keep = {k for k in meta["keys"] if isinstance(k, str)}
         rows = [r for r in rows if r["key"] in keep]
         if not rows:
             raise ReportError(f"{out}: none of the study's tasks has a row yet")

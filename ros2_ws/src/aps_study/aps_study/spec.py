@@ -78,6 +78,14 @@ KEYS = {"name", "model", "graph", "system", "designs", "scenario", "patients", "
         "description"}
 LINKS = ("cgm_to_controller", "controller_to_pump", "controller_to_cgm")
 STEPS_PER_DAY = 288
+#: Largest grid a study file may expand to (``aps-study run --max-tasks`` changes it): the
+#: product of the axes is computed and refused before anything is expanded or read.
+MAX_TASKS = 100_000
+#: Longest run a task may ask for (days; one patient-year), and the largest seed (numpy's).
+MAX_DAYS = 366
+MAX_SEED = 2**32 - 1
+#: Largest value of an integer controller parameter (horizons, copies: all far below).
+MAX_CONTROLLER_INT = 10_000
 #: The packages whose source makes up the code version (hashed, so no git is needed): the
 #: code that computes a row. Of aps_study only the modules that run a task count (the engine,
 #: the dataset and the report do not change a result).
@@ -147,47 +155,74 @@ def _grid(d: dict) -> list[dict]:
     return [dict(zip(names, combo)) for combo in itertools.product(*(_list(d[n]) for n in names))]
 
 
-def _number(where: str, v, integer: bool = False, minimum: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
-            integer and int(v) != v):
+def _number(where: str, v, integer: bool = False, minimum: float | None = None,
+            maximum: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (
+            isinstance(v, float) and not math.isfinite(v)) or (integer and int(v) != v):
         raise StudyError(f"{where}: must be a finite {'integer' if integer else 'number'}, "
-                         f"got {v!r}")
+                         f"got {_short(v)}")
     if minimum is not None and v < minimum:
-        raise StudyError(f"{where}: must be >= {minimum:g}, got {v!r}")
+        raise StudyError(f"{where}: must be >= {minimum:g}, got {_short(v)}")
+    if maximum is not None and v > maximum:
+        raise StudyError(f"{where}: must be <= {maximum:g}, got {_short(v)}")
     return int(v) if integer else float(v)
 
 
-def load_study(path: str | Path) -> Study:
+def _short(v: object) -> str:
+    """``repr(v)`` cut to 40 characters (a 400-digit integer or a long list stays one short
+    line)."""
+    r = repr(v)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
+def grid_size(doc: dict, n_patients: int = 1) -> int:
+    """Tasks a study document expands to: the product of its axes' lengths (the options and
+    controller mappings multiply by each of their lists), without expanding anything."""
+    n = n_patients
+    for key, default in (("scenario", None), ("policies", None), ("days", 1), ("seeds", -1),
+                         ("faults", None), ("loss", None)):
+        n *= max(len(_list(doc.get(key, default))), 1)
+    for key in ("options", "controller"):
+        sub = doc.get(key) or {}
+        if isinstance(sub, dict):
+            for v in sub.values():
+                n *= max(len(_list(v)), 1)
+    return n
+
+
+def load_study(path: str | Path, max_tasks: int = MAX_TASKS) -> Study:
     """Read, validate and expand ``path``; raises :class:`StudyError` (one line)."""
+    from aps_offline.system import ConfigError, parse_yaml, read_capped
+
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise StudyError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}" if mark is not None else ""
-        raise StudyError(f"{path}: not valid YAML{at}") from None
+        text, src = read_capped(path)
+        doc = parse_yaml(text, src)
+    except ConfigError as exc:
+        raise StudyError(str(exc)) from None
     if not isinstance(doc, dict):
         raise StudyError(f"{path}: must be a mapping of study settings")
-    return expand(doc, path.parent, str(path), text)
+    return expand(doc, path.parent, str(path), text, max_tasks)
 
 
 def _read(where: str, base: Path, p) -> tuple[str, str]:
-    """(file name, text) of a path given in a study file."""
+    """(file name, text) of a path given in a study file (capped like every YAML input;
+    errors name the path, never the content)."""
+    from aps_offline.system import ConfigError, read_capped
+
     if not isinstance(p, str) or not p:
         raise StudyError(f"{where}: must be a file path, got {p!r}")
     f = (base / p) if not Path(p).is_absolute() else Path(p)
     try:
-        return f.name, f.read_text()
-    except OSError as exc:
-        raise StudyError(f"{where}: cannot read {p} ({exc.strerror or exc})") from None
+        return f.name, read_capped(f)[0]
+    except ConfigError as exc:
+        raise StudyError(f"{where}: {p}: {exc.problem}") from None
 
 
-def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
-    """Validate a parsed study document and expand it into tasks (paths relative to base)."""
+def expand(doc: dict, base: Path, name: str = "study", text: str = "",
+           max_tasks: int = MAX_TASKS) -> Study:
+    """Validate a parsed study document and expand it into tasks (paths relative to base);
+    a grid of more than ``max_tasks`` tasks is refused before it is expanded."""
     from aps_offline.system import ConfigError
 
     from .paths import repo_root
@@ -218,21 +253,38 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
     baseline = doc.get("baseline", policies[0])
     if baseline not in policies:
         raise StudyError(f"{name}: 'baseline' {baseline!r} is not among the policies")
-    days = [_number(f"{name}: 'days'", d, minimum=1 / STEPS_PER_DAY)
+    if model != "linear" and "patients" in doc:
+        from .cohort import select_patients
+
+        try:
+            n_patients = len(select_patients(",".join(str(p) for p in _list(doc["patients"]))))
+        except ValueError as exc:
+            raise StudyError(f"{name}: {exc}") from None
+    else:
+        n_patients = 1 if model == "linear" else 30
+    size = grid_size(doc, max(n_patients, 1))
+    if size > max_tasks:
+        raise StudyError(f"{name}: the grid has {size} tasks, more than the limit of "
+                         f"{max_tasks} (aps-study run --max-tasks N raises it)")
+    days = [_number(f"{name}: 'days'", d, minimum=1 / STEPS_PER_DAY, maximum=MAX_DAYS)
             for d in _list(doc.get("days", 1))]
-    seeds = [_number(f"{name}: 'seeds'", s, integer=True, minimum=-1)
+    seeds = [_number(f"{name}: 'seeds'", s, integer=True, minimum=-1, maximum=MAX_SEED)
              for s in _list(doc.get("seeds", -1))]
     # Scenario files, each read and checked with the model's own loader.
     if "scenario" not in doc:
         raise StudyError(f"{name}: 'scenario' is required (a scenario file or a list)")
-    scenarios = [_read(f"{name}: 'scenario'", base, s) for s in _list(doc["scenario"])]
+    sc_paths = _list(doc["scenario"])
+    scenarios = [_read(f"{name}: 'scenario'", base, s) for s in sc_paths]
     files: dict[str, str] = {}
     patients: list[str | None] = [None]
+    sys_path = doc.get("system", str(repo_root() / "offline" / "configs" / "paper.yaml"))
     try:
         if model in ("linear", "patient"):
-            files["system"] = _read(f"{name}: 'system'", base, doc.get(
-                "system", str(repo_root() / "offline" / "configs" / "paper.yaml")))[1]
-            _check_system(files["system"], model)
+            files["system"] = _read(f"{name}: 'system'", base, sys_path)[1]
+            try:
+                _check_system(files["system"], model)
+            except ConfigError as exc:
+                raise _file_error(f"{name}: 'system'", base, sys_path, exc) from None
         elif "system" in doc:
             raise StudyError(f"{name}: 'system' is for the linear and patient models")
         if model == "linear":
@@ -245,8 +297,11 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
             patients = select_patients(",".join(str(p) for p in _list(spec)))
             if not patients:
                 raise StudyError(f"{name}: 'patients' selects nobody")
-        for sc_name, sc_text in scenarios:
-            _check_scenario(sc_name, sc_text, model, files.get("system"))
+        for (sc_name, sc_text), sc_path in zip(scenarios, sc_paths):
+            try:
+                _check_scenario(sc_name, sc_text, model, files.get("system"))
+            except ConfigError as exc:
+                raise _file_error(f"{name}: 'scenario'", base, sc_path, exc) from None
     except ConfigError as exc:
         raise StudyError(f"{name}: {exc}") from None
     except ValueError as exc:
@@ -316,6 +371,21 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "") -> Study:
     return Study(sname, model, graph, baseline, traces, tasks, text)
 
 
+def _file_error(where: str, base: Path, p: str, exc) -> StudyError:
+    """A loader's ConfigError about a file the study names, as a StudyError naming the path
+    as the study gives it. The details (a key, a value) are shown only for files inside the
+    study's directory or the repository: a study file naming ``/etc/...`` or ``~/.ssh/...``
+    must not print that file's content (its first key) back."""
+    from .clinical import repo_root
+
+    f = ((base / p) if not Path(p).is_absolute() else Path(p)).resolve()
+    trusted = any(f.is_relative_to(d.resolve()) for d in (base, repo_root()))
+    if trusted:
+        return StudyError(f"{where}: {p}: {exc.field}: {exc.problem}")
+    return StudyError(f"{where}: {p}: not a valid file of its kind (details not shown for a "
+                      "file outside the study's directory and the repository)")
+
+
 def _check_system(text: str, model: str) -> None:
     import tempfile
 
@@ -372,7 +442,7 @@ def _check_option(name: str, model: str, k: str, v) -> None:
         if not isinstance(v, bool):
             raise StudyError(f"{where}: must be {what}, got {v!r}")
     elif typ is float:
-        _number(where, v, minimum=0.0)
+        _number(where, v, minimum=0.0, maximum=1e4)
         if k != "sensor_error_mg_dl" and not v > 0:
             raise StudyError(f"{where}: must be {what}, got {v!r}")
     elif v not in _CHOICES.get(k, {}).get(model, ()):
@@ -388,8 +458,9 @@ def _check_controller(name: str, model: str, c: dict) -> None:
             if k not in LINEAR_CONTROLLER:
                 raise StudyError(f"{name}: unknown controller parameter {k!r} (known: "
                                  f"{', '.join(LINEAR_CONTROLLER)})")
-            _number(f"{name}: controller {k!r}", v, integer=LINEAR_CONTROLLER[k] is int,
-                    minimum=0.0)
+            integer = LINEAR_CONTROLLER[k] is int
+            _number(f"{name}: controller {k!r}", v, integer=integer, minimum=0.0,
+                    maximum=MAX_CONTROLLER_INT if integer else 1e6)
     elif model == "clinical":
         from aps_controller.clinical_decision import ClinicalSettings
 

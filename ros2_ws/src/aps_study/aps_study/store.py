@@ -27,6 +27,26 @@ import pyarrow.parquet as pq
 RUN_COLUMNS = ("status", "error", "attempts", "run_wall_s", "run_worker")
 
 
+class DatasetError(ValueError):
+    """A file in ``DIR/results/`` is not a row this code wrote (corrupt, truncated or
+    foreign Parquet): one line naming the file; the dataset is never silently partial."""
+
+
+def _read_row_file(f: Path, columns: list[str] | None = None) -> pa.Table:
+    """One row file, its ``key`` and ``status`` columns checked (else DatasetError)."""
+    try:
+        t = pq.read_table(f, columns=columns)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        kind = type(exc).__name__
+        raise DatasetError(f"{f}: not a readable results file ({kind}); move it away or "
+                           "delete it and rerun to recompute that task") from None
+    for col in ("key", "status"):
+        if col not in t.column_names or not pa.types.is_string(t.schema.field(col).type):
+            raise DatasetError(f"{f}: not a results file of aps-study (no string column "
+                               f"{col!r}); move it away or delete it")
+    return t
+
+
 def is_run_column(name: str) -> bool:
     """Whether a column says how a task ran (:data:`RUN_COLUMNS` and every ``run_*``)."""
     return name in RUN_COLUMNS or name.startswith("run_")
@@ -61,7 +81,7 @@ class Dataset:
         if not self.results.is_dir():
             return out
         for f in sorted(self.results.glob("*.parquet")):
-            t = pq.read_table(f, columns=["key", "status"])
+            t = _read_row_file(f, ["key", "status"])
             for k, s in zip(t.column("key").to_pylist(), t.column("status").to_pylist()):
                 out[k] = s
         return out
@@ -85,8 +105,12 @@ class Dataset:
         files = sorted(self.results.glob("*.parquet")) if self.results.is_dir() else []
         if not files:
             return pa.table({"key": pa.array([], pa.string())})
-        tables = [pq.read_table(f) for f in files]
-        return pa.concat_tables(tables, promote_options="permissive")
+        tables = [_read_row_file(f) for f in files]
+        try:
+            return pa.concat_tables(tables, promote_options="permissive")
+        except pa.ArrowException as exc:
+            raise DatasetError(f"{self.results}: row files with incompatible columns "
+                               f"({type(exc).__name__})") from None
 
     def rows(self) -> list[dict]:
         """All rows as dicts, sorted by key."""
