@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 from collections.abc import Callable
@@ -21,12 +22,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from test_offline_bad_input import ALIAS_BOMB
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "offline/configs/paper.yaml"
 DAY = ROOT / "scenarios/paper_day.yaml"
 BAG_STEPS = 288  # the shared day: several MCAP chunks, so a cut file loses whole steps
-MODULES = {"aps-run": "aps_bringup.run", "aps-bag": "aps_bag.cli"}
+MODULES = {"aps-run": "aps_bringup.run", "aps-bag": "aps_bag.cli", "aps-study": "aps_study.cli",
+           "aps-design": "aps_design.cli", "aps-viz-snapshot": "aps_viz.snapshot"}
 
 
 def cli(tool: str, *args: object, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -123,6 +126,148 @@ def _truncated_count(d: Path, bag: Path) -> None:
 
 
 RANDOM = bytes(range(256)) * 4 + os.urandom(512)
+
+
+# ----- hostile MCAP files (issue 19, item 7), built record by record ---------------------------
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def _rec(op: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", op, len(body)) + body
+
+
+def _str(x: str) -> bytes:
+    return struct.pack("<I", len(x)) + x.encode()
+
+
+def _chunk(compression: str, payload: bytes, claimed: int, crc: int = 0) -> bytes:
+    return _rec(0x06, struct.pack("<QQQI", 0, 0, claimed, crc) + _str(compression)
+                + struct.pack("<Q", len(payload)) + payload)
+
+
+def _mcap(*records: bytes) -> bytes:
+    """Magic, header, the records, data end, footer, magic: a complete MCAP file; the first
+    record after the header is at byte 30."""
+    return (MAGIC + _rec(0x01, _str("ros2") + _str("x")) + b"".join(records)
+            + _rec(0x0F, struct.pack("<I", 0)) + _rec(0x02, struct.pack("<QQI", 0, 0, 0))
+            + MAGIC)
+
+
+def _zstd_zeros(mib: int) -> bytes:
+    import zstandard
+
+    c = zstandard.ZstdCompressor().compressobj()  # streamed: no content size in the frame
+    return b"".join([c.compress(b"\0" * 2**20) for _ in range(mib)] + [c.flush()])
+
+
+def _lz4_zeros(mib: int) -> bytes:
+    import lz4.frame
+
+    return lz4.frame.compress(b"\0" * (mib * 2**20))
+
+
+ZSTD_200 = _zstd_zeros(200)  # 200 MiB of zeros in ~6 KB
+ZSTD_45 = _zstd_zeros(45)  # 45 MiB: a whole number of 9-byte empty records
+
+
+def _chunk_offsets(data: bytes) -> list[int]:
+    """Byte offsets of the Chunk records of an MCAP file (walked here, independently of the
+    reader under test)."""
+    pos, out = len(MAGIC), []
+    while pos + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            out.append(pos)
+        if op == 0x02:
+            break
+        pos += 9 + length
+    return out
+
+
+def _crc_flip(d: Path, bag: Path) -> None:
+    """A bag with uncompressed chunks and one flipped bit in a message's data: a CRC mismatch
+    reported with the chunk's offset (before the fix: the changed message was decoded)."""
+    from aps_bag.bagfile import BagWriter
+
+    w = BagWriter(d / "plain", compression="none", chunk_bytes=300)
+    w.add_topic("/chatter", "std_msgs/msg/String")
+    for i in range(20):
+        w.write("/chatter", 1000 + i, b"\x00\x01\x00\x00\x08\x00\x00\x00" + f"msg {i:03d}".encode())
+    w.close()
+    (f,) = (d / "plain").glob("*.mcap")
+    data = bytearray(f.read_bytes())
+    offsets = _chunk_offsets(bytes(data))
+    assert len(offsets) >= 3
+    target = offsets[1]
+    i = data.index(b"msg 00", target)  # inside the second chunk's records
+    data[i + 4] ^= 0x01
+    f.write_bytes(bytes(data))
+    for cmd in ("info", "count"):
+        assert_one_line_error(cli("aps-bag", cmd, d / "plain"), "CRC mismatch",
+                              f"chunk at byte {target}")
+
+
+def _zstd_flip(d: Path, bag: Path) -> None:
+    """One flipped bit in a recorded (zstd) bag's chunk: reported with that chunk's offset."""
+    (f,) = bag.glob("*.mcap")
+    data = bytearray(f.read_bytes())
+    target = _chunk_offsets(bytes(data))[2]
+    data[target + 9 + 40 + 200] ^= 0x10  # inside the compressed records of that chunk
+    f.write_bytes(bytes(data))
+    assert_one_line_error(cli("aps-bag", "info", bag), f"chunk at byte {target}")
+
+
+def _symlink_outside(d: Path, bag: Path) -> None:
+    """The bag's .mcap replaced by a symlink to a file outside the bag directory."""
+    (f,) = bag.glob("*.mcap")
+    outside = d / "elsewhere.mcap"
+    shutil.move(f, outside)
+    f.symlink_to(outside)
+    for cmd in ("info", "reindex"):
+        assert_one_line_error(cli("aps-bag", cmd, bag), "resolves outside the bag directory")
+
+
+def _custom_data_alias(d: Path, bag: Path) -> None:
+    """custom_data as an alias list: info says so in one line; reindex rebuilds the file."""
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    meta.write_text(text.replace("  custom_data:", "  custom_data: &c [*c0, *c0]\n"
+                                 "  x_custom_data:", 1).replace(
+        "rosbag2_bagfile_information:", "anchors: &c0 [1, 2]\nrosbag2_bagfile_information:", 1))
+    assert_one_line_error(cli("aps-bag", "info", bag), "custom_data")
+    p = cli("aps-bag", "reindex", bag)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert cli("aps-bag", "info", bag).returncode == 0
+
+
+# ----- studies, designs, run numbers (issue 19, items 8 and 9) -----------------------------------
+STUDY_OK = (f"name: t\nmodel: linear\npolicies: [periodic]\n"
+            f"scenario: {ROOT / 'scenarios/paper_day.yaml'}\ndays: 0.05\n")
+
+
+def study(name: str, text: str | bytes, *needles: str, absent: tuple[str, ...] = (),
+          files: tuple = ()) -> tuple:
+    return name, Case("aps-study", ("run", "{d}/sub/study.yaml", "--out", "{d}/o"), needles,
+                      (("sub/study.yaml", text), *files), absent=absent)
+
+
+def _parquet(table: dict) -> bytes:
+    import io
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    buf = io.BytesIO()
+    pq.write_table(pa.table(table), buf)
+    return buf.getvalue()
+
+
+def _design_with(old: str, new: str) -> str:
+    text = (ROOT / "designs/adolescent001.yaml").read_text()
+    assert old in text
+    return text.replace(old, new, 1)
+
+
 CASES = dict([
     # fault files: a typo must not silently inject nothing
     fault("link", "link:\n  cgm_to_controller: {loss: 0.1}\n"),
@@ -194,6 +339,87 @@ CASES = dict([
                                   ("--out",), (("file", "x"),))),
     # a truncated bag is not bad input, but must say what it could recover
     ("count truncated mcap", Case("aps-bag", (), check=_truncated_count)),
+    # issue 19, item 7: hostile bags end in one line, bounded in time and memory
+    ("info zstd bomb", Case("aps-bag", ("info", "{d}/b.mcap"),
+                            ("chunk at byte 30", "209715200 bytes", "limit of 67108864"),
+                            (("b.mcap", _mcap(_chunk("zstd", ZSTD_200, 200 * 2**20))),))),
+    ("info zstd frame lies", Case("aps-bag", ("count", "{d}/b.mcap"),
+                                  ("chunk at byte 30", "more than the 1000 bytes it claims"),
+                                  (("b.mcap", _mcap(_chunk("zstd", ZSTD_200, 1000))),))),
+    ("info chunks expand 100x", Case("aps-bag", ("info", "{d}/b.mcap"),
+                                     ("compression bomb",), (("b.mcap", _mcap(
+                                         *[_chunk("zstd", ZSTD_45, 45 * 2**20)] * 12)),))),
+    ("info lz4 bomb", Case("aps-bag", ("info", "{d}/b.mcap"), ("chunk at byte 30", "limit"),
+                           (("b.mcap", _mcap(_chunk("lz4", _lz4_zeros(70), 70 * 2**20))),))),
+    ("info chunk claims 2^60", Case("aps-bag", ("info", "{d}/b.mcap"),
+                                    ("chunk at byte 30", f"claims {2**60} bytes"),
+                                    (("b.mcap", _mcap(_chunk("zstd", ZSTD_45, 2**60))),))),
+    ("reindex record claims 2^60", Case("aps-bag", ("reindex", "{d}"),
+                                        ("byte 30", f"claims {2**60} bytes", "beyond the end"),
+                                        (("b.mcap", MAGIC + _rec(1, _str("ros2") + _str("x"))
+                                          + struct.pack("<BQ", 3, 2**60) + b"abc"
+                                          + _rec(2, struct.pack("<QQI", 0, 0, 0)) + MAGIC),))),
+    ("chunk CRC mismatch", Case("aps-bag", (), check=_crc_flip)),
+    ("zstd chunk bit flip", Case("aps-bag", (), check=_zstd_flip)),
+    ("mcap symlink outside the bag", Case("aps-bag", (), check=_symlink_outside)),
+    bag_meta("metadata 40 MB", "#" * (40 * 10**6) + "\n", "larger than the limit of 4194304"),
+    bag_meta("metadata alias bomb", "rosbag2_bagfile_information:\n  custom_data:\n"
+             + "".join("    " + ln + "\n" for ln in
+                       ALIAS_BOMB.splitlines()),
+             "aliases"),
+    ("metadata custom_data alias list", Case("aps-bag", (), check=_custom_data_alias)),
+    # issue 19, item 8: study files through the one capped YAML reader, grids capped
+    study("study alias bomb", ALIAS_BOMB, "<yaml>",
+          "nodes"),
+    ("study /dev/zero", Case("aps-study", ("run", "/dev/zero", "--out", "{d}/o"),
+                             ("/dev/zero", "larger than the limit"))),
+    study("study scenario /dev/zero", STUDY_OK.replace(str(ROOT / "scenarios/paper_day.yaml"),
+                                                       "/dev/zero"),
+          "'scenario'", "/dev/zero", "larger than the limit"),
+    study("study grid 10^7 tasks", STUDY_OK.replace("days: 0.05", "days: [" + ", ".join(
+        f"{1 + i / 1000:g}" for i in range(1000)) + "]\nseeds: [" + ", ".join(
+        map(str, range(10000))) + "]"), "10000000 tasks", "limit of 100000"),
+    study("study days 1e308", STUDY_OK.replace("days: 0.05", "days: 1.0e+308"), "'days'",
+          "<= 366"),
+    study("study scenario outside quoted", STUDY_OK.replace(
+        str(ROOT / "scenarios/paper_day.yaml"), "../secret.yaml"), "'scenario'",
+        "../secret.yaml", absent=("SECRET_TOKEN", "hunter2"),
+        files=(("secret.yaml", "SECRET_TOKEN: hunter2\n"),)),
+    ("report corrupt parquet", Case("aps-study", ("report", "{d}/o"),
+                                    ("bad.parquet", "not a readable results file"),
+                                    (("o/results/bad.parquet", RANDOM),))),
+    ("report foreign parquet", Case("aps-study", ("report", "{d}/o"),
+                                    ("x.parquet", "not a results file of aps-study"),
+                                    (("o/results/x.parquet", _parquet({"a": [1, 2]})),))),
+    study("resume with corrupt parquet", STUDY_OK, "bad.parquet", "not a readable",
+          files=(("o/results/bad.parquet", b"PAR1" + RANDOM),)),
+    # issue 19, item 9: numbers in range at load, integer-overflow-safe
+    run_arg("design alpha_cap 100000", "--config", "{d}/design.yaml", "--scenario",
+            str(ROOT / "scenarios/patient_week.yaml"), needle="design.alpha_cap",
+            files=(("design.yaml", _design_with("alpha_cap: 6", "alpha_cap: 100000")),)),
+    run_arg("design basal 400 digits", "--config", "{d}/design.yaml", "--scenario",
+            str(ROOT / "scenarios/patient_week.yaml"), needle="design.yaml",
+            files=(("design.yaml", _design_with("basal_u_per_h: 0.8361353339990045",
+                                                "basal_u_per_h: " + "9" * 400)),)),
+    scenario("scenario initial_state 1e308", "initial_state: [1.0e+308, 0, 0]\n"
+             "disturbance: {type: random}\n", "initial_state", "[-10000, 10000]"),
+    scenario("scenario seed -5", "seed: -5\ndisturbance: {type: random}\n", "seed",
+             "[0, 4294967295]"),
+    scenario("scenario noise 1e308", "disturbance:\n  type: meals\n  meals: [{step: 1, value: 1}]"
+             "\n  noise: {low: -1.0e+308, high: 1.0e+308}\n", "disturbance.noise"),
+    scenario("scenario step 400 digits", "disturbance:\n  type: meals\n  meals: [{step: "
+             + "9" * 400 + ", value: 1}]\n", "meals[0].step"),
+    fault("meal w 1e308", "disturbance:\n  - {step: 2, w: [1.0e+308]}\n", "disturbance[0].w"),
+    fault("seed 400 digits", "seed: " + "9" * 400 + "\n", "seed"),
+    run_arg("system A 1e308", "--config", "{d}/sys.yaml", needle="A: entries must be in",
+            files=(("sys.yaml", PAPER.read_text().replace("A: [[2.91,", "A: [[1.0e+308,")),)),
+    ("snapshot out /dev/full", Case("aps-viz-snapshot", ("{bag}", "--out", "/dev/full"),
+                                    ("/dev/full",))),
+    ("design table corrupt summary", Case("aps-design", ("table", "--designs", "{d}"),
+                                          ("summary.json",), (("summary.json", "{\"rows\": [{"),))),
+    ("design table foreign summary", Case("aps-design", ("table", "--designs", "{d}"),
+                                          ("summary.json", "not a summary.json"),
+                                          (("summary.json", '{"rows": [{"a": 1}], "meta": {}}'),))),
 ])
 
 
@@ -207,6 +433,7 @@ def test_bad_input(name: str, tmp_path: Path, recorded: Path) -> None:
     target = bag if any(f == "metadata.yaml" for f, _ in case.files) else d
     for fname, content in case.files:
         f = target / fname
+        f.parent.mkdir(parents=True, exist_ok=True)
         f.write_bytes(content) if isinstance(content, bytes) else f.write_text(content)
     if case.check is not None:
         case.check(d, bag)

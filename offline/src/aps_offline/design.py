@@ -87,15 +87,32 @@ def cached_design(system: System, directory: Path | None = None,
     return d
 
 
+#: Largest ``design.alpha_cap`` of a design file: one day of 5-minute steps. α is examined
+#: horizon by horizon up to the cap; 100000 kept aps-run's controller computing for ever.
+MAX_ALPHA_CAP = 288
+
+
+def design_alpha_cap(doc: dict, src: str | None = None) -> int | None:
+    """``design.alpha_cap`` of a parsed system/design document (None if absent), checked:
+    an integer in [1, :data:`MAX_ALPHA_CAP`] (a ConfigError with the limits otherwise)."""
+    section = doc.get("design")
+    if section is not None and not isinstance(section, dict):
+        raise ConfigError("design", "must be a mapping", src)
+    cap = section.get("alpha_cap") if isinstance(section, dict) else None
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int)
+                            or not 1 <= cap <= MAX_ALPHA_CAP):
+        shown = repr(cap) if len(repr(cap)) <= 20 else repr(cap)[:17] + "..."
+        raise ConfigError("design.alpha_cap", f"must be an integer in [1, {MAX_ALPHA_CAP}], "
+                          f"got {shown}", src)
+    return cap
+
+
 def load_design(path: str | Path, use_cache: bool = True) -> Design:
     """:func:`compute_design` for a system file or a patient's design file, whose
     ``design.alpha_cap`` bounds α (through :func:`cached_design` unless ``use_cache`` is
     False)."""
     doc, _, src = read_yaml_mapping(path)
     system = system_from_dict(doc, src)
-    section = doc.get("design")
-    cap = section.get("alpha_cap") if isinstance(section, dict) else None
-    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
-        raise ConfigError("design.alpha_cap", f"must be an integer >= 1, got {cap!r}", src)
+    cap = design_alpha_cap(doc, src)
     return (cached_design(system, alpha_cap=cap) if use_cache
             else compute_design(system, alpha_cap=cap))

@@ -34,6 +34,9 @@ MAX_BOUND = 1e9
 #: Largest state, input or disturbance dimension (a 10^4-state file is a typo or an attack).
 MAX_DIM = 1000
 
+#: libyaml's safe loader when PyYAML has it (10-50x faster, same safe types), else PyYAML's.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 #: The model's glucose set point: states are deviations from 110 mg/dL (van Heusden et al.).
 GLUCOSE_SETPOINT_MG_DL = 110.0
 
@@ -249,8 +252,9 @@ def parse_yaml(text: str, src: str = "<yaml>") -> object:
     safe types only); problems are ConfigErrors naming ``src``, never quoting the text."""
     if len(text) > MAX_YAML_BYTES:
         raise ConfigError("<file>", f"larger than the limit of {MAX_YAML_BYTES} bytes", src)
-    loader = yaml.SafeLoader(text)
+    loader = None
     try:
+        loader = _LOADER(text)  # PyYAML's pure reader checks the characters here already
         node = loader.get_single_node()
         if node is not None:
             size = _expanded_size(node, {}, MAX_YAML_NODES)
@@ -265,7 +269,8 @@ def parse_yaml(text: str, src: str = "<yaml>") -> object:
     except RecursionError:
         raise ConfigError("<yaml>", "nested too deeply", src) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_yaml(path: str | Path) -> tuple[object, str, str]:

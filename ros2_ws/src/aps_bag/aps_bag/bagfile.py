@@ -328,9 +328,13 @@ def scan_mcap(path: str | Path, checked: bool = False) -> Scan:
     a complete file yields all its messages, a truncated one (writer killed) the messages of
     its complete chunks. The file is first checked by :func:`check_mcap_file` (sizes, CRCs:
     a damaged chunk is a BagError, never decoded) unless ``checked``."""
-    if not checked:
-        check_mcap_file(Path(path))
     out = Scan()
+    if not checked:
+        with open(path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+        if len(head) < len(MCAP_MAGIC) and MCAP_MAGIC.startswith(head):
+            return out  # a file whose writer has not flushed its magic yet: nothing to read
+        check_mcap_file(Path(path))
     with open(path, "rb") as f:
         data = f.read()
     stream = io.BytesIO(data)
@@ -483,7 +487,7 @@ class BagReader:
         with ClampedFile(f) as s:
             try:
                 summary = make_reader(s).get_summary()
-            except (McapError, EOFError, struct.error, ValueError, KeyError):
+            except (McapError, EOFError, struct.error, ValueError, KeyError, OSError):
                 return None
         if summary is None:
             return None
@@ -566,7 +570,8 @@ class BagReader:
                             log_time_order=True):
                         yield BagMessage(ch.topic, sch.name if sch else "", m.log_time,
                                          m.publish_time, bytes(m.data))
-                except (McapError, EOFError, struct.error, ValueError, KeyError) as exc:
+                except (McapError, EOFError, struct.error, ValueError, KeyError,
+                        OSError) as exc:
                     raise BagError(f"{f}: damaged records ({type(exc).__name__}): the bag is "
                                    "corrupt") from None
 
@@ -579,12 +584,20 @@ class BagReader:
         decoders: dict[str, Any] = {}
         for m in self.messages(topics):
             dec = decoders.get(m.type)
-            if dec is None:
-                schema = Schema(id=len(decoders) + 1, name=m.type, encoding="ros2msg",
-                                data=self._definition(m.type).encode())
-                dec = factory.decoder_for(SERIALIZATION, schema)
-                decoders[m.type] = dec
-            yield m, dec(m.data)
+            try:
+                if dec is None:
+                    schema = Schema(id=len(decoders) + 1, name=m.type, encoding="ros2msg",
+                                    data=self._definition(m.type).encode())
+                    dec = factory.decoder_for(SERIALIZATION, schema)
+                    decoders[m.type] = dec
+                value = dec(m.data)
+            except BagError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - whatever the CDR decoder raises on bad bytes
+                raise BagError(f"{self.path}: a {m.topic[:80]} message at log time "
+                               f"{m.log_time} does not decode with its schema "
+                               f"({type(exc).__name__}): the bag is corrupt") from None
+            yield m, value
 
     def schema_is_installed(self, msgtype: str) -> bool:
         """True if the bag's schema of ``msgtype`` is the installed definition (messages of

@@ -144,6 +144,10 @@ def validate_args(args: argparse.Namespace) -> list[int]:
         raise ConfigError("--seed", f"must be -1 (the scenario's) or in 0..2**63-1, got "
                           f"{args.seed}")
     system = load_system(args.config)
+    from aps_offline.design import design_alpha_cap
+    from aps_offline.system import read_yaml_mapping
+
+    design_alpha_cap(read_yaml_mapping(args.config)[0], args.config)  # a cap the nodes honour
     from aps_common.design_file import clinical_design_info
 
     args.clinical = clinical_design_info(args.config) is not None

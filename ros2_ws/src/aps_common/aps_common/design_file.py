@@ -8,6 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+#: Largest basal rate of a design file [U/h] (adult basal rates are ~0.5-2 U/h).
+MAX_BASAL_U_PER_H = 50.0
+
 
 @dataclass(frozen=True)
 class ClinicalDesignInfo:
@@ -29,8 +32,13 @@ def clinical_design_info(path: str | Path) -> ClinicalDesignInfo | None:
         return None
     pat = doc.get("patient")
     try:
-        return ClinicalDesignInfo(str(pat["name"]), float(pat["basal_u_per_h"]),
+        info = ClinicalDesignInfo(str(pat["name"]), float(pat["basal_u_per_h"]),
                                   str(pat.get("pump", "Insulet")),
                                   float(pat.get("tdi_u_per_day", float("nan"))))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError("patient", f"not a design file ({exc})", src) from None
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        what = f"missing {exc}" if isinstance(exc, KeyError) else type(exc).__name__
+        raise ConfigError("patient", f"not a design file ({what})", src) from None
+    if not 0 < info.basal_u_per_h <= MAX_BASAL_U_PER_H:  # also NaN
+        raise ConfigError("patient.basal_u_per_h", f"must be in (0, {MAX_BASAL_U_PER_H:g}] U/h",
+                          src)
+    return info

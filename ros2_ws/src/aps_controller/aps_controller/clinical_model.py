@@ -35,6 +35,8 @@ SIGMA_V = 11.7
 #: damping φ per step (a trend seen now is extrapolated for about 1/(1-φ) steps, not 3 h).
 SIGMA_P = (1.0, 0.5)
 TREND_DAMPING = 0.9
+#: Largest magnitude of any number of a design file (gains, rates, ratios, glucose).
+DESIGN_LIMIT = 1e6
 
 
 @dataclass(frozen=True)
@@ -69,15 +71,30 @@ class PatientDesign:
         try:
             pat, ide = doc["patient"], doc["identified"]
             ins, meal, fo = ide["insulin"], ide["meal"], ide["first_order"]
-            return cls(str(path), str(pat["name"]), float(pat["gb_mg_dl"]),
-                       float(pat["basal_u_per_h"]), float(pat["cr_g_per_u"]),
-                       float(pat["cf_mg_dl_per_u"]), str(pat.get("pump", "Insulet")),
-                       float(ins["K"]), float(ins["p1"]), float(ins["p2"]), float(meal["Km"]),
-                       float(meal["q1"]), float(meal["q2"]), int(meal["d"]), float(fo["pe"]),
-                       float(fo["ke"]), float(doc["design"]["coverage"]), doc)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError("patient/identified/design", f"not a design file ({exc})",
+            des = cls(str(path), str(pat["name"]), float(pat["gb_mg_dl"]),
+                      float(pat["basal_u_per_h"]), float(pat["cr_g_per_u"]),
+                      float(pat["cf_mg_dl_per_u"]), str(pat.get("pump", "Insulet")),
+                      float(ins["K"]), float(ins["p1"]), float(ins["p2"]), float(meal["Km"]),
+                      float(meal["q1"]), float(meal["q2"]), int(meal["d"]), float(fo["pe"]),
+                      float(fo["ke"]), float(doc["design"]["coverage"]), doc)
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            what = f"missing {exc}" if isinstance(exc, KeyError) else type(exc).__name__
+            raise ConfigError("patient/identified/design", f"not a design file ({what})",
                               src) from None
+        # Every number finite and within DESIGN_LIMIT in magnitude; the dosing ones > 0.
+        for name in ("gb", "basal_u_per_h", "cr", "cf", "K", "p1", "p2", "Km", "q1", "q2",
+                     "pe", "ke", "coverage"):
+            v = getattr(des, name)
+            if not abs(v) <= DESIGN_LIMIT:
+                raise ConfigError(name, f"must be finite and in [-{DESIGN_LIMIT:g}, "
+                                  f"{DESIGN_LIMIT:g}]", src)
+        for name in ("gb", "basal_u_per_h", "cr", "cf"):
+            if not getattr(des, name) > 0:
+                raise ConfigError(name, "must be > 0", src)
+        if not 0 <= des.d <= 1000:
+            raise ConfigError("identified.meal.d", "must be an integer delay in [0, 1000] steps",
+                              src)
+        return des
 
     @property
     def tdi_u_per_day(self) -> float:

@@ -98,10 +98,8 @@ def table_md(rows: list[dict], meta: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``aps-design``."""
-    from aps_plant.patient import patient_names
-
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aps-design`` argument parser."""
     p = argparse.ArgumentParser(prog="aps-design", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     ide = sub.add_parser("identify", help="experiments, fits and designs, one file per patient")
@@ -116,17 +114,40 @@ def main(argv: list[str] | None = None) -> int:
     ide.add_argument("--quiet", action="store_true")
     tab = sub.add_parser("table", help="render and print summary.md from summary.json")
     tab.add_argument("--designs", default="designs")
-    args = p.parse_args(argv)
-    if args.cmd == "table":
-        f = Path(args.designs) / "summary.json"
-        if not f.is_file():
-            print(f"aps-design: error: no {f} (run aps-design identify first)", file=sys.stderr)
-            return 2
-        doc = json.loads(f.read_text())
+    return p
+
+
+def _table(designs: Path) -> int:
+    """``aps-design table``: summary.md from summary.json; a file that is not one written
+    by ``aps-design identify`` is one line, exit 2."""
+    f = designs / "summary.json"
+    if not f.is_file():
+        print(f"aps-design: error: no {f} (run aps-design identify first)", file=sys.stderr)
+        return 2
+    try:
+        doc = json.loads(f.read_bytes()[:16 * 2**20])
         text = table_md(doc["rows"], doc["meta"])
-        (Path(args.designs) / "summary.md").write_text(text)
-        print(text)
-        return 0
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError) as exc:
+        print(f"aps-design: error: {f}: not a summary.json written by aps-design identify "
+              f"({type(exc).__name__})", file=sys.stderr)
+        return 2
+    try:
+        (designs / "summary.md").write_text(text)
+    except OSError as exc:
+        print(f"aps-design: error: cannot write {designs / 'summary.md'} ({exc.strerror})",
+              file=sys.stderr)
+        return 2
+    print(text)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``aps-design``."""
+    from aps_plant.patient import patient_names
+
+    args = build_parser().parse_args(argv)
+    if args.cmd == "table":
+        return _table(Path(args.designs))
     names = patient_names()
     sel: list[str] = []
     for item in [s.strip() for s in args.patient.split(",") if s.strip()]:
@@ -148,9 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aps-design: error: --band: expected LOW,HIGH with 0 < LOW < HIGH, got "
               f"{args.band!r}", file=sys.stderr)
         return 2
-    if args.residual_days < 1 or args.workers < 1 or not args.max_basal_multiple >= 1:
-        print("aps-design: error: --residual-days and --workers must be >= 1, "
-              "--max-basal-multiple >= 1", file=sys.stderr)
+    if not (1 <= args.residual_days <= 365 and 1 <= args.workers <= 256
+            and 1 <= args.max_basal_multiple <= 100 and 0 <= args.seed <= 2**32 - 1
+            and hi <= 1000):
+        print("aps-design: error: --residual-days must be in [1, 365], --workers in [1, 256], "
+              "--max-basal-multiple in [1, 100], --seed in [0, 4294967295], --band HIGH <= 1000",
+              file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -149,15 +149,21 @@ class PatientScenario:
         return sorted((t, g) for t, g in out if 0 <= t < horizon and g > 0)
 
 
+#: Largest meal of a patient scenario [g of carbohydrate] (a day's intake is ~250 g).
+MAX_CARBS_G = 1000
+
+
 def load_patient_scenario(path: str | Path) -> PatientScenario:
     """Read and validate a patient scenario file (errors are one-line ConfigErrors)."""
     doc, text, src = read_yaml_mapping(path)
     seed = doc.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError("seed", "must be an integer >= 0", src)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2**32 - 1:
+        raise ConfigError("seed", f"must be an integer in [0, {2**32 - 1}]", src)
     sensor = doc.get("sensor", "GuardianRT")
-    if sensor not in set(_tables()[2]["Name"]):
-        raise ConfigError("sensor", f"unknown simglucose sensor {sensor!r}", src)
+    sensors = set(_tables()[2]["Name"])
+    if not isinstance(sensor, str) or sensor not in sensors:
+        raise ConfigError("sensor", f"must be a simglucose sensor ({', '.join(sorted(sensors))})",
+                          src)
     meals = doc.get("meals")
     if not isinstance(meals, dict):
         raise ConfigError("meals", "missing or not a mapping (random: true, or list: [...])",
@@ -176,9 +182,8 @@ def load_patient_scenario(path: str | Path) -> PatientScenario:
             t, g = m["time_min"], m["carbs_g"]
             if isinstance(t, bool) or not isinstance(t, int) or not 0 <= t < MINUTES_PER_DAY:
                 raise ConfigError(f"{f}.time_min", "must be an integer in [0, 1440)", src)
-            if isinstance(g, bool) or not isinstance(g, (int, float)) or not (
-                    np.isfinite(g) and g >= 0):
-                raise ConfigError(f"{f}.carbs_g", "must be a number >= 0", src)
+            if isinstance(g, bool) or not isinstance(g, (int, float)) or not 0 <= g <= MAX_CARBS_G:
+                raise ConfigError(f"{f}.carbs_g", f"must be a number in [0, {MAX_CARBS_G}]", src)
             items.append((t, float(g)))
     announce = doc.get("announce", False)
     if not isinstance(announce, bool):

@@ -11,7 +11,9 @@ same :class:`aps_viz.scene.Scene` the bridge serves, the safety-event table and 
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import os
 import re
 import sys
 from pathlib import Path
@@ -162,9 +164,17 @@ def snapshot(bag: str, layout_file: str, out: str, system_file: str) -> Path:
                  f"{where.parent.name}/{where.name}")
     fig.tight_layout()
     out_p = Path(out)
-    out_p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_p, dpi=90)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
+    try:  # written and flushed here, so a full disk or a bad path is an error, not a success
+        out_p.parent.mkdir(parents=True, exist_ok=True)
+        with open(out_p, "wb") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        raise ValueError(f"--out: cannot write {out_p} ({exc.strerror or exc})") from None
     return out_p
 
 
