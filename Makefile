@@ -10,7 +10,7 @@ STAMPS := .stamps
 # console scripts aps-run, aps-bag, ... and `python -m <pkg>.<node>` as the harness runs them).
 ROS_PY_PKGS := aps_common aps_plant aps_cgm aps_controller aps_pump aps_bringup aps_study aps_design aps_viz $(notdir $(wildcard ros2_ws/src/aps_bag))
 
-.PHONY: all venv ros oref0 pkgs run test lint soak clean designs study studies foxglove-check
+.PHONY: all venv ros oref0 pkgs run test lint soak clean designs study studies foxglove-check fuzz
 
 all: pkgs
 
@@ -136,6 +136,14 @@ lint: venv
 TEST_WORKERS ?= 2
 test: pkgs lint foxglove-check
 	APS_REQUIRE_ROS=1 $(VPY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile tests
+
+# Issue 19: the fuzz harness, FUZZ_EXAMPLES mutated inputs per target (each target in its own
+# process: 5 s of CPU per input, 512 MiB over its set-up size); crashing inputs are kept in
+# tests/fuzz_corpus/ (replayed by tests/test_fuzz.py in make test). Exit 1 on any crash.
+FUZZ_EXAMPLES ?= 10000
+FUZZ_SEED ?= 0
+fuzz: pkgs
+	$(VPY) tests/fuzz_harness.py --examples $(FUZZ_EXAMPLES) --seed $(FUZZ_SEED)
 
 # The whole fault matrix N times in a row (a flaky fault test is a product bug).
 N ?= 10

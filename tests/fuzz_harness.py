@@ -260,11 +260,12 @@ def _cli_parsers():
             "aps-study": study_parser, "aps-design": design_parser}
 
 
+_REAL_LOAD_DESIGN: list = []
+
+
 @lru_cache(maxsize=8)
 def _design(path: str):
-    from aps_offline.design import load_design as real
-
-    return real(path)
+    return _REAL_LOAD_DESIGN[0](path)
 
 
 def run_cli(data: bytes, work: Path) -> None:
@@ -292,6 +293,8 @@ def run_cli(data: bytes, work: Path) -> None:
             offline.check_args(ns)
         elif prog == "aps-run":
             saved = aps_offline.design.load_design
+            if not _REAL_LOAD_DESIGN:
+                _REAL_LOAD_DESIGN.append(saved)
             aps_offline.design.load_design = _design
             try:
                 aps_run.validate_args(ns)
