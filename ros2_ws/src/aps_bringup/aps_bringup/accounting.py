@@ -7,8 +7,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import yaml
-
 from .config import HarnessError
 from .monitor import Monitor
 from .processes import Graph
@@ -46,7 +44,7 @@ def bag_summary(bag: Path, published: dict[str, int]) -> dict:
     in none of them (a message both hold, e.g. history the restarted recorder received, is
     counted once: messages are told apart by their serialized bytes, which carry the step).
     """
-    from aps_bag.bagfile import BagReader, reindex
+    from aps_bag.bagfile import BagError, BagReader, load_metadata, reindex
     from aps_common.topics import RUN_INFO
 
     bags = [bag] + sorted((p for p in bag.parent.glob(f"{bag.name}_*") if p.is_dir()),
@@ -58,7 +56,12 @@ def bag_summary(bag: Path, published: dict[str, int]) -> dict:
                 raise HarnessError(f"the recorder did not finish its bag: no {b / 'metadata.yaml'}")
             reindex(b, repair=True)
             reindexed.append(str(b))
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    try:  # the one capped reader (metadata.yaml is the recorder's output, read back)
+        info = load_metadata(bag)
+    except BagError as exc:
+        raise HarnessError(f"the run's bag: {exc}") from None
+    if info is None:
+        raise HarnessError(f"the recorder did not finish its bag: no {bag / 'metadata.yaml'}")
     counts = {t["topic_metadata"]["name"]: int(t["message_count"])
               for t in info["topics_with_message_count"]}
     expected = {**published, RUN_INFO: 1}
