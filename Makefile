@@ -95,7 +95,7 @@ study: pkgs
 	$(VENV)/bin/aps-study --days $(STUDY_DAYS) --out results/clinical/announced
 	$(VENV)/bin/aps-study --days $(UNANNOUNCED_DAYS) --no-announce \
 		--policies periodic,self-triggered,adaptive,basal --out results/clinical/unannounced
-	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies self-triggered,bb \
+	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies self-triggered \
 		--patients '$(OREF_PATIENTS)' --out results/clinical/announced_oref_days
 	$(VENV)/bin/aps-study --days $(OREF_DAYS) --policies oref1 --patients '$(OREF_PATIENTS)' \
 		--out results/clinical/oref/announced

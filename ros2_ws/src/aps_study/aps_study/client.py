@@ -25,12 +25,17 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
 
 
 def close(client, cluster) -> None:
-    """Close the client and the embedded cluster (if any)."""
-    try:
-        client.close(timeout=10)
-    finally:
-        if cluster is not None:
-            cluster.close(timeout=10)
+    """Close the client and the embedded cluster (if any). A close that times out (a loaded
+    machine: seen at load ~45 on 2 cores, after every task had finished) is reported, not
+    raised: it must not throw away the results the caller already has."""
+    for what, obj in (("client", client), ("cluster", cluster)):
+        if obj is None:
+            continue
+        try:
+            obj.close(timeout=10)
+        except (TimeoutError, OSError) as exc:
+            print(f"warning: closing the Dask {what} failed ({exc}); results are kept",
+                  file=sys.stderr)
 
 
 def map_local(fn: Callable, args: Iterable[tuple], workers: int, desc: str = "runs",
