@@ -353,8 +353,8 @@ def oref_sections(ann: dict | None, una: dict | None) -> list[str]:
     ou = _load(res / "oref" / "unannounced" / "study.json")
     o0 = _load(res / "oref" / "announced_oref0" / "study.json")
     L = ["## Per-patient consensus targets (issue 22)", "",
-         ("Patients (of 30) meeting each target of the international consensus on CGM "
-          "metrics (Battelino et al. 2019), per policy; computed from the study files above "
+         ("Patients meeting each target of the international consensus on CGM "
+          "metrics (Battelino et al. 2019), per policy (of the patients column); from the study files above "
           "and `results/clinical/{announced_oref_days,oref/announced,oref/announced_oref0,"
           "oref/unannounced}/study.json`."),
          ""]
