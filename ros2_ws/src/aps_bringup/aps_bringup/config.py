@@ -7,6 +7,8 @@ bounds the wall time a run may take.
 
 from __future__ import annotations
 
+import contextlib
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -97,9 +99,22 @@ def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
 
     keys = key_files(cfg, out)
     for f in (keys or {}).values():
-        auth.create_key_file(f)
+        try:  # a previous run's key (or a planted symlink: removed, not followed) goes first
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(f)
+            auth.create_key_file(f)
+        except OSError as exc:
+            raise HarnessError(f"cannot create the key file {f} ({exc.strerror or exc})") \
+                from None
     (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
     return keys
+
+
+def remove_key_files(keys: dict[str, str] | None) -> None:
+    """Remove a run's key files once its nodes are down (keys do not stay on disk)."""
+    for f in (keys or {}).values():
+        with contextlib.suppress(OSError):
+            os.unlink(f)
 
 
 def node_params(cfg: RunConfig, keys: dict[str, str] | None,

@@ -33,7 +33,14 @@ from aps_common.faults import injector_roles, load_fault_plan
 from aps_common.topology import BRIDGE, GRAPH, RECORDER
 
 from .accounting import bag_summary, check, drain, wait_for_recorder
-from .config import HarnessError, RunConfig, key_files, run_budget, write_run_files
+from .config import (
+    HarnessError,
+    RunConfig,
+    key_files,
+    remove_key_files,
+    run_budget,
+    write_run_files,
+)
 from .killer import Killer
 from .lifecycle import DOWN, UP, LifecycleError, Supervisor
 from .monitor import Monitor
@@ -173,3 +180,5 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None,
             monitor.close()
         if lease is not None:
             lease.release()
+        if not launched:  # the keys do not stay on disk after the run
+            remove_key_files(keys)

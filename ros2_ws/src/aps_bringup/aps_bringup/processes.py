@@ -34,7 +34,12 @@ class DomainLease:
         start = os.getpid() % len(DOMAIN_IDS)
         for k in range(len(DOMAIN_IDS)):
             did = DOMAIN_IDS[(start + k) % len(DOMAIN_IDS)]
-            f = open(LOCK_DIR / f"{did}.lock", "w")  # noqa: SIM115 - held for the lease
+            try:  # never truncated, never through a planted symlink (O_NOFOLLOW: skipped)
+                fd = os.open(LOCK_DIR / f"{did}.lock",
+                             os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+            except OSError:
+                continue
+            f = os.fdopen(fd, "r+b")
             try:
                 fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:

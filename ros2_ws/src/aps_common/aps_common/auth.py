@@ -135,11 +135,13 @@ def verify(key: bytes, content: bytes, tag: bytes) -> bool:
 def create_key_file(path: str | Path) -> bytes:
     """Write a fresh random key to ``path`` with permissions 0600 and return it."""
     path = Path(path)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    # O_EXCL|O_NOFOLLOW: an existing file, directory or symlink is an error, never followed,
+    # truncated or chmod-ed (a planted controller.key -> ~/.bashrc used to get the key).
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                 0o600)
     key = secrets.token_bytes(KEY_BYTES)
     with os.fdopen(fd, "wb") as f:
         f.write(key.hex().encode())
-    os.chmod(path, 0o600)
     return key
 
 
