@@ -8,6 +8,10 @@ while holding a lock file under the session's base temporary directory, which ev
 shares, and the others read its ``summary.json``. Every reader gets the summary as that file
 holds it (the same for all), with ``out_dir``; the run's directory is shared, so a test that
 changes a file of it copies it first.
+
+It also holds what the test files share (they import it: ``from conftest import ROOT``;
+pytest puts this folder on ``sys.path``): the repository's paths and the one polling helper
+(:func:`wait_until`).
 """
 
 from __future__ import annotations
@@ -15,14 +19,26 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import subprocess
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER = str(ROOT / "offline/configs/paper.yaml")
-DAY = str(ROOT / "scenarios/paper_day.yaml")
+CONFIGS = ROOT / "offline" / "configs"
+SCENARIOS = ROOT / "scenarios"
+#: The paper's system file and its one-day scenario (the main job's run), as paths and as the
+#: strings a RunConfig takes.
+PAPER_PATH = CONFIGS / "paper.yaml"
+DAY_PATH = SCENARIOS / "paper_day.yaml"
+PAPER = str(PAPER_PATH)
+DAY = str(DAY_PATH)
+#: A patient's design file and a patient scenario (the clinical graph).
+DESIGN = ROOT / "designs" / "adolescent001.yaml"
+PATIENT_WEEK = SCENARIOS / "patient_week.yaml"
 #: The λ1 schedule of the paper (a transmission at steps 0, 2, 4, 7, 10, then every 3).
 LAMBDA1 = [0, 2, 4, 7, 10]
 #: The shared runs: name -> RunConfig arguments (all on the paper's model and day, recorded).
@@ -74,3 +90,25 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], dict]
         return memo[name]
 
     return get
+
+
+def wait_until(cond: Callable[[], Any], what: str, timeout_s: float = 60.0, *,
+               step: Callable[[], None] | None = None, poll_s: float = 0.01,
+               proc: subprocess.Popen | None = None) -> Any:
+    """Call ``cond`` until it returns something true and return that; between calls run
+    ``step`` (e.g. spin an executor, which waits for the next event itself) or sleep
+    ``poll_s``. Fails (AssertionError naming ``what``) after ``timeout_s`` s, or as soon as
+    ``proc`` has exited."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        v = cond()
+        if v:
+            return v
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"{what}: process exited with {proc.returncode} first")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        if step is not None:
+            step()
+        else:
+            time.sleep(poll_s)

@@ -22,11 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from conftest import PAPER_PATH as PAPER
+from conftest import ROOT
 from test_offline_bad_input import ALIAS_BOMB
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "offline/configs/paper.yaml"
-DAY = ROOT / "scenarios/paper_day.yaml"
 BAG_STEPS = 288  # the shared day: several MCAP chunks, so a cut file loses whole steps
 MODULES = {"aps-run": "aps_bringup.run", "aps-bag": "aps_bag.cli", "aps-study": "aps_study.cli",
            "aps-design": "aps_design.cli", "aps-viz-snapshot": "aps_viz.snapshot"}

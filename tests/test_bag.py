@@ -25,8 +25,8 @@ from aps_bringup.harness import HarnessError, RunConfig, run
 from aps_bringup.processes import DomainLease, ros_env
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
 from aps_offline.schedule import extend_schedule
+from conftest import ROOT, wait_until
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 DAY = str(ROOT / "scenarios/paper_day.yaml")
 TALKER = ROOT.parent / "shared" / "fixtures" / "rosbag2" / "talker"
@@ -261,13 +261,6 @@ def _context(domain_id: int):
     return ctx
 
 
-def _wait(cond, deadline_s: float, spin, what: str) -> None:
-    deadline = time.monotonic() + deadline_s
-    while not cond():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        spin()
-
-
 def _sync_topic(node: str) -> str:
     from aps_common import topics
 
@@ -311,8 +304,8 @@ def test_replay_reproduces_insulin_schedules(runs, tmp_path):
                                  "--ros-args", "-r", "__node:=controller", "--params-file",
                                  str(params)], env=env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
-        _wait(lambda: beats.get("pub:/controller/schedule", 0) >= 1 or proc.poll() is not None,
-              120, lambda: ex.spin_once(timeout_sec=0.05), "the controller")
+        wait_until(lambda: beats.get("pub:/controller/schedule", 0) >= 1 or proc.poll() is not None,
+                   "the controller", 120, step=lambda: ex.spin_once(timeout_sec=0.05))
         assert proc.poll() is None, (tmp_path / "controller.log").read_text()
         # A managed node plans only once active (as a lifecycle manager would bring it up).
         from aps_bringup.lifecycle import Supervisor
@@ -324,8 +317,8 @@ def test_replay_reproduces_insulin_schedules(runs, tmp_path):
                                "--topics", "/cgm/measurement", "/run/info", "--rate", "0",
                                "--wait-for-subscribers", "60"], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _wait(lambda: len(got) >= len(recorded) or rp.poll() not in (None, 0), 120,
-              lambda: ex.spin_once(timeout_sec=0.05), "the replayed schedules")
+        wait_until(lambda: len(got) >= len(recorded) or rp.poll() not in (None, 0),
+                   "the replayed schedules", 120, step=lambda: ex.spin_once(timeout_sec=0.05))
         out, err = rp.communicate(timeout=60)
         assert rp.returncode == 0, err
         assert json.loads(out)["published"] == {"/cgm/measurement": s["transmissions"],
@@ -371,8 +364,8 @@ def test_replay_rosbag2_talker_fixture():
                                "--topics", "/topic", "--rate", "20",
                                "--wait-for-subscribers", "60"], env=ros_env(lease.domain_id),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _wait(lambda: len(got) >= 10 or rp.poll() not in (None, 0), 90,
-              lambda: ex.spin_once(timeout_sec=0.05), "the talker's messages")
+        wait_until(lambda: len(got) >= 10 or rp.poll() not in (None, 0),
+                   "the talker's messages", 90, step=lambda: ex.spin_once(timeout_sec=0.05))
         out, err = rp.communicate(timeout=60)
         assert rp.returncode == 0, err
         assert got == [f"Hello, world! {i}" for i in range(10)]
@@ -396,14 +389,14 @@ def test_replay_rosbag2_talker_fixture():
                                "--start-offset", "2", "--clock",
                                "--wait-for-subscribers", "60"], env=ros_env(lease.domain_id),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _wait(lambda: len(got) >= 2 * len(later) or rp.poll() not in (None, 0), 90,
-              lambda: ex.spin_once(timeout_sec=0.05), "the looped messages")
+        wait_until(lambda: len(got) >= 2 * len(later) or rp.poll() not in (None, 0),
+                   "the looped messages", 90, step=lambda: ex.spin_once(timeout_sec=0.05))
         out, err = rp.communicate(timeout=60)
         assert rp.returncode == 0, err
         tail = [f"Hello, world! {i}" for i in range(10 - len(later), 10)]
         assert got == tail + tail
-        _wait(lambda: len(clocks) >= 2 * len(later), 30,
-              lambda: ex.spin_once(timeout_sec=0.05), "the clock")
+        wait_until(lambda: len(clocks) >= 2 * len(later),
+                   "the clock", 30, step=lambda: ex.spin_once(timeout_sec=0.05))
         assert clocks == later + later
         ex.shutdown()
         node.destroy_node()

@@ -26,8 +26,8 @@ from aps_offline.invariant import max_rci
 from aps_offline.safe_time import open_loop_constraints, safe_time
 from aps_offline.system import load_system
 from aps_pump.pump_model import PumpModel
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
 
 

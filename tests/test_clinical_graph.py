@@ -14,17 +14,15 @@ import itertools
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from aps_bag.bagfile import BagReader
 from aps_plant.announce import announcements
 from aps_plant.patient import load_patient_scenario
+from conftest import DESIGN, ROOT
+from conftest import PATIENT_WEEK as SCENARIO
 
-ROOT = Path(__file__).resolve().parents[1]
-DESIGN = ROOT / "designs" / "adolescent001.yaml"
-SCENARIO = ROOT / "scenarios" / "patient_week.yaml"
 STEPS = 288
 
 

@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 from aps_controller.clinical_decision import U_RTOL, ClinicalController
 from aps_controller.clinical_loop import load_clinical
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
 #: Scaled feasibility tolerance of DAQP's solution (its primal tolerance is 1e-9).
 FEAS = 1e-9

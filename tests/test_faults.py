@@ -13,8 +13,8 @@ import pytest
 import yaml
 from aps_bringup.harness import RunConfig, run
 from aps_common.faults import load_fault_plan
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 DAY = str(ROOT / "scenarios/paper_day.yaml")
 FAULTS = ROOT / "scenarios/faults"

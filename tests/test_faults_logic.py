@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,8 @@ from aps_bringup.guarantee import beyond_alpha_since_received, classify_violatio
 from aps_common.faults import FaultError, load_fault_plan, parse_fault_plan
 from aps_common.lockstep import Barrier
 from aps_offline.polytope import Polytope
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 FAULTS = sorted((ROOT / "scenarios/faults").glob("*.yaml"))
 
 

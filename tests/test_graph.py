@@ -23,8 +23,8 @@ from aps_bringup.processes import DomainLease, ros_env
 from aps_offline.design import load_design
 from aps_offline.schedule import extend_schedule
 from aps_plant.scenario import load_scenario
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 DAY = str(ROOT / "scenarios/paper_day.yaml")
 STEPS = 288

@@ -11,7 +11,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import ROOT
+
 SOURCES = [ROOT / "offline" / "src", *sorted((ROOT / "ros2_ws" / "src").glob("aps_*"))]
 #: Package layers, lowest first: a package may import only packages of its own layer or below.
 LAYERS = [

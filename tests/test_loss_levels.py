@@ -8,13 +8,11 @@ disturbance is inside W; and the pump never delivers outside U.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import yaml
 from aps_bringup.harness import RunConfig, run
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 DAY = str(ROOT / "scenarios/paper_day.yaml")
 LINKS = ("cgm_to_controller", "controller_to_pump", "controller_to_cgm")

@@ -13,7 +13,7 @@
   acknowledged one (backfill), those already sent flagged as such.
 
 Integers are drawn from the ranges of the message fields (int64 steps, uint32 input_dim,
-uint64 sequence); out-of-range integers are a known issue, see test_node_logic.py.
+uint64 sequence); out-of-range integers are a known issue, see test_pump_logic.py.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import hashlib
 import hmac
 import itertools
 import math
-from pathlib import Path
 
 import numpy as np
 import yaml
@@ -32,11 +31,10 @@ from aps_controller.observer import check_samples
 from aps_offline.design import load_design
 from aps_offline.polytope import Polytope
 from aps_pump.buffer import PumpLogic, ScheduleData
+from conftest import PAPER_PATH as CONFIG
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "offline" / "configs" / "paper.yaml"
 DESIGN = load_design(CONFIG)
 SYSTEM = DESIGN.system
 

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 from aps_offline.design import load_design
 from aps_offline.system import MAX_YAML_BYTES, MAX_YAML_NODES
+from conftest import PAPER_PATH as PAPER
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "offline" / "configs" / "paper.yaml"
 PRINTED = ROOT / "offline" / "configs" / "paper_as_printed.yaml"
 TIMEOUT_S = 240
 

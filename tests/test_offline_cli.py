@@ -23,11 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import CONFIGS, ROOT
 from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "offline" / "configs"
 BAD = Path(__file__).resolve().parent / "data" / "bad_configs"
 HORIZON = 288  # the CLI's default horizon (one day of 5-minute steps)
 ALPHA_PAPER = 3

@@ -26,11 +26,11 @@ import yaml
 from aps_offline.invariant import certify_invariance, max_rci
 from aps_offline.safe_time import feasible_set_empty, safe_time, tau
 from aps_offline.system import load_system
+from conftest import CONFIGS
+from conftest import PAPER_PATH as PAPER
 from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection
 
-CONFIGS = Path(__file__).resolve().parents[1] / "offline" / "configs"
-PAPER = CONFIGS / "paper.yaml"
 PRINTED = CONFIGS / "paper_as_printed.yaml"
 ALPHA_PAPER = 3  # the paper's safe time
 TOL = 1e-6  # relative to the state box half-width (30 mg/dL): 3e-5 mg/dL

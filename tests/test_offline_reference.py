@@ -31,9 +31,9 @@ import pytest
 from aps_offline.invariant import max_rci
 from aps_offline.safe_time import safe_time
 from aps_offline.system import load_system
+from conftest import ROOT
 from scipy.spatial import ConvexHull
 
-ROOT = Path(__file__).resolve().parents[1]
 REF = json.loads((Path(__file__).parent / "data" / "offline_reference.json").read_text())
 SCALE = 30.0
 TOL = 10 * 1e-7 * SCALE

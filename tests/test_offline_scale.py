@@ -9,7 +9,6 @@ shipped chains.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,10 +17,8 @@ from aps_offline.invariant import certify_invariance, max_rci
 from aps_offline.polytope import Polytope
 from aps_offline.safe_time import safe_time
 from aps_offline.system import load_system
+from conftest import CONFIGS
 from scipy.optimize import linprog
-
-ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "offline" / "configs"
 
 
 @pytest.mark.parametrize("p", [1, 2, 4, 7])

@@ -7,8 +7,6 @@ or from numpy written here; nothing is compared with values produced by the code
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from aps_controller.estimator import StateEstimator
@@ -16,10 +14,10 @@ from aps_controller.observer import Observer
 from aps_offline.design import load_design
 from aps_offline.system import glucose_deviation as deviation
 from aps_plant.plant import Plant
+from conftest import ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-ROOT = Path(__file__).resolve().parents[1]
 DESIGN = load_design(ROOT / "offline/configs/paper.yaml")
 SYSTEM = DESIGN.system
 A, B, C, E = SYSTEM.A, SYSTEM.B, SYSTEM.C, SYSTEM.E

@@ -29,8 +29,8 @@ from aps_plant import mapping
 from aps_plant.patient import PatientPlant, load_patient_scenario, patient_names
 from aps_study.cohort import main as cohort_main
 from aps_study.cohort import run_one
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 PRINTED = str(ROOT / "offline/configs/paper_as_printed.yaml")
 PATIENT_DAY = str(ROOT / "scenarios/patient_day.yaml")

@@ -20,8 +20,8 @@ from aps_bringup.harness import HarnessError, RunConfig, run
 from aps_controller.decision import Controller
 from aps_offline.design import cached_design, compute_design, design_key
 from aps_offline.system import load_system
+from conftest import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 DAY = str(ROOT / "scenarios/paper_day.yaml")
 STATES = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, -1.0], [-3.0, 0.5, 2.0]])

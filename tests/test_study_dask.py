@@ -14,15 +14,14 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 import yaml
 from aps_study.store import Dataset, is_run_column
+from conftest import ROOT, wait_until
 
-ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 TIMEOUT_S = 120.0
 
@@ -51,18 +50,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _wait(cond, what: str, timeout_s: float = 60.0, proc: subprocess.Popen | None = None):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        v = cond()
-        if v:
-            return v
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"{what}: process exited with {proc.returncode} first")
-        time.sleep(0.01)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
-
-
 def _comparable(out: Path) -> list[dict]:
     """The dataset's rows without the columns that say how they ran (worker, wall time)."""
     return [{k: v for k, v in r.items() if not is_run_column(k)} for r in Dataset(out).rows()]
@@ -86,14 +73,14 @@ def cluster():
         procs.append(subprocess.Popen(
             [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
              "--no-dashboard"], stdout=log, stderr=log))
-        _wait(lambda: socket.socket().connect_ex(("127.0.0.1", port)) == 0, "the scheduler",
+        wait_until(lambda: socket.socket().connect_ex(("127.0.0.1", port)) == 0, "the scheduler",
               proc=procs[0])
         for i in range(2):
             procs.append(subprocess.Popen(
                 [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
                  "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
                 stdout=log, stderr=log))
-        _wait(lambda: _n_workers(address) == 2, "two workers")
+        wait_until(lambda: _n_workers(address) == 2, "two workers")
         yield address, procs
     finally:
         for p in reversed(procs):
@@ -139,7 +126,7 @@ def test_worker_killed_mid_study_every_task_once(tmp_path, cluster):
                                    address, "--window", "2", "--quiet"),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        n_at_kill = _wait(lambda: len(Dataset(out).status()) >= 2 and len(Dataset(out).status()),
+        n_at_kill = wait_until(lambda: len(Dataset(out).status()) >= 2 and len(Dataset(out).status()),
                           "two finished tasks", proc=client)
         procs[1].send_signal(signal.SIGKILL)
         procs[1].wait(timeout=10)
@@ -174,7 +161,7 @@ def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
     finally:
         signal.signal(signal.SIGINT, prev)
     try:
-        _wait(lambda: len(Dataset(out).status()) >= 2, "two finished tasks", proc=client)
+        wait_until(lambda: len(Dataset(out).status()) >= 2, "two finished tasks", proc=client)
         client.send_signal(signal.SIGINT)
         _, stderr = client.communicate(timeout=60)
     finally:

@@ -5,15 +5,13 @@ rows the test makes up."""
 from __future__ import annotations
 
 import itertools
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 from aps_study.report import analyse, embed, markdown
 from aps_study.spec import StudyError, expand, load_study
-
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import ROOT
 
 
 def _doc(**kw) -> dict:

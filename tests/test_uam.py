@@ -13,10 +13,10 @@ import pytest
 from aps_controller.bolus import DIA_MIN, NADIR_WINDOW_STEPS
 from aps_controller.uam import UamCorrection, UamSettings, insulin_drop_per_u
 from aps_pump.pump_model import PumpModel
+from conftest import ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))
 CR, CF = 10.0, 40.0
 

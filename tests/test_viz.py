@@ -12,14 +12,12 @@ from __future__ import annotations
 import asyncio
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from aps_viz.wsclient import PLAY, Client
+from conftest import ROOT, wait_until
 
-ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 STEPS = 24
 DELIMITER = "=" * 80
@@ -50,14 +48,6 @@ def typestore_from_schema(name: str, schema: str):
     return store
 
 
-def wait_for(cond, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.05)
-
-
 def measurement_values(m) -> tuple:
     return (int(m.step), int(m.sequence), int(m.transmission_index),
             [(int(s.step), float(s.glucose_mg_dl)) for s in m.samples])
@@ -79,8 +69,8 @@ def live(tmp_path_factory):
     topics = ["/cgm/measurement", "/viz/scene", "/diagnostics", "/clock"]
     try:
         port_file = out / "bridge.port"
-        wait_for(lambda: port_file.is_file() or proc.poll() is not None, 90,
-                 "the bridge's port file")
+        wait_until(lambda: port_file.is_file() or proc.poll() is not None, "the bridge's port file",
+                   90, poll_s=0.05)
         assert proc.poll() is None, proc.communicate()[0]
         port = int(port_file.read_text())
 
@@ -456,14 +446,14 @@ def test_bridge_reports_a_client_that_subscribes_after_discovery(tmp_path) -> No
         spinner = threading.Thread(target=spin, daemon=True)
         spinner.start()
         # Our own subscription matching the bridge's sync topic is the last DDS event.
-        wait_for(lambda: bool(beats), 30, "the bridge's report of our subscription")
+        wait_until(lambda: bool(beats), "the bridge's report of our subscription", 30, poll_s=0.05)
         assert beats[-1] == 0
 
         async def client() -> None:
             c = await Client.connect(f"ws://127.0.0.1:{int(port_file.read_text())}")
             await c.wait_advertised(["/cgm/measurement"])
             await c.subscribe(["/cgm/measurement"])
-            wait_for(lambda: beats[-1] == 1, 20, "a report counting the client")
+            wait_until(lambda: beats[-1] == 1, "a report counting the client", 20, poll_s=0.05)
             await c.close()
         asyncio.run(client())
     finally:

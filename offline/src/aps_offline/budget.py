@@ -82,11 +82,6 @@ def limits(time_s: float = math.inf,
         _STACK.pop()
 
 
-def remaining_s() -> float:
-    """Seconds left before the current deadline (``inf`` without one)."""
-    return _STACK[-1].deadline - time.monotonic()
-
-
 def check(stage: str) -> None:
     """Raise :class:`BudgetExceeded` if the current deadline has passed."""
     lim = _STACK[-1]

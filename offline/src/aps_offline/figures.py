@@ -10,7 +10,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-from scipy.spatial import ConvexHull
 
 from .polytope import Polytope
 
@@ -105,7 +104,3 @@ def fig_feasible_sets(C: Polytope, X: Polytope, sets: dict[int, Polytope | None]
     return _save(fig, out, "fig2_feasible_sets")
 
 
-def hull_volume(P: Polytope) -> float:
-    """Volume of a bounded full-dimensional polytope (0 for empty)."""
-    V = P.vertices()
-    return float(ConvexHull(V).volume) if len(V) > P.dim else 0.0

@@ -7,8 +7,9 @@ projection (Fourier-Motzkin for one eliminated variable, iterated Fourier-Motzki
 enumeration for several).
 
 Tolerances are scale-aware. After normalization every row has ``||H_i|| = 1`` so ``h_i`` is a
-distance; the polytope's scale ``s = max(max_i |h_i|, tiny)`` is the magnitude of the
-coordinates at which round-off happens, and a tolerance is ``rtol * s`` with
+distance; the polytope's scale ``s`` (:meth:`Polytope.scale`: the largest |coordinate| of its
+vertices once they are known, else ``max_i |h_i|``, at least a tiny floor) is the magnitude of
+the coordinates at which round-off happens, and a tolerance is ``rtol * s`` with
 ``rtol = DEFAULT_RTOL = 1e-7`` unless stated. A box of +-30 mg/dL gets 3e-6 mg/dL, a box of
 +-0.01 U gets 1e-9 U. LPs are solved by HiGHS (see :mod:`aps_offline.lp`).
 """

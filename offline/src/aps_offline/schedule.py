@@ -48,13 +48,6 @@ def gaps(schedule: Sequence[int]) -> list[int]:
     return [b - a for a, b in itertools.pairwise(schedule)]
 
 
-def periodic_schedule(period: int, horizon: int) -> list[int]:
-    """Transmissions at 0, period, 2*period, ... below ``horizon`` steps."""
-    if period < 1:
-        raise ScheduleError(f"period must be >= 1, got {period}")
-    return list(range(0, horizon, period))
-
-
 def extend_schedule(schedule: Sequence[int], horizon: int) -> list[int]:
     """Repeat a finite schedule's last gap pattern cyclically up to ``horizon`` steps.
 

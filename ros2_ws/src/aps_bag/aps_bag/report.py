@@ -26,8 +26,6 @@ import numpy as np
 from .analysis import SOURCE_FALLBACK, RunData, count, load_run, samples_of
 from .bagfile import BagError, BagReader
 
-FIGURES = ("glucose", "insulin", "invariant_3d", "invariant_2d", "gaps")
-
 
 def _design(info: Any):
     from aps_offline.design import compute_design

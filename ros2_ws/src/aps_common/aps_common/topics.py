@@ -25,7 +25,6 @@ PUMP_DELIVERY = "/pump/delivery"
 ESTIMATE = "/controller/estimate"
 SAFETY_EVENTS = "/safety/events"
 SYNC = "/sim/sync"  # prefix: each node announces its steps on /sim/sync/<node>
-START = "/sim/start"
 RUN_INFO = "/run/info"
 MEAL_ANNOUNCEMENT = "/meal/announcement"  # published by the plant (the patient's phone)
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray of every node (aps_common.diagnostics)

@@ -17,7 +17,8 @@ controller keeps from the 5-min CGM samples and the delivered insulin.
   by the known inputs alone (noise there, through poles near 1, turned CGM noise into
   predicted swings of hundreds of mg/dL over 3 h and the plan dosed insulin into lows).
 
-Like today's estimator (``aps_plant.estimator``), these are updated at every CGM sample.
+Like the paper's controller's estimator (:mod:`aps_controller.estimator`), these are updated
+at every CGM sample.
 """
 
 from __future__ import annotations
@@ -29,8 +30,10 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-#: Measurement noise [mg/dL] (simglucose GuardianRT, as aps_plant.estimator).
-SIGMA_V = 11.7
+#: Measurement noise [mg/dL] (simglucose GuardianRT): the Kalman filter's of the paper's
+#: controller too.
+from .estimator import SIGMA_V
+
 #: Process noise [mg/dL per step] of the output offset δ and of its trend s, and the trend's
 #: damping φ per step (a trend seen now is extrapolated for about 1/(1-φ) steps, not 3 h).
 SIGMA_P = (1.0, 0.5)

@@ -61,7 +61,10 @@ class Decision:
     step .. step+k-1 in model units, one open-loop plan, robust for its first max(horizon, α)
     steps, best effort after; the next transmission is at ``step + horizon``.
     ``status``: ``optimal``, ``fallback-lp`` (QP failed, τ(x)'s LP sequence used) or
-    ``outside`` (state outside C∞, softened plan).
+    ``outside`` (state outside C∞, softened plan); the clinical controller
+    (:mod:`aps_controller.clinical_decision`) adds ``solver-failed`` (outside C∞ and no
+    solver found a plan: zeros), ``plgs`` (predictive low-glucose suspend) and
+    ``no-high-temp`` (no temp basal above basal in a low).
     """
 
     step: int

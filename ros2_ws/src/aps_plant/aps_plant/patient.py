@@ -58,6 +58,23 @@ def patient_names() -> list[str]:
     return [str(n) for n in _tables()[0]["Name"]]
 
 
+def select_patients(spec: str, option: str = "--patients") -> list[str]:
+    """``all``, a group (``adolescent``, ``adult``, ``child``) or a comma-separated list of
+    patients, in order, each once; ValueError naming ``option`` for an unknown one."""
+    names = patient_names()
+    out: list[str] = []
+    for item in [s.strip() for s in spec.split(",") if s.strip()]:
+        if item == "all":
+            out += names
+        elif item in ("adolescent", "adult", "child"):
+            out += [n for n in names if n.startswith(item + "#")]
+        elif item in names:
+            out.append(item)
+        else:
+            raise ValueError(f"{option}: unknown patient or group {item!r}")
+    return list(dict.fromkeys(out))
+
+
 def patient_info(name: str) -> dict:
     """Body weight, basal [U/min], TDI [U/day], CR, CF and Gb of a virtual patient."""
     vp, quest, _ = _tables()

@@ -45,7 +45,7 @@ import numpy as np
 from .figures import write_bar_figures
 from .paired import by_patient
 from .paired import table as paired_table
-from .paths import repo_root, select_patients
+from .paths import repo_root
 
 #: The default policies; ``--policies`` also takes every fixed-K (:mod:`aps_common.policy`)
 #: and OpenAPS's oref0 / oref1 (they need Node and `make pkgs`'s npm ci).
@@ -359,8 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-study``."""
     from aps_offline.system import ConfigError
-    from aps_plant.patient import load_patient_scenario
-
+    from aps_plant.patient import load_patient_scenario, select_patients
 
     args = build_parser().parse_args(argv)
     policies = [s.strip() for s in args.policies.split(",") if s.strip()]

@@ -34,7 +34,6 @@ from aps_common.glycemia import consensus_metrics
 from .figures import write_bar_figures
 from .paired import by_patient
 from .paired import table as paired_table
-from .paths import select_patients
 
 POLICIES = ("periodic", "self-triggered", "loss-tolerant")
 #: Columns of the table, in order (the issue's list first, then the honest-reporting extras).
@@ -288,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-cohort``."""
     from aps_offline.system import ConfigError, load_system
     from aps_plant import mapping
-    from aps_plant.patient import load_patient_scenario
+    from aps_plant.patient import load_patient_scenario, select_patients
 
     args = build_parser().parse_args(argv)
     policies = [s.strip() for s in args.policies.split(",") if s.strip()]

@@ -254,7 +254,7 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "",
     if baseline not in policies:
         raise StudyError(f"{name}: 'baseline' {baseline!r} is not among the policies")
     if model != "linear" and "patients" in doc:
-        from .cohort import select_patients
+        from aps_plant.patient import select_patients
 
         try:
             n_patients = len(select_patients(",".join(str(p) for p in _list(doc["patients"]))))
@@ -291,7 +291,7 @@ def expand(doc: dict, base: Path, name: str = "study", text: str = "",
             if "patients" in doc:
                 raise StudyError(f"{name}: 'patients' is for the patient and clinical models")
         else:
-            from .paths import select_patients
+            from aps_plant.patient import select_patients
 
             spec = doc.get("patients", "all")
             patients = select_patients(",".join(str(p) for p in _list(spec)))
