@@ -258,7 +258,8 @@ def oref_comparison(ours: dict, oref: dict, unannounced: bool) -> list[str]:
            float(np.median([o1[p]["below_70_pct"] for p in pats])))
     red = float(np.median([100 * (1 - st[p]["transmissions"] / o1[p]["transmissions"])
                            for p in pats]))
-    out += ["", "| target | measured | met |", "|---|---|---|"]
+    out += ["", f"Targets, over the {len(pats)} paired patients:", "",
+            "| target | measured | met |", "|---|---|---|"]
 
     def t(name: str, val: str, ok: bool) -> None:
         out.append(f"| {name} | {val} | {'met' if ok else 'NOT met'} |")
@@ -266,7 +267,8 @@ def oref_comparison(ours: dict, oref: dict, unannounced: bool) -> list[str]:
     if unannounced:
         mt = (float(np.median([st[p]["tir_70_180_pct"] for p in pats])),
               float(np.median([o1[p]["tir_70_180_pct"] for p in pats])))
-        t("self-triggered median TIR >= 70 %", f"{mt[0]:.1f} %", mt[0] >= 70)
+        t(f"self-triggered median TIR >= 70 % (the {len(pats)} paired patients only; the "
+          "cohort's is in the unannounced table above)", f"{mt[0]:.1f} %", mt[0] >= 70)
         t("self-triggered median TIR >= oref1's - 1 point",
           f"{mt[0]:.1f} % vs {mt[1]:.1f} %", mt[0] >= mt[1] - 1)
     else:
