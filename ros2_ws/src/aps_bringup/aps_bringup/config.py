@@ -95,9 +95,16 @@ def key_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
 def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
     """What the nodes of a run read at start: a fresh key per sender (each file 0600) and
     ``out/params.yaml`` (:func:`node_params`). Returns the key files."""
+    keys = key_files(cfg, out)
+    create_key_files(keys)
+    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
+    return keys
+
+
+def create_key_files(keys: dict[str, str] | None) -> None:
+    """A fresh key in each of ``keys``' files (0600); raises HarnessError (one line)."""
     from aps_common import auth
 
-    keys = key_files(cfg, out)
     for f in (keys or {}).values():
         try:  # a previous run's key (or a planted symlink: removed, not followed) goes first
             with contextlib.suppress(FileNotFoundError):
@@ -106,8 +113,6 @@ def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
         except OSError as exc:
             raise HarnessError(f"cannot create the key file {f} ({exc.strerror or exc})") \
                 from None
-    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
-    return keys
 
 
 def remove_key_files(keys: dict[str, str] | None) -> None:

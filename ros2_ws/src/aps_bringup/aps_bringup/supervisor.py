@@ -26,7 +26,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from .config import HarnessError, key_files
+from .config import HarnessError, create_key_files, key_files
 from .launch_plan import parse_args, prepare, prepared_config
 
 
@@ -60,10 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(cfg.out_dir or ".")
     keys = key_files(cfg, out) or {}
     if args.keygen:
-        from aps_common import auth
-
-        for f in keys.values():
-            auth.create_key_file(f)
+        try:
+            create_key_files(keys)
+        except HarnessError as exc:
+            return _error(str(exc))
         print(f"keys: {', '.join(keys.values()) or 'none (--no-auth)'}")
         return 0
     if not cfg.composed:
