@@ -632,9 +632,11 @@ class BagReader:
 
     def time_range(self) -> tuple[int, int]:
         """(first, last) log time in ns, from metadata.yaml or the files."""
-        if self.metadata is not None and not self.truncated:
-            start = int(self.metadata["starting_time"]["nanoseconds_since_epoch"])
-            return start, start + int(self.metadata["duration"]["nanoseconds"])
+        st, du = (self.metadata or {}).get("starting_time"), (self.metadata or {}).get("duration")
+        if self.metadata is not None and not self.truncated and isinstance(st, dict) \
+                and isinstance(du, dict):  # shapes checked by check_metadata when present
+            start = int(st["nanoseconds_since_epoch"])
+            return start, start + int(du["nanoseconds"])
         times = [m.log_time for m in self.messages()]
         return (min(times), max(times)) if times else (0, 0)
 
