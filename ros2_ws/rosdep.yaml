@@ -65,3 +65,17 @@ python3-polytope-pip:
   ubuntu:
     pip:
       packages: [polytope]
+python3-zstandard-pip:
+  debian:
+    pip:
+      packages: [zstandard]
+  ubuntu:
+    pip:
+      packages: [zstandard]
+python3-lz4-pip:
+  debian:
+    pip:
+      packages: [lz4]
+  ubuntu:
+    pip:
+      packages: [lz4]

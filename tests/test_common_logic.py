@@ -123,13 +123,15 @@ def test_create_key_file_is_0600_and_round_trips(tmp_path):
     assert stat.S_IMODE(path.stat().st_mode) == 0o600
     assert len(key) >= 16
     assert auth.read_key_file(path) == key
-    # Overwriting a world-readable file makes it private again, with a new key.
+    # An existing file is never overwritten, truncated or chmod-ed (O_EXCL|O_NOFOLLOW: issue
+    # 19); the harness removes a previous run's key before it creates a new one.
     path2 = tmp_path / "key2"
     path2.write_text("00" * 32)
     path2.chmod(0o644)
-    key2 = auth.create_key_file(path2)
-    assert stat.S_IMODE(path2.stat().st_mode) == 0o600
-    assert auth.read_key_file(path2) == key2 != key
+    with pytest.raises(FileExistsError):
+        auth.create_key_file(path2)
+    assert stat.S_IMODE(path2.stat().st_mode) == 0o644
+    assert path2.read_text() == "00" * 32
 
 
 @pytest.mark.parametrize("mode", [0o644, 0o640, 0o604, 0o660])

@@ -60,6 +60,8 @@ OWN_KEYS = {
     "pyarrow": "python3-pyarrow-pip",
     "foxglove": "python3-foxglove-sdk-pip",
     "polytope": "python3-polytope-pip",
+    "zstandard": "python3-zstandard-pip",
+    "lz4": "python3-lz4-pip",
 }
 # Build tooling every ament_python package's setup.py imports (not a runtime dependency).
 BUILD_ONLY = {"setuptools"}

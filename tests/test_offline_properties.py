@@ -191,8 +191,10 @@ def test_alpha_methods_agree(case):
     C = _converged(system)
     j_max = 4 if system.m == 1 else 3  # the projection method lifts to n + j*m dimensions
     ref = _reference_table(case, C, j_max)
-    a = safe_time(system, C, "vertex", j_max=j_max)
-    b = safe_time(system, C, "projection", j_max=j_max)
+    # The reference is the whole table (up to the first empty X_j): ask both methods for it,
+    # since by default safe_time stops at the first j whose X_j differs from C (alpha is known).
+    a = safe_time(system, C, "vertex", j_max=j_max, full_table=True)
+    b = safe_time(system, C, "projection", j_max=j_max, full_table=True)
     assert _table(a) == ref
     assert _table(b) == ref
     assert a.alpha == b.alpha
