@@ -447,3 +447,26 @@ def test_bad_input(name: str, tmp_path: Path, recorded: Path) -> None:
         if given is not None:  # --out names a file of the case: left as it was
             assert out.is_file() and out.read_text() == given
         assert not (out / "params.yaml").exists()
+
+
+def test_a_second_run_on_an_out_in_use_is_one_line(tmp_path: Path) -> None:
+    """Issue 19, item 6: while one ``aps-run`` runs (past its first step), a second one on the
+    same --out is refused (one line naming the problem, exit 2) without touching the first
+    one's keys or files; the first one completes as if alone."""
+    from test_run_files import LiveRun
+
+    out = tmp_path / "out"
+    first = LiveRun(out, "--mode", "realtime", "--rate", "600", "--steps", "12", "--no-bag")
+    first.wait_for_step(1)
+    keys = {p.name: p.read_bytes() for p in out.glob("*.key")}
+    assert keys
+    second = cli("aps-run", "--config", PAPER, "--steps", "3", "--no-bag", "--out", out)
+    assert_one_line_error(second, str(out), "in use by another run", f"pid {first.proc.pid}")
+    assert {p.name: p.read_bytes() for p in out.glob("*.key")} == keys
+    rc, err = first.finish()
+    assert rc == 0, err[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["steps_completed"] == 12 and s["interrupted"] is False
+    # Released with the run: the next one on the same --out runs.
+    third = cli("aps-run", "--config", PAPER, "--steps", "2", "--no-bag", "--out", out)
+    assert third.returncode == 0, third.stderr[-2000:]

@@ -1,16 +1,25 @@
 """Issue 19, item 5: a run's key files, through the real ``aps-run`` (a separate process).
 
 Keys are created with O_EXCL|O_NOFOLLOW (a planted symlink is removed, never written through;
-a directory in a key's place is one line, no traceback) and removed when the run ends.
+a directory in a key's place is one line, no traceback) and removed when the run ends (kept
+with --keep-keys); every output is owner-only whatever the umask; SIGINT / SIGTERM mid-run
+stop every node and leave a summary marked ``interrupted`` (item 6).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import re
+import signal
 import stat
 import subprocess
 import sys
+import threading
 from pathlib import Path
+
+import pytest
+from aps_bringup.config import SIGNERS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "offline/configs/paper.yaml"
@@ -45,3 +54,117 @@ def test_directory_in_a_keys_place_is_one_line(tmp_path: Path) -> None:
     errors = [ln[ln.index("aps-run: error:"):] for ln in p.stderr.replace("\r", "\n").splitlines()
               if "aps-run: error:" in ln]
     assert len(errors) == 1 and "cgm.key" in errors[0], p.stderr[-2000:]
+
+
+# ----- a run's processes and files: signals, modes, keys kept on request ---------------------
+
+class LiveRun:
+    """``aps-run`` as a separate process whose progress (the tqdm bar on stderr: ``k/N``) is
+    read as it comes, so a test acts once the run has really advanced (no sleeps)."""
+
+    STEP = re.compile(r"(\d+)/(\d+) \[")
+
+    def __init__(self, out: Path, *args: str, umask: int = -1) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "aps_bringup.run", "--config", str(PAPER), *args,
+             "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            umask=umask)
+        self.stderr = b""
+        self._cond = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        while chunk := self.proc.stderr.read1(4096):
+            with self._cond:
+                self.stderr += chunk
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def step(self) -> int:
+        found = self.STEP.findall(self.stderr.decode(errors="replace"))
+        return int(found[-1][0]) if found else -1
+
+    def wait_for_step(self, step: int, timeout: float = 300) -> None:
+        """Block until the bar shows ``step`` (or the process ends: a failure)."""
+        with self._cond:
+            ok = self._cond.wait_for(lambda: self.step() >= step or self.proc.poll()
+                                     is not None and not self._reader.is_alive(), timeout)
+        assert ok and self.step() >= step, self.stderr.decode(errors="replace")[-2000:]
+
+    def children(self) -> list[int]:
+        """The node processes (direct children) of the run."""
+        text = Path(f"/proc/{self.proc.pid}/task/{self.proc.pid}/children").read_text()
+        return [int(p) for p in text.split()]
+
+    def finish(self, timeout: float = 300) -> tuple[int, str]:
+        rc = self.proc.wait(timeout=timeout)
+        self._reader.join(timeout=30)
+        self.proc.stdout.close()
+        return rc, self.stderr.decode(errors="replace")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_mid_run_stops_every_node_and_writes_the_summary(tmp_path: Path,
+                                                                   sig: int) -> None:
+    """Issue 19, item 6: SIGINT / SIGTERM to ``aps-run`` alone (not its process group) once
+    the plant is past step 3 of 60 (realtime, 0.5 s a step): every node process stopped, a
+    summary marked ``interrupted`` with the steps seen, no traceback, exit 128 + signal."""
+    out = tmp_path / "out"
+    run = LiveRun(out, "--mode", "realtime", "--rate", "600", "--steps", "60")
+    run.wait_for_step(3)
+    nodes = run.children()
+    assert len(nodes) >= 4, nodes  # plant, cgm, controller, pump, recorder
+    run.proc.send_signal(sig)
+    rc, err = run.finish()
+    assert rc == 128 + sig, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    assert [ln for ln in err.replace("\r", "\n").splitlines() if "interrupted by" in ln], err
+    assert not [p for p in nodes if _alive(p)], "node processes left running"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True and s["interrupted_by"] == signal.Signals(sig).name
+    assert 3 <= s["steps_completed"] < 60
+    # The figures of the steps seen: every key a finished run has, the trace up to there.
+    for k in ("steps", "transmissions", "fallback_steps", "state_violations_total",
+              "unauthenticated_accepted", "glucose_min_mg_dl"):
+        assert k in s, k
+    trace = json.loads((out / "trace.json").read_text())
+    assert max(trace["step"]) == s["steps_completed"]
+    assert not list(out.glob("*.key"))
+
+
+def _modes(root: Path) -> dict[str, int]:
+    return {str(p.relative_to(root)): stat.S_IMODE(p.lstat().st_mode)
+            for p in [root, *root.rglob("*")]}
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077], ids=["umask022", "umask077"])
+def test_outputs_are_private_and_keys_kept_only_on_request(tmp_path: Path, umask: int) -> None:
+    """Issue 19, item 5: whatever the umask, the run directory is 0700 and every output
+    (summary, trace, params, logs, the bag) is 0600 / 0700; keys are removed after the run,
+    or left (0600) with --keep-keys. Under umask 077 the run works as it does otherwise."""
+    out = tmp_path / "out"
+    keep = ("--keep-keys",) if umask == 0o077 else ()
+    run = LiveRun(out, "--steps", "3", *keep, umask=umask)
+    rc, err = run.finish()
+    assert rc == 0, err[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["steps_completed"] == 3 and s["interrupted"] is False
+    assert s["bag_messages_lost"] == 0
+    modes = _modes(out)
+    assert modes["."] == 0o700 and modes["bag"] == 0o700
+    assert {"summary.json", "trace.json", "params.yaml", "plant.log"} <= set(modes)
+    wrong = {p: oct(m) for p, m in modes.items()
+             if m != (0o700 if (out / p).is_dir() else 0o600)}
+    assert not wrong, wrong
+    keys = sorted(p.name for p in out.glob("*.key"))
+    assert keys == (sorted(f"{n}.key" for n in SIGNERS) if keep else [])

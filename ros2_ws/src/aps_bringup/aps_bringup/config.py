@@ -55,6 +55,8 @@ class RunConfig:
     viz_host: str = "127.0.0.1"
     viz_port: int = 8765
     viz_wait_clients: int = 0
+    #: Leave the run's key files in out_dir when it ends (default: removed).
+    keep_keys: bool = False
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -95,9 +97,11 @@ def key_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
 def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
     """What the nodes of a run read at start: a fresh key per sender (each file 0600) and
     ``out/params.yaml`` (:func:`node_params`). Returns the key files."""
+    from .rundir import write_private
+
     keys = key_files(cfg, out)
     create_key_files(keys)
-    (out / "params.yaml").write_text(yaml.safe_dump(node_params(cfg, keys, out)))
+    write_private(out / "params.yaml", yaml.safe_dump(node_params(cfg, keys, out)))
     return keys
 
 

@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from aps_common.faults import injector_roles, load_fault_plan
 from aps_common.topology import BRIDGE, GRAPH, RECORDER
@@ -45,12 +47,17 @@ from .killer import Killer
 from .lifecycle import DOWN, UP, LifecycleError, Supervisor
 from .monitor import Monitor
 from .processes import ComposedGraph, DomainLease, Graph, LaunchedGraph, MemoryProbe, ros_env
+from .rundir import RUN_UMASK, make_private_dir, write_private
 
-__all__ = ["HarnessError", "RunConfig", "run"]
+__all__ = ["HarnessError", "RunConfig", "RunInterrupted", "run"]
+
+
+class RunInterrupted(Exception):
+    """SIGINT or SIGTERM reached the harness (:class:`aps_bringup.rundir.StopSignals`)."""
 
 
 def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None,
-        launched: bool = False) -> dict:
+        launched: bool = False, stop: Any = None) -> dict:
     """Run the graph for ``cfg.steps`` steps and return the summary (see :class:`Monitor`).
 
     ``on_step(step, steps)`` is called as the plant advances (progress display). Writes
@@ -61,18 +68,42 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None,
     :mod:`aps_bringup.supervisor`): their key files and ``params.yaml`` are already in
     ``out_dir`` (a composed run still writes its own), the domain is the environment's, and
     the recorder's bag is finished through its ``~/stop`` service (:class:`LaunchedGraph`).
+
+    ``stop``: a :class:`aps_bringup.rundir.StopSignals` (its ``signum`` set by SIGINT or
+    SIGTERM): the run ends at once, every node is stopped and the summary is written with
+    ``interrupted: true`` (what was seen until then).
+
+    Everything the run creates in ``out_dir`` is owner-only (umask 077 while it runs: the
+    node processes inherit it), and the key files are removed at the end unless
+    ``cfg.keep_keys``.
     """
+    old_umask = os.umask(RUN_UMASK)
+    try:
+        return _run(cfg, on_step, launched, stop)
+    finally:
+        os.umask(old_umask)
+
+
+def _run(cfg: RunConfig, on_step: Callable[[int, int], None] | None, launched: bool,
+         stop: Any) -> dict:
     wall0 = time.monotonic()
     from aps_common.params import MAX_STEPS
 
     if not 1 <= cfg.steps <= MAX_STEPS:
         raise HarnessError(f"steps must be in 1..{MAX_STEPS}, got {cfg.steps}")
     out = Path(cfg.out_dir) if cfg.out_dir else Path(tempfile.mkdtemp(prefix="aps_run_"))
-    out.mkdir(parents=True, exist_ok=True)
+    make_private_dir(out)
+
+    def check_stop() -> None:
+        if stop is not None and stop.signum:
+            raise RunInterrupted(stop.signum)
     keys = key_files(cfg, out) if launched and not cfg.composed else write_run_files(cfg, out)
     lease = None if launched else DomainLease()
     graph: Graph | ComposedGraph | None = None
     monitor: Monitor | None = None
+    interrupted = 0  # the signal that ended the run early, if one did
+    t_start = first_step_s = None
+    killer = supervisor = probe = None
     try:
         if lease is not None:
             env = ros_env(lease.domain_id)
@@ -95,80 +126,101 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None,
             graph = ComposedGraph(nodes, monitor, out)
         elif launched:
             graph = LaunchedGraph(monitor, nodes)
-        deadline = time.monotonic() + cfg.connect_timeout_s
-        while not monitor.connected(nodes):
-            check(graph)
-            if time.monotonic() > deadline:
-                raise HarnessError(f"graph not connected after {cfg.connect_timeout_s:g} s: "
-                                   f"{monitor.unmatched(nodes)}")
-            monitor.spin_once(0.05)
-        supervisor = Supervisor(monitor.node, nodes)
-        supervisor.run(UP, lambda: (check(graph), monitor.spin_once(0.05)))
-        t_start = time.monotonic()
-        connect_s = t_start - wall0
-        monitor.start_run()
-        budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,
-                                     monitor.design.system.sample_time_min)
-        if cfg.run_timeout_s is not None:
-            budget = cfg.run_timeout_s
-        deadline = t_start + budget
-        last, last_progress = -1, t_start
-        first_step_s = None
-        killer = Killer(plan, graph, monitor, out, supervisor)
-        probe = MemoryProbe(cfg.steps)
-        while not monitor.finished():
-            killer.step()
-            supervisor.poll()
-            check(graph, {k["node"] for k in killer.pending})
-            now = time.monotonic()
-            if now > deadline:
-                raise HarnessError(f"run did not finish in {budget:g} s "
-                                   f"(plant at step {monitor.plant_step})")
-            if now - last_progress > stall_s:
-                raise HarnessError(f"run stalled: no step for {stall_s:g} s "
-                                   f"(plant at step {monitor.plant_step} of {cfg.steps})")
-            if killer.dead or not supervisor.idle:
-                monitor.spin_once(0.05)  # a stand-in or a lifecycle transition to drive
-            else:
-                monitor.spin_until_step(0.05)
-            if monitor.plant_step != last:
-                last, last_progress = monitor.plant_step, time.monotonic()
-                if first_step_s is None and last >= 1:
-                    first_step_s = last_progress - wall0
-                probe.sample(graph, last)
-                if on_step is not None:
-                    on_step(last, cfg.steps)
-        run_s = time.monotonic() - t_start
-        if cfg.record:  # stop the publishers only once the recorder has it all
-            wait_for_recorder(monitor, graph)
-        if cfg.viz:  # and the bridge
-            wait_for_recorder(monitor, graph, done=monitor.bridge_caught_up)
-        memory = probe.final(graph, monitor.plant_step)
-        supervisor.run(DOWN, lambda: monitor.spin_once(0.05))
-        codes = graph.stop()
+        try:
+            deadline = time.monotonic() + cfg.connect_timeout_s
+            while not monitor.connected(nodes):
+                check_stop()
+                check(graph)
+                if time.monotonic() > deadline:
+                    raise HarnessError(f"graph not connected after {cfg.connect_timeout_s:g} "
+                                       f"s: {monitor.unmatched(nodes)}")
+                monitor.spin_once(0.05)
+            supervisor = Supervisor(monitor.node, nodes)
+            supervisor.run(UP, lambda: (check_stop(), check(graph), monitor.spin_once(0.05)))
+            t_start = time.monotonic()
+            monitor.start_run()
+            budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,
+                                         monitor.design.system.sample_time_min)
+            if cfg.run_timeout_s is not None:
+                budget = cfg.run_timeout_s
+            deadline = t_start + budget
+            last, last_progress = -1, t_start
+            killer = Killer(plan, graph, monitor, out, supervisor)
+            probe = MemoryProbe(cfg.steps)
+            while not monitor.finished():
+                check_stop()
+                killer.step()
+                supervisor.poll()
+                try:
+                    check(graph, {k["node"] for k in killer.pending})
+                except HarnessError:  # a Ctrl-C of the terminal reaches the nodes too
+                    check_stop()
+                    raise
+                now = time.monotonic()
+                if now > deadline:
+                    raise HarnessError(f"run did not finish in {budget:g} s "
+                                       f"(plant at step {monitor.plant_step})")
+                if now - last_progress > stall_s:
+                    raise HarnessError(f"run stalled: no step for {stall_s:g} s "
+                                       f"(plant at step {monitor.plant_step} of {cfg.steps})")
+                if killer.dead or not supervisor.idle:
+                    monitor.spin_once(0.05)  # a stand-in or a lifecycle transition to drive
+                else:
+                    monitor.spin_until_step(0.05)
+                if monitor.plant_step != last:
+                    last, last_progress = monitor.plant_step, time.monotonic()
+                    if first_step_s is None and last >= 1:
+                        first_step_s = last_progress - wall0
+                    probe.sample(graph, last)
+                    if on_step is not None:
+                        on_step(last, cfg.steps)
+        except RunInterrupted as exc:
+            interrupted = exc.args[0]
+        t_end = time.monotonic()
+        if not interrupted:
+            if cfg.record:  # stop the publishers only once the recorder has it all
+                wait_for_recorder(monitor, graph)
+            if cfg.viz:  # and the bridge
+                wait_for_recorder(monitor, graph, done=monitor.bridge_caught_up)
+        memory = probe.final(graph, monitor.plant_step) if probe is not None else {}
+        if supervisor is not None and not interrupted:
+            supervisor.run(DOWN, lambda: monitor.spin_once(0.05))
+        codes = graph.stop(grace_s=5.0 if interrupted else 10.0)
         graph = None
         if cfg.record:
             drain(monitor)  # the nodes' last StepSyncs: exact published counts
         summary = monitor.summary()
-        summary.update(wall_s=round(time.monotonic() - wall0, 3), run_s=round(run_s, 3),
-                       connect_s=round(connect_s, 3),
+        summary.update(wall_s=round(time.monotonic() - wall0, 3),
+                       run_s=round(t_end - t_start, 3) if t_start is not None else 0.0,
+                       connect_s=round((t_start if t_start is not None else t_end) - wall0, 3),
                        first_step_s=round(first_step_s if first_step_s is not None
                                           else time.monotonic() - wall0, 3),
                        domain_id=(lease.domain_id if lease is not None
                                   else int(os.environ.get("ROS_DOMAIN_ID") or 0)),
                        exit_codes=codes, config=asdict(cfg),
-                       node_restarts=sum(killer.restarts.values()),
-                       node_restarts_by_node=dict(killer.restarts),
-                       recorder_down_steps=killer.recorder_down_steps, memory=memory,
-                       lifecycle=supervisor.log)
-        kills = len(plan.kills) - len(killer.pending)
+                       node_restarts=sum(killer.restarts.values()) if killer else 0,
+                       node_restarts_by_node=dict(killer.restarts) if killer else {},
+                       recorder_down_steps=killer.recorder_down_steps if killer else 0,
+                       memory=memory, lifecycle=supervisor.log if supervisor else [],
+                       # SIGINT/SIGTERM ended the run before its last step: the figures
+                       # are those of the steps seen until then
+                       interrupted=bool(interrupted),
+                       steps_completed=max(monitor.plant_step, 0),
+                       interrupted_by=signal.Signals(interrupted).name if interrupted
+                       else None)
+        kills = len(plan.kills) - len(killer.pending) if killer else 0
         if kills:
             summary["faults_injected_by_kind"]["node_kill"] = kills
             summary["faults_injected"] += kills
         if cfg.record:
-            summary.update(bag_summary(out / "bag", monitor.published()))
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
-        (out / "trace.json").write_text(json.dumps(monitor.trace()))
+            try:
+                summary.update(bag_summary(out / "bag", monitor.published()))
+            except HarnessError:
+                if not interrupted:
+                    raise
+                summary["bag_messages_lost"] = None  # the recorder did not finish its bag
+        write_private(out / "summary.json", json.dumps(summary, indent=2))
+        write_private(out / "trace.json", json.dumps(monitor.trace()))
         summary["out_dir"] = str(out)
         return summary
     except LifecycleError as exc:
@@ -180,5 +232,5 @@ def run(cfg: RunConfig, on_step: Callable[[int, int], None] | None = None,
             monitor.close()
         if lease is not None:
             lease.release()
-        if not launched:  # the keys do not stay on disk after the run
+        if not launched and not cfg.keep_keys:  # the keys do not stay on disk after the run
             remove_key_files(keys)

@@ -103,7 +103,9 @@ class Graph:
         # the run from outside as a group (a terminal's Ctrl-C, `timeout`, kill -- -PGID)
         # reaches every node too; and it dies with this process (aps_common.node_main's
         # die_with_parent) if this one is killed alone.
-        with open(log, "ab") as f:
+        from .rundir import open_private_log
+
+        with open_private_log(log) as f:
             self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=f,
                                                 stderr=subprocess.STDOUT)
         self.logs[name] = log

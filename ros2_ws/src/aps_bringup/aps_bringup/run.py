@@ -12,7 +12,10 @@ controller, the design's pump; the summary adds the consensus glucose metrics an
 ``--composed`` runs every node in this process on one executor (:mod:`aps_bringup.container`)
 with the same messages, topics, bag and summary; one process per node stays the default
 (fault plans that kill nodes need it).
-Exit codes: 0 ok, 2 bad input, 1 the run failed.
+Exit codes: 0 ok, 2 bad input (a second run on an --out in use too), 1 the run failed,
+130 / 143 interrupted by SIGINT / SIGTERM (every node stopped, the summary marked
+``interrupted``). Everything in --out is owner-only; the key files are removed when the run
+ends (``--keep-keys`` leaves them).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ from aps_offline.schedule import validate_schedule
 from aps_offline.system import ConfigError, load_system
 
 from .harness import HarnessError, RunConfig, run
+from .rundir import lock_out_dirs
+from .stop import StopSignals
 
 POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
 #: Policies of the clinical controller (a design file as --config): aps_common.policy's,
@@ -117,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start the run once N Foxglove clients have subscribed")
     p.add_argument("--no-bag", action="store_true",
                    help="do not record the run's bag (default: DIR/bag, rosbag2 MCAP)")
+    p.add_argument("--keep-keys", action="store_true",
+                   help="leave the run's key files in --out when it ends (default: removed)")
     p.add_argument("--composed", action="store_true",
                    help="run every node in this process on one executor (aps_bringup."
                         "container) instead of one process per node; not with node kills")
@@ -235,6 +242,7 @@ def run_config(args: argparse.Namespace, schedule: list[int], policy: str | None
                      else {},
                      viz=args.viz and main_run, viz_host=args.viz_host,
                      viz_port=args.viz_port, viz_wait_clients=args.viz_wait_clients,
+                     keep_keys=args.keep_keys,
                      # waiting for a person to open Foxglove takes longer than a graph
                      connect_timeout_s=600.0 if args.viz_wait_clients else 60.0)
 
@@ -244,24 +252,38 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     out = Path(args.out)
     policies: list[str] = []
-    try:
-        schedule = validate_args(args)
-        policies = ["periodic", args.policy] if args.compare and args.policy != "periodic" \
-            else [args.policy]
-        for pol in policies:
-            check_out_dir(out if pol == args.policy else out.parent / f"{out.name}_{pol}")
-    except ValueError as exc:  # ConfigError, ScheduleError, FaultError: one line each
-        print(f"aps-run: error: {exc}", file=sys.stderr)
-        return 2
-    results: dict[str, dict] = {}
-    for pol in policies:
-        run_out = out if pol == args.policy else out.parent / f"{out.name}_{pol}"
-        cfg = run_config(args, schedule, pol, run_out)
+    with StopSignals() as stop:
         try:
-            results[pol] = run(cfg, on_step=progress(pol))
-        except HarnessError as exc:
+            schedule = validate_args(args)
+            policies = ["periodic", args.policy] if args.compare and args.policy != \
+                "periodic" else [args.policy]
+            outs = {pol: out if pol == args.policy else out.parent / f"{out.name}_{pol}"
+                    for pol in policies}
+            for d in outs.values():
+                check_out_dir(d)
+            # Held until the runs end: a second run on the same --out is refused (exit 2)
+            # before it touches the first one's keys or results.
+            locks = lock_out_dirs(list(outs.values()))
+        except (ValueError, HarnessError) as exc:  # ConfigError, OutDirBusy...: one line
             print(f"aps-run: error: {exc}", file=sys.stderr)
-            return 1
+            return 2
+        try:
+            results: dict[str, dict] = {}
+            for pol in policies:
+                cfg = run_config(args, schedule, pol, outs[pol])
+                try:
+                    results[pol] = run(cfg, on_step=progress(pol), stop=stop)
+                except HarnessError as exc:
+                    print(f"aps-run: error: {exc}", file=sys.stderr)
+                    return 1
+                if results[pol]["interrupted"]:
+                    print(f"aps-run: interrupted by {results[pol]['interrupted_by']} at step "
+                          f"{results[pol]['steps_completed']} of {args.steps}; summary: "
+                          f"{outs[pol] / 'summary.json'}", file=sys.stderr)
+                    return stop.exit_code
+        finally:
+            for lk in locks:
+                lk.release()
     print_table(results)
     main_summary = results[args.policy]
     print(f"summary: {Path(main_summary['out_dir']) / 'summary.json'}")

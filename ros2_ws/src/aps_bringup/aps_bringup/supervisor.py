@@ -26,8 +26,10 @@ import shlex
 import sys
 from pathlib import Path
 
-from .config import HarnessError, create_key_files, key_files
+from .config import HarnessError, create_key_files, key_files, remove_key_files
 from .launch_plan import parse_args, prepare, prepared_config
+from .rundir import lock_out_dirs
+from .stop import StopSignals
 
 
 def _error(msg: str) -> int:
@@ -59,27 +61,44 @@ def main(argv: list[str] | None = None) -> int:
         return _error(str(exc))
     out = Path(cfg.out_dir or ".")
     keys = key_files(cfg, out) or {}
-    if args.keygen:
-        try:
-            create_key_files(keys)
+    with StopSignals() as stop:
+        try:  # a --keygen or a run while another run uses --out would replace its keys
+            locks = lock_out_dirs([out])
         except HarnessError as exc:
             return _error(str(exc))
-        print(f"keys: {', '.join(keys.values()) or 'none (--no-auth)'}")
-        return 0
-    if not cfg.composed:
-        missing = [f for f in keys.values() if not os.path.isfile(f)]
-        if missing:
-            return _error(f"no key file {missing[0]}: the nodes need theirs before they "
-                          "start (aps-start --keygen, or ros2 launch aps_bringup "
-                          "graph.launch.py, writes them)")
-    from .harness import run
-    from .run import print_table, progress
+        try:
+            if args.keygen:
+                try:
+                    create_key_files(keys)
+                except HarnessError as exc:
+                    return _error(str(exc))
+                print(f"keys: {', '.join(keys.values()) or 'none (--no-auth)'}")
+                return 0
+            if not cfg.composed:
+                missing = [f for f in keys.values() if not os.path.isfile(f)]
+                if missing:
+                    return _error(f"no key file {missing[0]}: the nodes need theirs before "
+                                  "they start (aps-start --keygen, or ros2 launch aps_bringup "
+                                  "graph.launch.py, writes them)")
+            from .harness import run
+            from .run import print_table, progress
 
-    try:
-        summary = run(cfg, on_step=progress(cfg.policy), launched=True)
-    except HarnessError as exc:
-        print(f"aps-start: error: {exc}", file=sys.stderr)
-        return 1
+            try:
+                summary = run(cfg, on_step=progress(cfg.policy), launched=True, stop=stop)
+            except HarnessError as exc:
+                print(f"aps-start: error: {exc}", file=sys.stderr)
+                return 1
+            finally:  # the nodes have read their keys at start: none stays on disk
+                if not cfg.keep_keys:
+                    remove_key_files(keys)
+            if summary["interrupted"]:
+                print(f"aps-start: interrupted by {summary['interrupted_by']} at step "
+                      f"{summary['steps_completed']} of {cfg.steps}; summary: "
+                      f"{out / 'summary.json'}", file=sys.stderr)
+                return stop.exit_code
+        finally:
+            for lk in locks:
+                lk.release()
     print_table({cfg.policy: summary})
     print(f"summary: {out / 'summary.json'}")
     if "bag_dir" in summary:
