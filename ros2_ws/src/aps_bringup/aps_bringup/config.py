@@ -97,7 +97,7 @@ def key_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
 def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
     """What the nodes of a run read at start: a fresh key per sender (each file 0600) and
     ``out/params.yaml`` (:func:`node_params`). Returns the key files."""
-    from .rundir import write_private
+    from .private_files import write_private
 
     keys = key_files(cfg, out)
     create_key_files(keys)

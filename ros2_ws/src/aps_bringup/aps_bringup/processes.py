@@ -103,7 +103,7 @@ class Graph:
         # the run from outside as a group (a terminal's Ctrl-C, `timeout`, kill -- -PGID)
         # reaches every node too; and it dies with this process (aps_common.node_main's
         # die_with_parent) if this one is killed alone.
-        from .rundir import open_private_log
+        from .private_files import open_private_log
 
         with open_private_log(log) as f:
             self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=f,
