@@ -106,8 +106,8 @@ def test_limits_come_from_the_patients_tdi() -> None:
 
 
 def _loop():
+    from aps_common.pump_model import PumpModel
     from aps_controller.clinical_loop import ClinicalLoop, load_clinical
-    from aps_pump.pump_model import PumpModel
 
     des, C, alpha = load_clinical(DESIGN)
     pump = PumpModel.named(des.pump)
@@ -145,8 +145,8 @@ def test_controller_holds_any_announcements_to_the_limits() -> None:
 def test_pump_guard_holds_its_own_deliveries_to_the_limits() -> None:
     """A schedule asking for the pump's largest bolus at every step (a misled or broken
     controller): the pump's own count of insulin on board never passes the ceiling."""
+    from aps_common.pump_model import PumpModel
     from aps_pump.bolus_guard import BolusGuard
-    from aps_pump.pump_model import PumpModel
 
     pump = PumpModel.named("Insulet")
     lim = BolusLimits.for_patient(30.0)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from aps_common.pump_model import PumpModel
 from aps_controller.bolus import DIA_MIN, BolusCalculator, iob_fraction
 from aps_controller.clinical_decision import ClinicalController
 from aps_controller.clinical_model import PatientDesign, RobustState
@@ -25,7 +26,6 @@ from aps_design.model import InsulinModel, MealModel, fit_insulin, fit_meal, nrm
 from aps_offline.invariant import max_rci
 from aps_offline.safe_time import open_loop_constraints, safe_time
 from aps_offline.system import load_system
-from aps_pump.pump_model import PumpModel
 from conftest import ROOT
 
 DESIGNS = sorted((ROOT / "designs").glob("*.yaml"))

@@ -57,7 +57,7 @@ def test_announcements_reach_the_bag(graph_day: dict) -> None:
 
 
 def test_each_announced_meal_gets_a_sample_and_a_bolus(graph_day: dict) -> None:
-    from aps_pump.pump_model import PumpModel
+    from aps_common.pump_model import PumpModel
 
     steps = [g.step for g in graph_day["msgs"]["/meal/announcement"]]
     tx = {m.step for m in graph_day["msgs"]["/cgm/measurement"]}

@@ -47,11 +47,11 @@ def record(patient: str, policy: str, steps: int, every: int) -> tuple[list, obj
     """Run ``patient`` under ``policy`` for ``steps`` steps (meals announced, seed 1) and keep
     (request, reply) of every ``every``-th decision and of the first decisions that gave an
     SMB, a zero temp, a high temp or had carbs on board."""
+    from aps_common.pump_model import PumpModel
     from aps_controller.clinical_model import PatientDesign
     from aps_controller.oref_policy import OrefPolicy
     from aps_plant.announce import announcements
     from aps_plant.patient import load_patient_scenario, make_patient
-    from aps_pump.pump_model import PumpModel
     from simglucose.patient.t1dpatient import Action
     from simglucose.sensor.cgm import CGMSensor
 

@@ -149,8 +149,8 @@ def test_guard_tube_wakes_once_per_exit() -> None:
 
 
 def _guarded(policy: str = "self-triggered+guard", f: Path | None = None):
+    from aps_common.pump_model import PumpModel
     from aps_controller.clinical_loop import ClinicalLoop
-    from aps_pump.pump_model import PumpModel
 
     des = PatientDesign.load(f or DESIGNS[0])
     s = des.system()

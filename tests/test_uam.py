@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from aps_common.pump_model import PumpModel
 from aps_controller.bolus import DIA_MIN, NADIR_WINDOW_STEPS
 from aps_controller.uam import UamCorrection, UamSettings, insulin_drop_per_u
-from aps_pump.pump_model import PumpModel
 from conftest import ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -216,7 +216,7 @@ def test_a_correction_followed_by_a_low_teaches_the_dose_factor() -> None:
 @settings(max_examples=100, deadline=None)
 @given(x=st.floats(0.0, 40.0))
 def test_pump_rounds_a_bound_down(x: float) -> None:
-    from aps_pump.pump_model import U2PMOL
+    from aps_common.pump_model import U2PMOL
 
     pump = PumpModel.named("Insulet")
     q = pump.bolus_units_at_most(x, 5.0)

@@ -9,7 +9,7 @@
   <exec_depend>aps_plant</exec_depend>
   <exec_depend>aps_controller</exec_depend>
   <exec_depend>aps_offline</exec_depend>
-  <exec_depend>aps_pump</exec_depend>
+  <exec_depend>aps_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-simglucose-pip</exec_depend>

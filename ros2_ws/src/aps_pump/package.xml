@@ -11,7 +11,6 @@
   <exec_depend>aps_common</exec_depend>
   <exec_depend>aps_offline</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-pandas</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -8,14 +8,14 @@ bounds the wall time a run may take.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from aps_common.design_file import clinical_design_info
 from aps_common.faults import injector_roles, load_fault_plan
-from aps_common.policy import fixed_k
+from aps_common.profile import PaperProfile, run_profile
 from aps_common.topology import BRIDGE, RECORDER
 
 
@@ -57,6 +57,11 @@ class RunConfig:
     viz_wait_clients: int = 0
     #: Leave the run's key files in out_dir when it ends (default: removed).
     keep_keys: bool = False
+
+    @functools.cached_property
+    def profile(self) -> PaperProfile:
+        """The kind of run the system file defines (:func:`aps_common.profile.run_profile`)."""
+        return run_profile(self.system_file)
 
 
 #: Wall-time budget of one lockstep step: a step takes tens of ms here, so this is a margin of
@@ -171,46 +176,6 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
                     ((out_dir or Path(cfg.out_dir or ".")) / f"state_{k['node']}.json").resolve())
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
-    plant, ctrl = params["plant"], params["controller"]
-    clinical = clinical_design_info(cfg.system_file) is not None
-    if clinical:
-        # The clinical controller's meal mode is the patient's (the scenario's announce).
-        from aps_plant.patient import load_patient_scenario
-
-        announced = load_patient_scenario(cfg.scenario_file).announce
-        ctrl.setdefault("meals", "announced" if announced else "unannounced")
-    if clinical and cfg.policy == "adaptive":
-        # The clinical controller's τ(z) cap (ClinicalSettings.adaptive_max).
-        from aps_controller.clinical_decision import ClinicalSettings
-
-        params["cgm"].setdefault("max_sleep_steps", ClinicalSettings().adaptive_max)
-    if clinical and fixed_k(cfg.policy):
-        # A timer of K steps: the CGM must accept sleeps of K (it caps them at its clinical
-        # limit, 12 steps, whatever is asked).
-        params["cgm"].setdefault("max_sleep_steps", fixed_k(cfg.policy))
-    if cfg.policy == "adaptive" and "max_sleep_steps" not in params["cgm"]:
-        # τ(x) may exceed α (for that state a longer plan is robust): the CGM must accept
-        # the controller's cap on it, adaptive_max (default α + 2), not α.
-        from aps_offline.design import load_design
-
-        cap = int(ctrl.get("adaptive_max", 0)) or load_design(cfg.system_file).alpha + 2
-        params["cgm"]["max_sleep_steps"] = cap
-    if "estimator" in plant:  # the estimator moved to the controller (it was a plant option)
-        ctrl.setdefault("estimator", plant.pop("estimator"))
-    if plant.get("backend") == "simglucose" and not clinical:  # noisy CGM, model error
-        ctrl.setdefault("estimator", "kalman")
-        params["pump"].setdefault("infusion_limits", patient_limits(cfg, plant))
+    cfg.profile.tune_params(params, cfg.policy, cfg.scenario_file)
     return {node: {"ros__parameters": p} for node, p in params.items()}
 
-
-def patient_limits(cfg: RunConfig, plant: dict) -> str:
-    """The ``infusion_limits`` of a virtual patient's pump (model units), as its plant maps
-    them (rates 0 .. max_basal_multiple x basal)."""
-    from aps_offline.system import load_system
-    from aps_plant.patient import MAX_BASAL_MULTIPLE, patient_infusion_limits
-
-    lo, hi = patient_infusion_limits(
-        load_system(cfg.system_file), plant.get("patient", "adolescent#001"),
-        float(plant.get("max_basal_multiple", MAX_BASAL_MULTIPLE)),
-        float(plant.get("gain_safety_factor", 1.0)))
-    return ",".join(repr(float(v)) for v in (*lo, *hi))

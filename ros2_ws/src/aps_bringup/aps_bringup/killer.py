@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from aps_common.faults import FaultPlan
-from aps_common.topology import PROXY_NEEDS, RECORDER
+from aps_common.topology import RECORDER
 
 from .lifecycle import Supervisor
 from .monitor import Monitor
@@ -31,6 +31,8 @@ class Killer:
         self.dead: dict[str, dict] = {}  # node -> {"until": plant step, "last": StepSync}
         self.restarts: dict[str, int] = {}
         self.recorder_down_steps = 0
+        #: Whom a dead node's stand-in waits for (the run profile's lockstep needs).
+        self.needs = monitor.profile.lockstep_needs()
 
     def step(self) -> None:
         """Act on the monitor's view of the run (called from the harness loop)."""
@@ -51,7 +53,7 @@ class Killer:
             self.dead[name] = {"until": at + k.get("restart_after", 0),
                                "last": m.syncs.get(name), "since": m.plant_step}
         for name, d in list(self.dead.items()):
-            if name in PROXY_NEEDS and d["last"] is not None:
+            if name in self.needs and d["last"] is not None:
                 self._stand_in(name, d)
             if m.plant_step >= d["until"]:
                 self._restart(name, d)
@@ -61,7 +63,7 @@ class Killer:
         while True:
             t = self.monitor.step_of(name) + 1
             if t > self.monitor.cfg.steps or not all(
-                    self.monitor.step_of(u) >= t + off for u, off in PROXY_NEEDS[name]):
+                    self.monitor.step_of(u) >= t + off for u, off in self.needs[name]):
                 return
             self.monitor.announce_for(name, t, list(last.topics), list(last.published_counts))
 

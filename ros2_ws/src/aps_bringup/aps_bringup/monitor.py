@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from aps_common.design_file import clinical_design_info
 from aps_common.faults import injector_roles
 from aps_common.glycemia import consensus_metrics
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
+from aps_common.profile import run_profile
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -35,7 +35,7 @@ from aps_common.topics import (
     TRANSMISSION_REQUEST,
     sync_topic,
 )
-from aps_common.topology import BRIDGE, RECORDER, graph_for
+from aps_common.topology import BRIDGE, RECORDER
 from aps_msgs.msg import (
     CgmMeasurement,
     InsulinSchedule,
@@ -178,8 +178,11 @@ class Monitor:
         self.node = rclpy.create_node("monitor", context=self.context)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
-        graph = graph_for(cfg.mode, record=getattr(cfg, "record", False),
-                          viz=getattr(cfg, "viz", False), injectors=injector_roles(self.plan))
+        #: The kind of run (aps_common.profile): its input set, bolus channel, topology.
+        self.profile = run_profile(cfg.system_file)
+        graph = self.profile.graph(cfg.mode, record=getattr(cfg, "record", False),
+                                   viz=getattr(cfg, "viz", False),
+                                   injectors=injector_roles(self.plan))
         self.expected = expected_matches(graph, extra_subscribers)
         if BRIDGE in graph:
             from aps_viz.bridge_node import CLIENTS_KEY
@@ -196,16 +199,10 @@ class Monitor:
         # disturbance and the glucose; the delivered input, whether it was a fallback and the
         # schedule it came from.
         n, m, p = self.design.system.n, self.design.system.m, self.design.system.p
-        #: A patient's design file: deliveries in two channels (temp basal, bolus), judged
-        #: against the pump's input set (aps_pump.pump_model.clinical_input_set).
-        self.clinical = clinical_design_info(cfg.system_file)
-        self.U = self.design.system.U
-        if self.clinical is not None:
-            from aps_pump.pump_model import PumpModel, clinical_input_set
-
-            self.U = clinical_input_set(self.U, PumpModel.named(self.clinical.pump),
-                                        self.design.system.sample_time_min)
-            m = 2
+        # Deliveries are judged against the profile's input set (a patient's design file: two
+        # channels, temp basal and bolus, within the pump's limits).
+        self.U = self.profile.input_set(self.design.system)
+        m = self.profile.input_dim(self.design.system)
         self._n, self._m, self._p = n, m, p
         self.announced_carbs: list[float] = []  # [g] per announced meal (a few a day)
         self.forged_announcements = 0  # seen on /meal/announcement, not the announcer's
@@ -631,8 +628,8 @@ class Monitor:
                 ("controller", "meal announcement"), 0),
             # boluses the controller's and the pump's limits cut (aps_common.insulin)
             "boluses_limited": dict(self.bolus_limited),
-            "bolus_u": (float(self.deliveries.rows[self.deliveries.steps(), 1].sum())
-                        if self.clinical is not None else None),
+            "bolus_u": (None if (b := self.profile.bolus_channel) is None else
+                        float(self.deliveries.rows[self.deliveries.steps(), b].sum())),
             "published": dict(pub),
             "received_by_monitor": {t: self.received[t] for t in MONITORED},
             **faults,
@@ -644,9 +641,9 @@ class Monitor:
         virtual patient (None on the linear model); CGM samples are the transmitted ones
         (backfilled, so every sample the controller received)."""
         from aps_common.sleep_metrics import sleep_metrics
-        from aps_offline.system import read_yaml_mapping
 
-        if not glucose or self.clinical is None:
+        band = self.profile.band_mg_dl
+        if not glucose or band is None:
             return None
         n = max(steps) + 1
         bg = np.full(n, np.nan)
@@ -655,8 +652,6 @@ class Monitor:
         for t, v in self._cgm_samples.items():
             if 0 <= t < n:
                 cgm[t] = v
-        doc = read_yaml_mapping(self.cfg.system_file)[0]
-        band = tuple(float(v) for v in (doc.get("design") or {}).get("band_mg_dl", (70, 250)))
         return sleep_metrics(bg, cgm, tx_steps, band)
 
     def close(self) -> None:

@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from aps_common.params import MAX_STEPS
-from aps_common.policy import CLINICAL_BASE, FIXED_POLICIES
+from aps_common.policy import CLINICAL_RUN_POLICIES, FIXED_POLICIES, OREF_POLICIES, PAPER_POLICIES
 from aps_offline.schedule import validate_schedule
 from aps_offline.system import ConfigError, load_system
 
@@ -35,11 +35,10 @@ from .harness import HarnessError, RunConfig, run
 from .rundir import lock_out_dirs
 from .stop import StopSignals
 
-POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
-#: Policies of the clinical controller (a design file as --config): aps_common.policy's,
-#: and OpenAPS's oref0 / oref1 (aps_controller.oref_policy).
-OREF_POLICIES = ("oref0", "oref1")
-CLINICAL_POLICIES = CLINICAL_BASE + FIXED_POLICIES + OREF_POLICIES
+POLICIES = PAPER_POLICIES
+#: Policies of a design file as --config (aps_common.policy): the clinical controller's and
+#: OpenAPS's oref0 / oref1 (aps_controller.oref_policy).
+CLINICAL_POLICIES = CLINICAL_RUN_POLICIES
 TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
               "min_gap", "max_gap", "state_violations_total", "fallback_steps", "safety_events",
               "unguaranteed_steps", "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
@@ -155,25 +154,13 @@ def validate_args(args: argparse.Namespace) -> list[int]:
     from aps_offline.system import read_yaml_mapping
 
     design_alpha_cap(read_yaml_mapping(args.config)[0], args.config)  # a cap the nodes honour
-    from aps_common.design_file import clinical_design_info
+    from aps_common.profile import resolve, run_profile
 
-    args.clinical = clinical_design_info(args.config) is not None
-    if args.clinical:
-        from aps_plant.patient import load_patient_scenario
-
-        try:
-            load_patient_scenario(args.scenario)
-        except ConfigError as exc:
-            raise ConfigError("--scenario", f"a design file runs a virtual patient, which "
-                              f"needs a patient scenario (e.g. scenarios/patient_week.yaml): "
-                              f"{exc}") from None
-        if args.sensor_error > 0:
-            raise ConfigError("--sensor-error", "not with a design file: the patient's CGM "
-                              "has simglucose's own noise model")
-    else:
-        from aps_plant.scenario import check_scenario_for_system, load_scenario
-
-        check_scenario_for_system(load_scenario(args.scenario), system)
+    profile = args.profile = run_profile(args.config)
+    resolve(profile.scenario_check)(args.scenario, system)
+    if args.sensor_error > 0 and not profile.sensor_error_model:
+        raise ConfigError("--sensor-error", "not with a design file: the patient's CGM "
+                          "has simglucose's own noise model")
     from aps_common.faults import check_plan_for_run, load_fault_plan
 
     plan = load_fault_plan(args.faults)
@@ -182,14 +169,12 @@ def validate_args(args: argparse.Namespace) -> list[int]:
         raise ConfigError("--composed", "the fault plan kills nodes, which needs one process "
                           "per node: run without --composed", args.faults)
     args.policy = args.policy or plan.policy or "self-triggered"
-    allowed = CLINICAL_POLICIES if args.clinical else POLICIES
-    if args.policy not in allowed:
+    if args.policy not in profile.policies:
         raise ConfigError("policy", f"policy {args.policy!r} is not one of "
-                          f"{', '.join(allowed)}" + (" (a design file)" if args.clinical else ""),
-                          args.faults)
-    if args.clinical and any(k["node"] == "controller" for k in plan.kills):
-        raise ConfigError("--faults", "controller kills need the paper's controller: the "
-                          "clinical controller cannot resume after a restart yet", args.faults)
+                          f"{', '.join(profile.policies)}{profile.policy_note}", args.faults)
+    for k in plan.kills:
+        if k["node"] in profile.not_restartable:
+            raise ConfigError("--faults", profile.not_restartable[k["node"]], args.faults)
     try:
         schedule = [int(s) for s in args.schedule.split(",") if s.strip()]
     except ValueError:
@@ -238,8 +223,8 @@ def run_config(args: argparse.Namespace, schedule: list[int], policy: str | None
                      authenticate=not args.no_auth, record=not args.no_bag,
                      faults_file=args.faults if main_run else None,
                      sensor_error_mg_dl=args.sensor_error, composed=args.composed,
-                     extra_params={"plant": {"backend": "simglucose"}} if args.clinical
-                     else {},
+                     extra_params={"plant": {"backend": args.profile.plant_backend}}
+                     if args.profile.plant_backend else {},
                      viz=args.viz and main_run, viz_host=args.viz_host,
                      viz_port=args.viz_port, viz_wait_clients=args.viz_wait_clients,
                      keep_keys=args.keep_keys,

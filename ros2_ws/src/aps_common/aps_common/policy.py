@@ -1,4 +1,8 @@
-"""Names of the transmission policies of the clinical controller, and what a name means.
+"""Names of the transmission policies, and what a clinical policy's name means.
+
+The paper's controller (:mod:`aps_controller.decision`) takes :data:`PAPER_POLICIES`; a
+patient's design file (:mod:`aps_common.profile`) takes :data:`CLINICAL_RUN_POLICIES`: the
+clinical controller's and OpenAPS's (:data:`OREF_POLICIES`, :mod:`aps_controller.oref_policy`).
 
 The policy says when the CGM transmits next; everything else (the plan, the low-glucose
 suspend, meal wakes) is the same controller for every policy:
@@ -28,9 +32,18 @@ CLINICAL_BASE = ("periodic", "self-triggered", "adaptive", "self-triggered+guard
 GUARD_SUFFIX = "+guard"
 #: The longest timer: 12 steps = 1 h (the CGM's clinical sleep limit).
 FIXED_K_MAX = 12
+#: The clinical controller's default cap on adaptive's τ(z) [steps]
+#: (:class:`aps_controller.clinical_decision.ClinicalSettings`).
+CLINICAL_ADAPTIVE_MAX = 12
 #: The fixed-K names in order, K = 2 .. FIXED_K_MAX.
 FIXED_POLICIES = tuple(f"fixed-{k}" for k in range(2, FIXED_K_MAX + 1))
 CLINICAL_POLICIES = CLINICAL_BASE + FIXED_POLICIES
+#: Policies of the paper's controller (:class:`aps_controller.decision.Controller`).
+PAPER_POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
+#: OpenAPS's oref0 / oref1, which decide instead of the clinical controller (a design file).
+OREF_POLICIES = ("oref0", "oref1")
+#: What a run on a patient's design file takes.
+CLINICAL_RUN_POLICIES = CLINICAL_POLICIES + OREF_POLICIES
 
 _FIXED = re.compile(r"fixed-(\d+)")
 

@@ -14,7 +14,7 @@ clinical loop passes the lower of the CGM and the glucose predicted in 30 min):
    reduces it); below 100 mg/dL a reverse correction ``K = (G - 100) / CF < 0`` (less meal
    insulin when low); otherwise 0.
 4. **Bolus** ``B = f · max(0, M + K)``, then what the pump can deliver in one 5-min step
-   (:meth:`aps_pump.pump_model.PumpModel.bolus_units`: its increments and ``max_bolus``);
+   (:meth:`aps_common.pump_model.PumpModel.bolus_units`: its increments and ``max_bolus``);
    ``f`` is the patient's dose factor of step 6 (1 until a bolused meal has gone low).
 5. The bolus goes to the pump with the step's basal/temp-basal plan; it is recorded in the IOB.
 6. **Run-to-run dose factor** (the CR/CF a clinician gave may overdose this patient): after a

@@ -54,7 +54,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from aps_common.policy import base, canonical, fixed_k, guarded
+from aps_common.policy import CLINICAL_ADAPTIVE_MAX, base, canonical, fixed_k, guarded
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.safe_time import open_loop_constraints, safe_time, tau
 
@@ -81,7 +81,7 @@ class ClinicalSettings:
     plgs_mg_dl: float = PLGS_MG_DL
     plgs_steps: int = PLGS_STEPS
     no_high_temp_mg_dl: float = NO_HIGH_TEMP_MG_DL
-    adaptive_max: int = 12
+    adaptive_max: int = CLINICAL_ADAPTIVE_MAX
     #: The guard's sensor error bound v [mg/dL] (``+guard`` policies): the tube keeps the
     #: CGM inside [70 + v, 250 - v] (the design's band shrunk by v), so that a BG outside the
     #: band with |CGM - BG| <= v leaves the tube. Default: the 99 % quantile of |CGM - BG| of

@@ -47,7 +47,6 @@ from typing import Any
 
 import numpy as np
 from aps_common import auth
-from aps_common.design_file import clinical_design_info
 from aps_common.diagnostics import ERROR, OK, Status
 from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
@@ -61,7 +60,8 @@ from aps_common.params import (
     require_key_file,
     require_peer_keys,
 )
-from aps_common.policy import CLINICAL_BASE, FIXED_POLICIES, is_clinical
+from aps_common.policy import CLINICAL_BASE, FIXED_POLICIES, OREF_POLICIES, is_clinical
+from aps_common.profile import run_profile
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -115,10 +115,6 @@ def parse_initial_state(value: object, n: int) -> list[float]:
     return x0
 
 
-#: OpenAPS's policies (a design file only), :mod:`aps_controller.oref_policy`.
-OREF_POLICIES = ("oref0", "oref1")
-
-
 class ControllerNode(ManagedGraphNode):
     """The controller of the artificial pancreas (a managed node: it starts the run only once
     ``active``, and plans only while active)."""
@@ -131,12 +127,14 @@ class ControllerNode(ManagedGraphNode):
             require_choice(p, "policy", POLICIES + FIXED_POLICIES + OREF_POLICIES)  # its error
         self._policy_param = policy
         try:
-            info = clinical_design_info(require_file(p, "system_file"))
+            profile = run_profile(require_file(p, "system_file"))
             design = load_design(p["system_file"])
         except ConfigError as exc:
             raise ParamError("system_file", str(exc)) from None
+        #: Whom step t waits for in lockstep (the profile's: clinical, also the plant).
+        self.needs = profile.lockstep_needs()["controller"]
         self.clinical: ClinicalLoop | None = None
-        if info is not None:
+        if profile.patient is not None:
             self._init_clinical(p, policy, design)
             return
         self.steps = require_int(p, "steps", 1)
@@ -206,7 +204,7 @@ class ControllerNode(ManagedGraphNode):
 
     def _init_clinical(self, p: dict, policy: str, design) -> None:
         """The clinical controller (see the module docstring)."""
-        from aps_pump.pump_model import PumpModel
+        from aps_common.pump_model import PumpModel
 
         from .clinical_model import PatientDesign
 
@@ -538,11 +536,11 @@ class ControllerNode(ManagedGraphNode):
     def progress(self) -> None:
         if self.mode != "lockstep":
             return
-        # Step t needs the CGM's step t and the pump's step t-1 (the input delivered then).
-        # Clinical: and the plant's step t (its meal announcements).
-        while self.t < self.steps and self.barrier.ready(self.t, ("cgm",)) and (
-                self.t == 0 or self.barrier.ready(self.t - 1, ("pump",))) and (
-                self.clinical is None or self.barrier.ready(self.t, ("plant",))):
+        # Step t needs the CGM's step t and the pump's step t-1 (the input delivered then);
+        # clinical: and the plant's step t (its meal announcements). The profile's needs.
+        while self.t < self.steps and all(
+                self.t + off < 0 or self.barrier.ready(self.t + off, (up,))
+                for up, off in self.needs):
             t = self.t
             if t > 0 and self._pump_silent(t - 1):
                 if self.clinical is not None:

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from aps_common.policy import PAPER_POLICIES
 from aps_offline.polytope import DEFAULT_RTOL, Polytope
 from aps_offline.prediction import prediction_matrices
 from aps_offline.safe_time import open_loop_constraints, tau
@@ -48,7 +49,7 @@ from .qp_cache import CompiledQP
 if TYPE_CHECKING:  # cvxpy is imported only to compile a QP the cache does not hold
     import cvxpy as cp
 
-POLICIES = ("periodic", "self-triggered", "schedule", "adaptive", "loss-tolerant")
+POLICIES = PAPER_POLICIES  # aps_common.policy: one list for the node, aps-run and studies
 #: Weight of the constraint-violation slack when the state is outside C∞ (per mg/dL).
 SOFT_PENALTY = 1e4
 

@@ -15,7 +15,7 @@ oref1"), then at every step k (clock ``START + 5 k min``):
    history, the current temp basal, and SMB allowed for oref1.
 4. **Pump**: a new temp basal (rate, duration) replaces the running one (duration 0 cancels
    it); a super micro-bolus (oref1) is given. Both go through simglucose's pump model
-   (:class:`aps_pump.pump_model.PumpModel`: its increments and limits); the pump history
+   (:class:`aps_common.pump_model.PumpModel`: its increments and limits); the pump history
    records what the pump delivers (the quantized rate, the delivered units), Medtronic-style
    records as oref0 reads them. The running temp basal is delivered until it ends, then the
    scheduled basal.
@@ -31,6 +31,8 @@ from __future__ import annotations
 import datetime as dt
 from collections import deque
 from dataclasses import dataclass
+
+from aps_common.policy import OREF_POLICIES
 
 from .oref_worker import OrefWorker, shared_worker
 
@@ -54,7 +56,7 @@ DEVICE = "GuardianRT"
 #: oref1's SMB preferences (oref0's names; the rest of oref0's defaults are kept).
 SMB_PREFERENCES = {"enableSMB_with_COB": True, "enableSMB_after_carbs": True,
                    "enableSMB_high_bg": True}
-POLICIES = ("oref0", "oref1")
+POLICIES = OREF_POLICIES
 
 
 def iso(t: dt.datetime) -> str:

@@ -112,9 +112,9 @@ def run_residual(patient: str, info: dict, days: int, seed: int) -> dict:
     """Run the W experiment step by step (the bolus needs the CGM at meal time)."""
     import logging
 
+    from aps_common.pump_model import PumpModel
     from aps_controller.bolus import BolusCalculator
     from aps_plant.patient import make_patient
-    from aps_pump.pump_model import PumpModel
     from simglucose.patient.t1dpatient import Action
     from simglucose.sensor.cgm import CGMSensor
 
@@ -188,7 +188,7 @@ def identify_patient(patient: str, seed: int = 1000, residual_days: int = 5) -> 
 def robust_doc(ident: dict, coverage: float, band: tuple[float, float] = BAND_MG_DL,
                max_basal_multiple: float = 4.0, pump: str = "Insulet") -> dict:
     """The system document (aps-offline's YAML schema) of the robust design."""
-    from aps_pump.pump_model import PumpModel
+    from aps_common.pump_model import PumpModel
 
     gb, info = ident["gb_mg_dl"], ident["info"]
     pe, ke = first_order(ident["insulin"])

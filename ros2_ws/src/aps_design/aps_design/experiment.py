@@ -2,7 +2,7 @@
 
 An experiment is a plan per 5-min step: a basal rate [U/min], a bolus [U] and carbohydrate
 [g] eaten (all at the step's first minute, as :class:`aps_plant.patient.PatientPlant` feeds
-simglucose's meals). The pump (:mod:`aps_pump.pump_model`, default Insulet) delivers
+simglucose's meals). The pump (:mod:`aps_common.pump_model`, default Insulet) delivers
 ``basal(rate) + bolus_rate(bolus / 5)`` U/min for the step's five 1-min ODE steps. Returns
 simglucose's BG (its subcutaneous glucose ``Gsub``) at every step boundary and, when a sensor
 seed is given, the GuardianRT CGM reading too.
@@ -67,8 +67,8 @@ def run_plan(patient: str, plan: Plan, pump: str = "Insulet", sensor_seed: int |
     (sample t is taken at the start of step t), and the delivered ``insulin_u_per_min``
     (length steps, basal + bolus rate).
     """
+    from aps_common.pump_model import PumpModel
     from aps_plant.patient import make_patient
-    from aps_pump.pump_model import PumpModel
     from simglucose.patient.t1dpatient import Action
 
     for name in ("simglucose.patient.t1dpatient", "simglucose.sensor.cgm"):

@@ -219,6 +219,30 @@ def infusion_limits(basal_u_per_min: float, scale: float, max_rate_u_per_min: fl
             np.array([mapping.to_model(max_rate_u_per_min, basal_u_per_min, scale)]))
 
 
+def check_patient_scenario_file(path: str | Path, system: System | None = None) -> None:
+    """The scenario check of a run on a patient's design file (:mod:`aps_common.profile`):
+    a patient scenario; one-line ConfigError naming ``--scenario`` otherwise."""
+    try:
+        load_patient_scenario(path)
+    except ConfigError as exc:
+        raise ConfigError("--scenario", f"a design file runs a virtual patient, which "
+                          f"needs a patient scenario (e.g. scenarios/patient_week.yaml): "
+                          f"{exc}") from None
+
+
+def infusion_limits_param(system_file: str | Path, plant: dict) -> str:
+    """The pump's ``infusion_limits`` parameter for a virtual patient on the paper's model
+    (model units), as the plant with parameters ``plant`` maps them (rates 0 ..
+    max_basal_multiple x basal)."""
+    from aps_offline.system import load_system
+
+    lo, hi = patient_infusion_limits(
+        load_system(system_file), plant.get("patient", "adolescent#001"),
+        float(plant.get("max_basal_multiple", MAX_BASAL_MULTIPLE)),
+        float(plant.get("gain_safety_factor", 1.0)))
+    return ",".join(repr(float(v)) for v in (*lo, *hi))
+
+
 def patient_infusion_limits(system: System, patient: str,
                             max_basal_multiple: float = MAX_BASAL_MULTIPLE,
                             safety_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -325,7 +349,7 @@ class ClinicalPatientPlant(PatientPlant):
     """A virtual patient whose pump delivers in the clinical units of a design file
     (``aps-design identify``): each step's input is ``(temp-basal deviation [U/h above the
     design's basal], bolus [U])``, already quantized and limited by the pump (the pump node's
-    :class:`aps_pump.pump_model.PumpModel`). The patient receives the rate
+    :class:`aps_common.pump_model.PumpModel`). The patient receives the rate
     ``basal + u/60 + bolus/5`` U/min for the step; the meals of the scenario are announced
     (``announce: true``) with the seeded carb-counting error of :mod:`aps_plant.announce`."""
 

@@ -121,7 +121,7 @@ class PlantNode(GraphNode):
 
     def _patient_plant(self, system, p: dict, q: dict, seed: int):
         """The simglucose backend (imported only when selected)."""
-        from aps_common.design_file import clinical_design_info
+        from aps_common.profile import run_profile
 
         from .patient import (
             ClinicalPatientPlant,
@@ -139,7 +139,7 @@ class PlantNode(GraphNode):
             raise ParamError("faults_file", "disturbance faults need the linear backend")
         try:
             scenario = load_patient_scenario(require_file(p, "scenario_file"))
-            info = clinical_design_info(p["system_file"])
+            info = run_profile(p["system_file"]).patient
             if info is not None:
                 self.get_logger().info(f"patient {info.patient} (the design file's)")
                 return ClinicalPatientPlant(system, info.patient, scenario, self.steps, seed,

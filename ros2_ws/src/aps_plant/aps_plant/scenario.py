@@ -115,6 +115,12 @@ def load_scenario(path: str | Path) -> Scenario:
     return Scenario(str(doc.get("name", Path(path).stem)), seed, x0, dist, text)
 
 
+def check_scenario_file(path: str | Path, system: System) -> None:
+    """The scenario check of a run on the paper's model (:mod:`aps_common.profile`): the file
+    loads and fits ``system``; one-line ConfigErrors."""
+    check_scenario_for_system(load_scenario(path), system)
+
+
 def check_scenario_for_system(scenario: Scenario, system: System) -> None:
     """Refuse a scenario whose vectors do not fit ``system`` (before any node starts): an
     initial state of the wrong length, meal values or noise bounds neither scalar nor of the

@@ -1,7 +1,7 @@
 """The pump's own bolus limits, independent of the controller and of the announcer.
 
 A clinical pump delivers each step a temp-basal deviation and a bolus
-(:meth:`aps_pump.pump_model.PumpModel.deliver`). Whatever a schedule asks for (a controller
+(:meth:`aps_common.pump_model.PumpModel.deliver`). Whatever a schedule asks for (a controller
 misled by forged meal announcements, or one with a bug), the pump:
 
 1. counts the insulin on board from what it delivered itself (bolus plus the temp-basal
@@ -16,8 +16,7 @@ Plain Python, no ROS.
 from __future__ import annotations
 
 from aps_common.insulin import TOL_U, BolusLimits, InsulinOnBoard
-
-from .pump_model import PumpModel
+from aps_common.pump_model import PumpModel
 
 
 class BolusGuard:

@@ -7,7 +7,7 @@ empty: an unauthenticated run), ``peer_key_files`` (``controller=PATH``: verifie
 hardware can infuse, model units, ``lo,...,hi,...``; empty: all of U — a patient's pump).
 
 With a patient's design file (``aps-design identify``) as ``system_file`` the pump is that
-design's simglucose pump (:class:`aps_pump.pump_model.PumpModel`, default Insulet) and each
+design's simglucose pump (:class:`aps_common.pump_model.PumpModel`, default Insulet) and each
 step's input has two channels: temp-basal deviation [U/h above the design's basal] (within U)
 and bolus [U] (0 .. the pump's largest 5-min bolus); it delivers both quantized by the pump's
 increments, each bolus held to the patient's limits on what the pump itself delivered
@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 from aps_common import auth
-from aps_common.design_file import clinical_design_info
 from aps_common.diagnostics import OK, WARN, Status
 from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
@@ -40,6 +39,7 @@ from aps_common.params import (
     require_key_file,
     require_peer_keys,
 )
+from aps_common.profile import run_profile
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
 from aps_msgs.msg import InsulinSchedule, PlantState, PumpDelivery, SafetyEvent
@@ -47,7 +47,7 @@ from aps_offline.system import ConfigError, load_system
 from rclpy.clock import Clock, ClockType
 
 from .buffer import Delivery, PumpLogic, ScheduleData
-from .pump_model import PumpModel, clinical_input_set
+from .patient_pump import patient_pump
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "rate": 600.0,
             "auth_key_file": "", "peer_key_files": "", "infusion_limits": "",
@@ -94,31 +94,17 @@ class PumpNode(ManagedGraphNode):
         peers = require_peer_keys(p, "peer_key_files", ("controller",), self.key is not None)
         limits = parse_limits(p["infusion_limits"], system.m)
         try:
-            info = clinical_design_info(p["system_file"])
+            profile = run_profile(p["system_file"])
         except ConfigError as exc:
             raise ParamError("system_file", str(exc)) from None
-        self.clinical = None if info is None else (PumpModel.named(info.pump),
-                                                   info.basal_u_per_h / 60.0)
-        U, m = system.U, system.m
-        if self.clinical is not None:
-            if limits is not None:
-                raise ParamError("infusion_limits", "not with a design file: the limits are "
-                                 "the design's pump's")
-            U, m = clinical_input_set(system.U, self.clinical[0], system.sample_time_min), 2
+        #: A patient's pump (its model and the design's basal [U/min]): None on the model.
+        self.patient_pump = patient_pump(profile.patient, limits, system.sample_time_min)
         try:
-            self.logic = PumpLogic(U, m, peers["controller"], limits=limits,
+            self.logic = PumpLogic(profile.input_set(system), profile.input_dim(system),
+                                   peers["controller"], limits=limits,
                                    window=require_int(p, "freshness_steps", 1))
         except ValueError as exc:
             raise ParamError("system_file", str(exc)) from None
-        self.guard = None
-        if self.clinical is not None and info.tdi_u_per_day > 0:
-            from aps_common.insulin import BolusLimits
-
-            from .bolus_guard import BolusGuard
-
-            self.guard = BolusGuard(self.clinical[0],
-                                    BolusLimits.for_patient(info.tdi_u_per_day),
-                                    system.sample_time_min)
         self.sample_time_min = system.sample_time_min
         # After a restart the buffer is gone (basal until the next schedule), but the last
         # accepted sequence is kept so that no old schedule can be replayed into the pump.
@@ -174,18 +160,10 @@ class PumpNode(ManagedGraphNode):
         self.last_delivery = d
         self.fallback_steps += int(d.fallback)
         u = d.u.tolist()
-        if self.clinical is not None:
-            pump, basal = self.clinical
-            u = list(pump.deliver(basal, u[0], u[1], self.sample_time_min))
-            if self.guard is not None:
-                asked = u[1]
-                u[1] = self.guard.bolus(asked)
-                self.guard.delivered(u[0], u[1])
-                if u[1] < asked:
-                    self._event(t, SafetyEvent.INPUT_CLIPPED,
-                                f"bolus limited: {asked:.2f} U asked, {u[1]:.2f} U delivered "
-                                f"(at most {self.guard.limits.max_bolus_u:.2f} U a bolus, "
-                                f"{self.guard.limits.max_iob_u:.2f} U on board)")
+        if self.patient_pump is not None:
+            u, clipped = self.patient_pump.deliver(u)
+            if clipped is not None:
+                self._event(t, SafetyEvent.INPUT_CLIPPED, clipped)
         self.report_sequence += 1
         msg = PumpDelivery(
             stamp=step_time(t, self.sample_time_min), step=t, input=u,

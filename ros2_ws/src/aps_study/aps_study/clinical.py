@@ -82,12 +82,12 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
 
     from aps_cgm.guard import GuardTube
     from aps_common.glycemia import consensus_metrics
+    from aps_common.pump_model import PumpModel
     from aps_common.sleep_metrics import sleep_metrics
     from aps_controller.clinical_decision import ClinicalSettings
     from aps_controller.clinical_loop import ClinicalLoop, load_clinical
     from aps_plant.announce import announcements
     from aps_plant.patient import load_patient_scenario, make_patient
-    from aps_pump.pump_model import PumpModel
     from simglucose.patient.t1dpatient import Action
     from simglucose.sensor.cgm import CGMSensor
 
