@@ -20,15 +20,25 @@ UV_VERSION := 0.13.8
 UV ?= 1
 # Expanded when a recipe runs, i.e. after the venv exists: uv if the venv step installed it.
 PIP_INSTALL = $(if $(and $(filter 1,$(UV)),$(wildcard $(VENV)/bin/uv)),$(VENV)/bin/uv pip install --python $(VPY),$(VPY) -m pip install)
+# With uv the venv is made without pip (ensurepip alone cost 5 s of CPU, a fifth of the set-up
+# before the build) and uv goes into it through the interpreter's own pip (`pip --python`, pip
+# >= 22.3); without such a pip, the venv gets pip and pip installs uv. Without uv, pip installs
+# everything.
+HAVE_UV = $(VENV)/bin/uv --version 2>/dev/null | grep -q '$(UV_VERSION)'
 $(STAMPS)/venv: requirements.txt offline/pyproject.toml offline/setup.py
 	@mkdir -p $(STAMPS)
-	@test -x $(VPY) || $(PY) -m venv $(VENV)
-	@if [ "$(UV)" = 1 ] && { $(VENV)/bin/uv --version 2>/dev/null | grep -q '$(UV_VERSION)' \
-	      || $(VPY) -m pip install -q uv==$(UV_VERSION); }; then \
+	@if [ "$(UV)" = 1 ]; then \
+	  test -x $(VPY) || $(PY) -m venv --without-pip $(VENV); \
+	  $(HAVE_UV) || $(PY) -m pip --python $(VPY) install -q uv==$(UV_VERSION) 2>/dev/null \
+	    || { $(VPY) -m ensurepip -q && $(VPY) -m pip install -q uv==$(UV_VERSION); } || true; \
+	fi
+	@if [ "$(UV)" = 1 ] && $(HAVE_UV); then \
 	  echo "installing requirements.txt with uv $(UV_VERSION)"; \
 	  $(VENV)/bin/uv pip install --python $(VPY) -q -r requirements.txt -e offline; \
 	else \
 	  echo "uv unavailable: installing requirements.txt with pip"; \
+	  test -x $(VPY) || $(PY) -m venv $(VENV); \
+	  $(VPY) -m pip --version >/dev/null 2>&1 || $(VPY) -m ensurepip -q; \
 	  $(VPY) -m pip install -q -r requirements.txt && $(VPY) -m pip install -q -e offline; \
 	fi
 	@touch $@
@@ -54,15 +64,17 @@ $(STAMPS)/oref0: tools/oref0/package.json tools/oref0/package-lock.json
 
 oref0: $(STAMPS)/oref0
 
-$(STAMPS)/pkgs: $(STAMPS)/ros $(STAMPS)/oref0 $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
+$(STAMPS)/pkgs: $(STAMPS)/ros $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
 	$(PIP_INSTALL) -q --no-deps --no-build-isolation $(foreach p,$(ROS_PY_PKGS),-e ros2_ws/src/$(p))
 	@touch $@
 
-pkgs: $(STAMPS)/pkgs
+# Everything: the venv, the workspace, the packages and oref0 (for the oref policies).
+pkgs: $(STAMPS)/pkgs $(STAMPS)/oref0
 
 # The main job: the paper's offline results, then one simulated day of the node graph,
-# periodic and self-triggered side by side (runs/latest is the self-triggered run).
-run: pkgs
+# periodic and self-triggered side by side (runs/latest is the self-triggered run). It needs
+# no oref0 (only aps-study's oref policies do): not installed for it.
+run: $(STAMPS)/pkgs
 	$(VENV)/bin/aps-offline reproduce --config offline/configs/paper.yaml --out runs/offline
 	$(VENV)/bin/aps-run --config offline/configs/paper.yaml --scenario scenarios/paper_day.yaml \
 		--policy self-triggered --steps 288 --compare --out runs/latest

@@ -11,15 +11,16 @@
 #      CMAKE_PREFIX_PATH and AMENT_PREFIX_PATH set to the venv and the venv's Python and colcon.
 #      Result: ros2_ws/install/<pkg>/..., the layout `ros2 run` expects.
 #   3. Interface packages (ament_cmake packages whose CMakeLists.txt calls
-#      rosidl_generate_interfaces) are also built and installed into the venv prefix itself, so
-#      that `.venv/bin/python -c 'from aps_msgs.msg import CgmMeasurement'` works with no
-#      environment variables. Set APS_VENV_INSTALL=0 to skip this step.
+#      rosidl_generate_interfaces) are also installed, from colcon's build of them, into the venv
+#      prefix itself, so that `.venv/bin/python -c 'from aps_msgs.msg import CgmMeasurement'`
+#      works with no environment variables. Set APS_VENV_INSTALL=0 to skip this step.
 #
 # Runtime: `source tools/ros_env.sh` for the install tree (what nodes and `ros2 run` use); the
 # plain venv Python for message types only.
 #
 # Environment overrides: VENV (default <repo>/.venv), APS_VENV_INSTALL (default 1),
-# COLCON_EXTRA_ARGS (extra arguments appended to `colcon build`).
+# COLCON_EXTRA_ARGS (extra arguments appended to `colcon build`), APS_BUILD_JOBS (parallel
+# compiles of a CMake package, default the number of cores).
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -80,6 +81,15 @@ if [[ -z "$(find src -name package.xml -print -quit)" ]]; then
 fi
 log "packages: $("$VENV/bin/colcon" list --base-paths src --names-only | tr '\n' ' ')"
 
+# colcon runs each CMake build's make with -j<cores> -l<cores> unless MAKEFLAGS has -j or -l. The
+# load limit lets make start a second compile only while the 1-minute load average is below the
+# core count: on 2 cores it stays there once one compile and colcon's other worker run, so the
+# interface package compiled mostly one file at a time. An outer `make -jN` puts its jobserver in
+# MAKEFLAGS, which is no better: colcon closes the jobserver's descriptors in its children, so
+# their make falls back to -j1. Hence MAKEFLAGS=-j<APS_BUILD_JOBS, default the core count>, for
+# the builds colcon starts only (the outer make's flags and variables mean nothing to them).
+export MAKEFLAGS="-j${APS_BUILD_JOBS:-$(nproc)}"
+
 t0=$SECONDS
 # shellcheck disable=SC2086  # COLCON_EXTRA_ARGS is split on purpose
 "$VENV/bin/colcon" build \
@@ -94,10 +104,15 @@ log "colcon build: $((SECONDS - t0)) s"
 # ---------------------------------------------------------------------------------------------
 # 3. Second install of the interface packages into the venv prefix (zero runtime variables).
 # ---------------------------------------------------------------------------------------------
-# A separate CMake build with CMAKE_INSTALL_PREFIX=<venv> (rather than `cmake --install --prefix`
-# on colcon's build dir) so that every installed file that names its prefix names the venv.
-# Files of the previous venv install (its install_manifest.txt) that the new install no longer
-# has are removed afterwards, so that the venv copy never keeps deleted or renamed messages.
+# `cmake --install <colcon's build dir> --prefix <venv>`: the files colcon's build made, a second
+# time, with no second build (a second CMake build of aps_msgs cost as long as colcon's). What a
+# build writes is the same for both prefixes (its CMake configs locate themselves); only the
+# files that ament's templates fill with the configured prefix at configure time (local_setup.sh,
+# package.sh) name colcon's install/<pkg>, and are rewritten to name the venv; the venv copy's
+# parent_prefix_path is "{prefix}", as a build configured for the venv writes it. cmake --install
+# overwrites the build dir's install_manifest.txt: colcon's is put back, the venv install's is
+# kept in build/venv_prefix/<pkg>/. Files of the previous venv install that the new one no longer
+# has (deleted or renamed messages) are removed afterwards, so the venv copy never keeps them.
 if [[ "$APS_VENV_INSTALL" == 1 ]]; then
   t0=$SECONDS
   vbuild="$WS/build/venv_prefix"
@@ -108,17 +123,38 @@ if [[ "$APS_VENV_INSTALL" == 1 ]]; then
   while IFS=$'\t' read -r -u 3 name path type; do
     [[ "$type" == "(ros.ament_cmake)" ]] || continue
     grep -q 'rosidl_generate_interfaces' "$path/CMakeLists.txt" || continue
-    bdir="$vbuild/$name"
-    manifest="$bdir/install_manifest.txt"
-    old_manifest="$bdir.previous_manifest.txt"
+    bdir="$WS/build/$name"
+    vdir="$vbuild/$name"
+    # A second CMake build of an earlier version of this script: only its manifest is needed.
+    rm -f "$vdir.configure.log" "$vdir.build.log"
+    [[ -f "$vdir/CMakeCache.txt" ]] && find "$vdir" -mindepth 1 -maxdepth 1 \
+      -not -name install_manifest.txt -exec rm -rf {} +
+    mkdir -p "$vdir"
+    manifest="$vdir/install_manifest.txt"
+    old_manifest="$vdir.previous_manifest.txt"
     if [[ -f "$manifest" ]]; then cp "$manifest" "$old_manifest"; else : >"$old_manifest"; fi
-    cmake -S "$path" -B "$bdir" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" \
-      -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF >"$bdir.configure.log" 2>&1 \
-      || { cat "$bdir.configure.log" >&2; die "cmake configure of $name for the venv prefix failed"; }
-    cmake --build "$bdir" -j "$(nproc)" >"$bdir.build.log" 2>&1 \
-      || { tail -n 60 "$bdir.build.log" >&2; die "cmake build of $name for the venv prefix failed"; }
-    cmake --install "$bdir" >"$bdir.install.log" 2>&1 \
-      || { cat "$bdir.install.log" >&2; die "cmake install of $name into $VENV failed"; }
+    colcon_manifest="$bdir/install_manifest.txt"
+    cp "$colcon_manifest" "$vdir/colcon_manifest.txt"
+    cmake --install "$bdir" --prefix "$VENV" >"$vdir.install.log" 2>&1 \
+      || { cp "$vdir/colcon_manifest.txt" "$colcon_manifest"; cat "$vdir.install.log" >&2;
+           die "cmake install of $name into $VENV failed"; }
+    mv "$colcon_manifest" "$manifest"
+    mv "$vdir/colcon_manifest.txt" "$colcon_manifest"
+    # Text files naming colcon's prefix (grep -I: binaries never match), rewritten in place.
+    colcon_prefix="$WS/install/$name"
+    while IFS= read -r f; do
+      case "$f" in "$VENV"/*) ;; *) continue ;; esac
+      [[ -f "$f" && ! -L "$f" ]] && grep -qIF "$colcon_prefix" "$f" || continue
+      sed -i "s|${colcon_prefix}|${VENV}|g" "$f"
+    done <"$manifest"
+    ppp="$VENV/share/ament_index/resource_index/parent_prefix_path/$name"
+    [[ -f "$ppp" ]] && printf '{prefix}' >"$ppp"
+    grep -qF "$colcon_prefix" "$VENV/share/$name/local_setup.sh" 2>/dev/null \
+      && die "$VENV/share/$name/local_setup.sh still names $colcon_prefix"
+    # cmake's install script byte-compiles the configured prefix's copy only: this one too.
+    pydir="$(grep -m1 "/$name/__init__.py\$" "$manifest" || true)"
+    [[ -z "$pydir" ]] || "$VPY" -m compileall -q "$(dirname "$pydir")" >/dev/null \
+      || die "byte-compiling $name in $VENV failed"
     # Files the previous install had and this one has not (deleted or renamed messages).
     # Removed only after the new install, so the venv copy is never missing while we work.
     while IFS= read -r f; do
