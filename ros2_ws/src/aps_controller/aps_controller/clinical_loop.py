@@ -8,7 +8,9 @@ the same logic.
    state z (:class:`~aps_controller.clinical_model.RobustState`, the paper's guarantee), the
    predictor x̂ (insulin and announced carbohydrate on board) and the bolus calculator's insulin
    on board. Samples come in transmissions (backfilled), so a transmission first advances over
-   every step up to its newest sample.
+   every step up to its newest sample (:meth:`ClinicalLoop.catch_up`, from what was received:
+   a lost delivery report is the plan the pump was given, a sample never sent the last one
+   held; the in-process study feeds the same inbox, where nothing is lost).
 2. **Due**: a transmission is due at the step the last decision asked for, or at a step with an
    announced meal (the patient's announcement wakes the loop; the carbohydrate itself never
    passes through the CGM).
@@ -136,6 +138,14 @@ class ClinicalLoop:
         self._recent: deque[float] = deque(
             maxlen=max(UAM_RISE_STEPS, self.uam.cfg.rise_steps) + 1)
         self._last_uam_step = self._last_meal_step = -10 ** 9
+        #: What the loop received, by step, for :meth:`catch_up`: CGM samples [mg/dL], the
+        #: pump's reported and planned rates (basal channel, bolus channel) [U/min].
+        self.samples: dict[int, float] = {}
+        self.deliveries: dict[int, tuple[float, float]] = {}
+        self._planned: dict[int, tuple[float, float]] = {}
+        #: Steps advanced with an assumed input (report lost) or a held sample (none sent).
+        self.assumed_inputs = 0
+        self.held_samples = 0
 
     def start(self, cgm0: float) -> None:
         """The states from the first CGM sample (step 0): steady state on basal assumed."""
@@ -171,6 +181,52 @@ class ClinicalLoop:
         self._recent.append(g)
         self.step = k + 1
         return w
+
+    def pump_rates(self, temp_u_per_h: float, bolus_u: float,
+                   minutes: float = 5.0) -> tuple[float, float]:
+        """The rates [U/min] (basal channel, bolus channel) of a temp basal [U/h above basal]
+        and a bolus [U] given over ``minutes``."""
+        return self.basal + temp_u_per_h / 60.0, bolus_u / minutes
+
+    def add_sample(self, step: int, mg_dl: float) -> None:
+        """A CGM sample (a resent one keeps the first; one the states have passed is dropped)."""
+        if step >= self.step:
+            self.samples.setdefault(step, mg_dl)
+
+    def delivered(self, step: int, rate_basal_u_per_min: float,
+                  rate_bolus_u_per_min: float) -> None:
+        """What the pump reported it delivered at ``step``."""
+        self.deliveries[step] = (rate_basal_u_per_min, rate_bolus_u_per_min)
+
+    def planned(self, step: int, rate_basal_u_per_min: float,
+                rate_bolus_u_per_min: float) -> None:
+        """What the pump was given for ``step``: assumed delivered if its report is lost."""
+        self._planned[step] = (rate_basal_u_per_min, rate_bolus_u_per_min)
+
+    def catch_up(self, t: int) -> list[float]:
+        """Step 1 over every step before ``t`` from what was received (the states start from
+        sample 0 if they have not): a lost delivery report is the plan the pump was given
+        (counted in ``assumed_inputs``), a sample never sent (backfill overflow) the last one
+        held (``held_samples``). Returns the realized disturbances w of those steps."""
+        if self.zst is None:
+            self.start(self.samples[0])
+        out = []
+        while self.step < t:
+            k = self.step
+            d = self.deliveries.pop(k, None)
+            if d is None:
+                d = self._planned.get(k, (self.basal, 0.0))
+                self.assumed_inputs += 1
+            y = self.samples.get(k + 1)
+            if y is None:
+                y = self.samples[max(s for s in self.samples if s <= k)]
+                self.held_samples += 1
+            out.append(self.advance(d[0], d[1], y))
+            self._planned.pop(k, None)
+        for old in [s for s in self.samples if s < t]:
+            del self.samples[old]
+        self.forget_before(t)
+        return out
 
     def decide(self, step: int, cgm: float) -> ClinicalPlan:
         """Steps 3-4 at ``step`` with glucose ``cgm`` (the states must have advanced to it)."""

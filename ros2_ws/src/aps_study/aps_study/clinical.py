@@ -191,7 +191,9 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
         cgm = float(sensor.measure(patient))
         t_ode += time.perf_counter() - t0
         t0 = time.perf_counter()
-        w = loop.advance(rate_basal, rate_bolus, cgm)
+        loop.delivered(t, rate_basal, rate_bolus)
+        loop.add_sample(t + 1, cgm)
+        w = loop.catch_up(t + 1)[-1]  # the graph's controller advances the same way
         t_est += time.perf_counter() - t0
         exit_w = not (w_lo - tol <= w <= w_hi + tol)
         exits += exit_w
