@@ -210,3 +210,78 @@ def test_forged_meal_announcements_are_rejected(tmp_path: Path) -> None:
     assert np.max(np.abs(np.asarray(trace["glucose"]) - np.asarray(ref["bg"]))) < 1e-6
     # Not one extra wake-up of the CGM either.
     assert trace["transmissions"] == ref["trace"]["transmissions"]
+
+
+SYNC_STEPS = 40
+#: What a run reports that a forged StepSync or RunInfo must not change (lockstep: a run
+#: is a function of its inputs, so the attacked run equals the clean one exactly).
+RUN_FIGURES = ("steps", "steps_completed", "transmissions", "transmissions_received",
+               "transmission_steps", "reduction_percent", "min_gap", "max_gap",
+               "fallback_steps", "state_violations_total", "violation_steps", "schedules",
+               "deliveries", "glucose_min_mg_dl", "glucose_max_mg_dl", "samples",
+               "unauthenticated_accepted", "unguaranteed_steps", "rejected_messages")
+
+
+def test_forged_syncs_and_run_info_change_nothing(tmp_path: Path) -> None:
+    """Issue 19, item 3: a rogue process (no keys) publishes a forged RunInfo (a run of one
+    step) before the start and, at every step, 20 forged StepSyncs on each loop node's
+    /sim/sync/<node> claiming the run's last step done with nothing published. The run
+    completes all its steps, exit 0, with the summary and trace of a clean run of the same
+    seed; the monitor refused every forged sync it saw (the rogue's own counts)."""
+    paper = ROOT / "offline" / "configs" / "paper.yaml"
+    args = ("--config", str(paper), "--policy", "self-triggered", "--steps", str(SYNC_STEPS),
+            "--seed", "3", "--no-bag")
+    faults = tmp_path / "sync.yaml"
+    faults.write_text("name: forged-syncs\nrogue: {kind: sync, from_step: 0, every: 1, "
+                      "burst: 20}\n")
+    clean = _aps_run(tmp_path / "clean", *args)
+    s = _aps_run(tmp_path / "attacked", *args, "--faults", str(faults))
+    forged = {k.split(":", 1)[1]: v for k, v in s["faults_injected_by_kind"].items()
+              if k.startswith("rogue_sync:")}
+    per_node = forged["/sim/sync/plant"]
+    # 20 a step from the step the rogue first saw (its start) to the last
+    assert per_node % 20 == 0 and per_node >= 20 * SYNC_STEPS, forged
+    assert forged == {**{f"/sim/sync/{n}": per_node
+                         for n in ("plant", "cgm", "controller", "pump")}, "/run/info": 1}
+    # Every forged StepSync reached the monitor and was refused there (the RunInfo is not
+    # the monitor's to receive); the clean run refused none.
+    assert s["sync_messages_rejected"] == 4 * per_node
+    assert clean["sync_messages_rejected"] == 0
+    for k in RUN_FIGURES:
+        assert s[k] == clean[k], k
+    assert s["steps_completed"] == SYNC_STEPS and s["interrupted"] is False
+    a, c = (json.loads((tmp_path / d / "trace.json").read_text()) for d in ("attacked", "clean"))
+    for k in ("step", "state", "input", "fallback", "transmissions", "glucose"):
+        assert a[k] == c[k], k
+
+
+FLOOD_STEPS, FLOOD_HZ, FLOOD_S = 14, 500, 4
+
+
+@pytest.mark.xfail(strict=True, reason="issue 19, item 2, open: every rejection is a safety "
+                   "event and a log line (measured: 286 Hz per topic for 4 s gave 9 fallback "
+                   "steps of 14, loop latency median 1.4 s); rejection reports are not "
+                   "throttled yet")
+def test_a_flood_of_forgeries_leaves_the_loop_intact(tmp_path: Path) -> None:
+    """Issue 19, item 2 (short; bench/bench_flood.py runs the full 2 kHz x 10 s): a rogue
+    process floods every input topic of the loop (forged links, meal announcements, the
+    loop's StepSyncs, the RunInfo) at FLOOD_HZ each for FLOOD_S wall seconds of a realtime
+    run at --rate 300 (a step a second). No step falls back to basal, none leaves C∞, every
+    step is done, and the rejections are counted (the rogue's own counts say how many it
+    sent; the monitor refuses every forged sync it takes)."""
+    paper = ROOT / "offline" / "configs" / "paper.yaml"
+    faults = tmp_path / "flood.yaml"
+    faults.write_text(f"name: flood\nrogue: {{kind: flood, from_step: 3, rate_hz: {FLOOD_HZ}, "
+                      f"duration_s: {FLOOD_S}}}\n")
+    s = _aps_run(tmp_path / "run", "--config", str(paper), "--mode", "realtime", "--rate",
+                 "300", "--steps", str(FLOOD_STEPS), "--seed", "3", "--no-bag", "--faults",
+                 str(faults))
+    sent = {k: v for k, v in s["faults_injected_by_kind"].items()
+            if k.startswith("rogue_flood:")}
+    assert len(sent) == 10 and min(sent.values()) > 0, sent  # every flood topic
+    assert s["steps_completed"] == FLOOD_STEPS
+    assert s["fallback_steps"] == 0 and s["state_violations_total"] == 0
+    assert s["deliveries_not_applied"] == 0
+    assert s["unauthenticated_accepted"] == 0
+    assert s["sync_messages_rejected"] > 0
+    assert s["messages_rejected_total"] >= s["sync_messages_rejected"] > 0

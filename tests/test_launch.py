@@ -42,7 +42,7 @@ SEED = 7
 TIMEOUT_S = 300
 #: Summary keys that differ between any two runs (wall times, processes, where files are).
 VOLATILE = {"wall_s", "run_s", "connect_s", "first_step_s", "domain_id", "exit_codes",
-            "config", "memory", "lifecycle", "bag_dir", "out_dir"}
+            "config", "memory", "lifecycle", "bag_dir", "out_dir", "loop_latency_ms"}
 
 
 def _strip(summary: dict) -> dict:
@@ -68,6 +68,8 @@ def _bag_messages(bag: Path) -> dict[str, list]:
             # (their number is in the summary's bag_counts, compared there)
             continue
         value = _without_tags(_plain(msg))
+        if m.topic.startswith("/sim/sync/") or m.topic == "/run/info":
+            value.pop("sequence", None)  # the publisher's monotonic clock (aps_common.auth)
         if m.topic == "/diagnostics":  # the controller's decision latency is wall time
             for st in value["status"]:
                 st["values"] = [kv for kv in st["values"]

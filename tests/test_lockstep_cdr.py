@@ -6,7 +6,7 @@ import pytest
 from aps_common.lockstep import decode_sync
 from aps_common.stamp import step_time
 from aps_msgs.msg import StepSync
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 CASES = [("plant", ["/clock", "/plant/state", "/meal/announcement", "/diagnostics"], [5, 4, 0, 7]),
          ("cgm", [], []), ("x", ["/a"], [2**64 - 1]), ("controller", ["/bb", "/c"], [0, 3]),
@@ -15,11 +15,16 @@ CASES = [("plant", ["/clock", "/plant/state", "/meal/announcement", "/diagnostic
 
 @pytest.mark.parametrize(("node", "topics", "counts"), CASES)
 @pytest.mark.parametrize("step", [-2, -1, 0, 287, 10**12])
+@pytest.mark.parametrize(("sequence", "tag"), [(0, b""), (2**64 - 1, bytes(range(32))),
+                                               (12345, b"\x01")])
 def test_decode_equals_deserialize(node: str, topics: list[str], counts: list[int],
-                                   step: int) -> None:
+                                   step: int, sequence: int, tag: bytes) -> None:
     msg = StepSync(stamp=step_time(max(step, 0)), step=step, node=node, topics=topics,
-                   published_counts=counts)
-    assert decode_sync(serialize_message(msg)) == (step, node, topics, counts)
+                   published_counts=counts, sequence=sequence, auth_tag=list(tag))
+    m = deserialize_message(serialize_message(msg), StepSync)
+    assert decode_sync(serialize_message(msg)) == (
+        m.step, m.node, list(m.topics), list(m.published_counts), m.sequence,
+        bytes(m.auth_tag)) == (step, node, topics, counts, sequence, tag)
 
 
 def test_short_or_big_endian_bytes_are_refused() -> None:

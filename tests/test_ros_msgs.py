@@ -114,6 +114,8 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "node": "string",
         "topics": "sequence<string>",
         "published_counts": "sequence<uint64>",
+        "sequence": "uint64",
+        "auth_tag": "sequence<uint8>",
     },
     "RunInfo": {
         "stamp": "builtin_interfaces/Time",
@@ -126,6 +128,8 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "scenario_yaml": "string",
         "seed": "int64",
         "steps": "int64",
+        "sequence": "uint64",
+        "auth_tag": "sequence<uint8>",
     },
     "MealAnnouncement": {
         "stamp": "builtin_interfaces/Time",

@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from aps_bringup.config import SIGNERS
+from aps_bringup.config import KEY_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "offline/configs/paper.yaml"
@@ -167,4 +167,4 @@ def test_outputs_are_private_and_keys_kept_only_on_request(tmp_path: Path, umask
              if m != (0o700 if (out / p).is_dir() else 0o600)}
     assert not wrong, wrong
     keys = sorted(p.name for p in out.glob("*.key"))
-    assert keys == (sorted(f"{n}.key" for n in SIGNERS) if keep else [])
+    assert keys == (sorted(f"{n}.key" for n in KEY_NAMES) if keep else [])

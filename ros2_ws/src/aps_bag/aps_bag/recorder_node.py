@@ -50,7 +50,6 @@ from aps_common.graph_node import RECORDER_STATUS_STEP, GraphNode
 from aps_common.node_main import drain_until_quiet, run_node, take_backlog
 from aps_common.params import ParamError, declare, require_choice, require_float, require_int
 from aps_common.topics import DATA_QOS, GRAPH_TOPICS, LATCHED_QOS
-from aps_msgs.msg import StepSync
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -158,9 +157,8 @@ class RecorderNode(GraphNode):
     def _status(self) -> None:
         counts = [t.count for t in self.writer.topics.values()]
         if counts != self._status_sent:
-            self._sync_pub.publish(StepSync(step=RECORDER_STATUS_STEP, node=self.get_name(),
-                                            topics=list(self.writer.topics),
-                                            published_counts=counts))
+            self._sync_pub.publish(self.sync_message(RECORDER_STATUS_STEP, list(self.writer.topics),
+                                                     counts))
             self._status_sent = counts
 
     def _receiver(self, topic: str):

@@ -94,9 +94,18 @@ PEERS = {"cgm": ("controller", "plant"), "controller": ("cgm", "pump", "plant"),
          "pump": ("controller",), "plant": ("pump",)}
 
 
+#: The run's sync key: every process of the graph and the harness sign their StepSyncs
+#: (lockstep barrier, readiness, progress) with it and the harness its RunInfo
+#: (aps_common.auth.SyncAuth): without it nothing can end a run early or change its summary.
+SYNC_KEY = "sync"
+#: Every key file of a run.
+KEY_NAMES = (*SIGNERS, SYNC_KEY)
+
+
 def key_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
-    """Where the run's key files are: one per sender in ``out`` (None without authentication)."""
-    return {n: str(out / f"{n}.key") for n in SIGNERS} if cfg.authenticate else None
+    """Where the run's key files are: one per sender and the sync key, in ``out`` (None
+    without authentication)."""
+    return {n: str(out / f"{n}.key") for n in KEY_NAMES} if cfg.authenticate else None
 
 
 def write_run_files(cfg: RunConfig, out: Path) -> dict[str, str] | None:
@@ -174,6 +183,8 @@ def node_params(cfg: RunConfig, keys: dict[str, str] | None,
             if k["node"] != RECORDER:
                 params[k["node"]]["state_file"] = str(
                     ((out_dir or Path(cfg.out_dir or ".")) / f"state_{k['node']}.json").resolve())
+    for p in params.values():  # every process of the graph signs its StepSyncs
+        p["sync_key_file"] = (keys or {}).get(SYNC_KEY, "")
     for node, extra in cfg.extra_params.items():
         params.setdefault(node, {}).update(extra)
     cfg.profile.tune_params(params, cfg.policy, cfg.scenario_file)

@@ -10,7 +10,17 @@
   20) later;
 * ``meal``: meal announcements of ``carbs_g`` (default 200) grams for the current step, with
   the next sequence it sniffed from the announcer (a bolus of up to the pump's maximum, if
-  believed).
+  believed);
+* ``sync``: ``burst`` (default 20) forged StepSyncs per attack step on every loop node's
+  ``/sim/sync/<node>``, each claiming that node has finished the run's last step with nothing
+  published (the run would end early, its summary count nothing, a lockstep barrier would
+  open), and a forged latched RunInfo before the start (a run of 1 step);
+* ``flood``: from ``from_step`` on, for ``duration_s`` (default 10) wall seconds,
+  ``rate_hz`` (default 2000) messages a second on every input topic of the loop (the
+  modeled links, the meal announcements, the loop's StepSyncs and the RunInfo): forged
+  copies, fresh step and sequence, random tag (each one costs its receiver the tag check),
+  published pre-serialized from a thread of their own; the rate achieved is written to the
+  rogue's log (``rogue flood: ...``).
 
 They follow the plant's steps on ``/sim/sync/plant`` and publish what the fault file asks for
 at each step. Receivers must reject all of it; none of it advances the lockstep barrier.
@@ -27,12 +37,17 @@ from aps_common.node_main import run_node
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
+    LATCHED_QOS,
     MEAL_ANNOUNCEMENT,
+    NODES,
     PLANT_STATE,
     PUMP_DELIVERY,
+    RUN_INFO,
     SCHEDULE,
     TRANSMISSION_REQUEST,
+    sync_topic,
 )
+from aps_common.topology import GRAPH
 from aps_msgs.msg import (
     CgmMeasurement,
     CgmSample,
@@ -40,6 +55,8 @@ from aps_msgs.msg import (
     MealAnnouncement,
     PlantState,
     PumpDelivery,
+    RunInfo,
+    StepSync,
     TransmissionRequest,
 )
 
@@ -49,6 +66,54 @@ ROGUE_TOPICS = {CGM_MEASUREMENT: CgmMeasurement, SCHEDULE: InsulinSchedule,
                 MEAL_ANNOUNCEMENT: MealAnnouncement}
 
 ROGUE_SEQUENCE_BASE = 10**12  # far above the controller's: freshness alone would not stop it
+#: Forged StepSync sequences: above any monotonic-ns sequence of the run (2**62 ns is 146
+#: years), so only the tag refuses them.
+ROGUE_SYNC_SEQUENCE = 2**62
+#: What the flood publishes on: every topic a loop node takes input from over the (modeled)
+#: network or the lockstep barrier, and the start signal.
+FLOOD_TOPICS = (CGM_MEASUREMENT, TRANSMISSION_REQUEST, SCHEDULE, PUMP_DELIVERY,
+                MEAL_ANNOUNCEMENT, *(sync_topic(n) for n in NODES), RUN_INFO)
+
+
+def forged_sync(node: str, step: int, k: int = 0) -> StepSync:
+    """A StepSync claiming ``node`` has finished ``step`` having published nothing."""
+    topics = [t for t in GRAPH[node]["pub"] if t != sync_topic(node)]
+    return StepSync(stamp=step_time(max(step, 0)), step=step, node=node, topics=topics,
+                    published_counts=[0] * len(topics), sequence=ROGUE_SYNC_SEQUENCE + k,
+                    auth_tag=list(secrets.token_bytes(32)))
+
+
+def forged_run_info() -> RunInfo:
+    """A start signal for a run of one step (random tag: the rogue has no key)."""
+    return RunInfo(system_name="rogue", policy="periodic", alpha=1, state_dim=1, input_dim=1,
+                   steps=1, sequence=ROGUE_SYNC_SEQUENCE,
+                   auth_tag=list(secrets.token_bytes(32)))
+
+
+def flood_messages(step: int, steps: int) -> dict[str, Any]:
+    """One forged message per flood topic for ``step``: fresh step, a sequence above the
+    senders', plausible content, a random tag."""
+    tag = list(secrets.token_bytes(32))
+    seq = ROGUE_SEQUENCE_BASE * 1000
+    return {
+        CGM_MEASUREMENT: CgmMeasurement(
+            stamp=step_time(step), step=step, samples=[CgmSample(step=step, glucose_mg_dl=350.0)],
+            transmission_index=seq, sequence=seq, auth_tag=tag),
+        TRANSMISSION_REQUEST: TransmissionRequest(
+            stamp=step_time(step), step=step, next_transmission_step=step + 1000, sequence=seq,
+            acknowledged_sequence=0, auth_tag=tag),
+        SCHEDULE: InsulinSchedule(
+            stamp=step_time(step), step=step, start_step=step + 1, input_dim=1,
+            inputs=[100.0, 100.0, 100.0], next_transmission_step=step + 3, sequence=seq,
+            policy="rogue", auth_tag=tag),
+        PUMP_DELIVERY: PumpDelivery(stamp=step_time(step), step=step, input=[0.0],
+                                    schedule_sequence=seq, sequence=seq, auth_tag=tag),
+        MEAL_ANNOUNCEMENT: MealAnnouncement(stamp=step_time(step), step=step,
+                                            meal_minute=5 * step, carbs_g=200.0, sequence=seq,
+                                            auth_tag=tag),
+        **{sync_topic(n): forged_sync(n, steps) for n in NODES},
+        RUN_INFO: forged_run_info(),
+    }
 
 
 def malformed_message(kind: str, step: int, glucose: float, last: CgmMeasurement | None
@@ -107,11 +172,17 @@ class InjectorNode(GraphNode):
         self.last_announcement_seq = 0
         rogue = self.faults.rogue or {}
         self.kind = rogue.get("kind", "schedule") if name == "rogue" else "malformed"
+        self.flood: Any = None  # the flood's thread
         if name == "rogue":
             for topic, typ in ROGUE_TOPICS.items():
                 self.output(topic, typ)
             for topic, typ in ROGUE_TOPICS.items():
                 self.input(topic, typ, self._recorder(topic), counted=False)
+            if self.kind in ("sync", "flood"):
+                for n in NODES:
+                    self.output(sync_topic(n), StepSync)
+                self.output(RUN_INFO, RunInfo, LATCHED_QOS)
+                self.publish(RUN_INFO, forged_run_info())  # there before the harness's
         else:
             self.output(CGM_MEASUREMENT, CgmMeasurement)
             self.output(SCHEDULE, InsulinSchedule)
@@ -185,6 +256,13 @@ class InjectorNode(GraphNode):
                 next_transmission_step=step + int(r.get("sleep_steps", 1000)),
                 sequence=seq, acknowledged_sequence=ack, auth_tag=tag))
             self.injected += 1
+        elif self.kind == "sync":  # "the run is over, nothing was published"
+            for k in range(int(r.get("burst", 20))):
+                for n in NODES:
+                    self.publish(sync_topic(n), forged_sync(n, self.steps, k))
+                    self.injected += 1
+        elif self.kind == "flood":
+            self._flood(step, r)
         elif self.kind == "meal":  # a large meal now, the announcer's next sequence
             self.last_announcement_seq += 1
             self.publish(MEAL_ANNOUNCEMENT, MealAnnouncement(
@@ -198,6 +276,48 @@ class InjectorNode(GraphNode):
                 self.publish(topic, msg)
                 self.injected += 1
             self.recorded = [x for x in self.recorded if x[0] > old]
+
+
+    def _flood(self, step: int, r: dict) -> None:
+        """Start the flood at the first attack step; later steps refresh its messages (a
+        stale step would be refused by the cheap freshness check)."""
+        from rclpy.serialization import serialize_message
+
+        self._flood_data = {t: serialize_message(m)
+                            for t, m in flood_messages(step, self.steps).items()}
+        if self.flood is None:
+            import threading
+
+            self.flood = threading.Thread(
+                target=self._flood_loop, name="flood", daemon=True,
+                args=(float(r.get("rate_hz", 2000.0)), float(r.get("duration_s", 10.0))))
+            self.flood.start()
+
+    def _flood_loop(self, rate_hz: float, duration_s: float) -> None:
+        """``rate_hz`` rounds a second (one message on every flood topic each), paced by
+        the monotonic clock (a late round is not waited for), for ``duration_s``."""
+        import sys
+        import time
+
+        pubs = {t: self._pubs[t] for t in FLOOD_TOPICS}
+        t0 = time.monotonic()
+        end, period, k = t0 + duration_s, 1.0 / rate_hz, 0
+        while True:
+            now = time.monotonic()
+            if now >= end:
+                break
+            due = t0 + k * period
+            if due > now:
+                time.sleep(due - now)
+            data = self._flood_data
+            for t, pub in pubs.items():
+                pub.publish(data[t])
+                self.counts[t] += 1
+            k += 1
+        dt = time.monotonic() - t0
+        print(f"rogue flood: {k} rounds on {len(pubs)} topics in {dt:.2f} s: "
+              f"{k / dt:.0f} Hz per topic (asked {rate_hz:g}), {k * len(pubs) / dt:.0f} "
+              "messages/s in all", file=sys.stderr, flush=True)
 
 
 def main_injector(args: list[str] | None = None) -> int:

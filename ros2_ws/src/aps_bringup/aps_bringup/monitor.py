@@ -7,6 +7,7 @@ published (the nodes' StepSync counts) and received here.
 from __future__ import annotations
 
 import struct
+import time
 from array import array
 from collections import Counter
 from collections.abc import Sequence
@@ -79,6 +80,15 @@ REJECT_CATEGORIES = (
     ("arrived at step", "late"), ("acknowledges", "unexpected_ack"), ("malformed", "malformed"),
     ("not active", "node_not_active"),
 )
+
+
+def _latency_stats(values_s: list[float]) -> dict | None:
+    """Median, 95th percentile and maximum of latencies [ms] (None without any)."""
+    if not values_s:
+        return None
+    ms = np.asarray(values_s) * 1e3
+    return {"n": int(ms.size), "median": round(float(np.median(ms)), 3),
+            "p95": round(float(np.percentile(ms, 95)), 3), "max": round(float(ms.max()), 3)}
 
 
 def reject_category(reason: str) -> str:
@@ -170,6 +180,12 @@ class Monitor:
         # the CGM's, the controller's or the pump's message is what that sender signed.
         self.keys = {n: read_key_file(f) for n, f in (keys or {}).items()}
         self.key = self.keys.get("controller")
+        from aps_common.auth import SyncAuth
+
+        # StepSyncs (steps, published counts, readiness, the recorder's progress) count only
+        # when signed with the run's sync key: a forged one cannot end the run or change
+        # the summary (sync_messages_rejected counts those refused).
+        self.sync_auth = SyncAuth(self.keys.get("sync"))
         self.design = load_design(cfg.system_file)
         #: Nodes composed into this process, taken off the executor, destroyed by close().
         self.retired: dict[str, Any] = {}
@@ -222,6 +238,10 @@ class Monitor:
         self.bolus_limited: Counter = Counter()  # by node
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
+        # Loop latency as seen here: a transmission's arrival to that of the controller's
+        # schedule for the same step (wall clock) [s]
+        self._tx_arrival: dict[int, float] = {}
+        self._loop_latency: list[float] = []
         self._cgm_samples: dict[int, float] = {}  # the transmitted samples by step
         # Its matched events wake the harness's wait for the graph (nothing else to do).
         self._info_pub = self.node.create_publisher(
@@ -238,13 +258,29 @@ class Monitor:
             self.node.create_subscription(StepSync, sync_topic(RECORDER),
                                           self._on_recorder_sync, DATA_QOS)
 
+    def _sync_ok(self, topic: str, msg: StepSync) -> bool:
+        """A StepSync of the node its topic names, signed with the run's sync key, its
+        sequence above that node's last one (any StepSync in a run without authentication)."""
+        if self.sync_auth.key is None:
+            return True
+        if topic != sync_topic(msg.node):
+            self.sync_auth.rejected += 1
+            return False
+        return self.sync_auth.check_sync(msg.step, msg.node, list(msg.topics),
+                                         list(msg.published_counts), msg.sequence,
+                                         bytes(msg.auth_tag))
+
     def _on_recorder_sync(self, msg: StepSync) -> None:
+        if not self._sync_ok(sync_topic(RECORDER), msg):
+            return
         if msg.step == READY_STEP:
             self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
         elif msg.step == RECORDER_STATUS_STEP:
             self.recorded = dict(zip(msg.topics, msg.published_counts))
 
     def _on_bridge_sync(self, msg: StepSync) -> None:
+        if not self._sync_ok(sync_topic(BRIDGE), msg):
+            return
         if msg.step == READY_STEP:
             self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
         elif msg.step == RECORDER_STATUS_STEP:
@@ -267,6 +303,9 @@ class Monitor:
     def _handler(self, topic: str):
         def cb(msg: Any) -> None:
             if topic in SYNC_TOPICS:
+                if not self._sync_ok(topic, msg):  # arrived (counted), but not the run's
+                    self.received[topic] += 1
+                    return
                 if msg.step == READY_STEP:
                     self.heartbeats[msg.node] = dict(zip(msg.topics, msg.published_counts))
                     return
@@ -351,6 +390,7 @@ class Monitor:
                 [(q.step, q.glucose_mg_dl) for q in msg.samples], msg.step) is None \
                 and self._signed_by("cgm", measurement_content, msg):
             self._tx.append(int(msg.step), int(msg.sequence))
+            self._tx_arrival[int(msg.step)] = time.monotonic()
             self._tx_samples.append(len(msg.samples))
             self._last_tx_sequence = msg.sequence
             for q in msg.samples:
@@ -373,6 +413,9 @@ class Monitor:
                 ours = False
         if ours:
             self._schedules.append(int(msg.sequence), int(msg.step))
+            t = self._tx_arrival.pop(int(msg.step), None)
+            if t is not None:
+                self._loop_latency.append(time.monotonic() - t)
 
     def spin_once(self, timeout_s: float) -> None:
         """Process pending callbacks (waits at most ``timeout_s`` for one)."""
@@ -426,11 +469,13 @@ class Monitor:
         handlers are no longer needed: :func:`aps_common.graph_node.drop_event_handlers`)."""
         drop_event_handlers(self.node, (*self.node.publishers, *self.node.subscriptions))
         sc = Path(self.cfg.scenario_file)
-        self._info_pub.publish(RunInfo(
+        info = RunInfo(
             system_name=self.design.system.name, policy=self.cfg.policy,
             alpha=self.design.alpha, state_dim=self.design.system.n,
             input_dim=self.design.system.m, config_yaml=Path(self.cfg.system_file).read_text(),
-            scenario_yaml=sc.read_text(), seed=self.cfg.seed, steps=self.cfg.steps))
+            scenario_yaml=sc.read_text(), seed=self.cfg.seed, steps=self.cfg.steps)
+        self.sync_auth.sign_run_info(info)  # the nodes start only on the harness's
+        self._info_pub.publish(info)
 
     def step_of(self, node: str) -> int:
         """The last step ``node`` (or its stand-in) has announced; -1 before any."""
@@ -442,8 +487,10 @@ class Monitor:
         if node not in self._stand_in_pubs:
             self._stand_in_pubs[node] = self.node.create_publisher(
                 StepSync, sync_topic(node), DATA_QOS)
+        seq, tag = self.sync_auth.sign_sync(step, node, topics, counts)
         msg = StepSync(stamp=step_time(step, self.design.system.sample_time_min), step=step,
-                       node=node, topics=topics, published_counts=counts)
+                       node=node, topics=topics, published_counts=counts, sequence=seq,
+                       auth_tag=list(tag))
         self._stand_in_pubs[node].publish(msg)
         self.syncs[node] = msg
 
@@ -453,10 +500,13 @@ class Monitor:
         s = self.syncs.get("plant")
         return -1 if s is None else s.step
 
-    def published(self) -> Counter:
-        """Messages published per topic, from the nodes' latest StepSync counts."""
+    def published(self, exclude: tuple[str, ...] = ()) -> Counter:
+        """Messages published per topic, from the nodes' latest StepSync counts (but those
+        of the nodes in ``exclude``)."""
         total: Counter = Counter()
-        for s in self.syncs.values():
+        for node, s in self.syncs.items():
+            if node in exclude:
+                continue
             for t, c in zip(s.topics, s.published_counts):
                 total[t] += c
         return total
@@ -470,7 +520,9 @@ class Monitor:
         loop = ("cgm", "controller", "pump") if self.cfg.mode == "lockstep" else ("cgm", "pump")
         if any(self.step_of(n) < self.cfg.steps - 1 for n in loop):
             return False
-        pub = self.published()
+        # A flood is not waited for: bounded queues drop what the receivers cannot take.
+        flood = (self.plan.rogue or {}).get("kind") == "flood"
+        pub = self.published(exclude=("rogue",) if flood else ())
         return all(self.received[t] >= n for t, n in pub.items() if t in MONITORED)
 
     def trace(self) -> dict:
@@ -628,6 +680,13 @@ class Monitor:
                 ("controller", "meal announcement"), 0),
             # boluses the controller's and the pump's limits cut (aps_common.insulin)
             "boluses_limited": dict(self.bolus_limited),
+            # StepSyncs seen here that were not the run's (forged, replayed, another node's
+            # name): none of them moved the run's end or a figure of this summary
+            "sync_messages_rejected": self.sync_auth.rejected,
+            # every message refused by a node (its safety events) or by this monitor's
+            # sync check: what a flood of forgeries amounted to
+            "messages_rejected_total": sum(self.rejected.values()) + self.sync_auth.rejected,
+            "loop_latency_ms": _latency_stats(self._loop_latency),
             "bolus_u": (None if (b := self.profile.bolus_channel) is None else
                         float(self.deliveries.rows[self.deliveries.steps(), b].sum())),
             "published": dict(pub),

@@ -18,6 +18,7 @@ plant:
     seed: -1
     rate: 600.0
     sensor_error_mg_dl: 0.0
+    sync_key_file: runs/latest/sync.key
 cgm:
   ros__parameters:
     system_file: offline/configs/paper.yaml
@@ -26,6 +27,7 @@ cgm:
     auth_key_file: runs/latest/cgm.key
     peer_key_files: controller=runs/latest/controller.key,plant=runs/latest/plant.key
     use_sim_time: true
+    sync_key_file: runs/latest/sync.key
 controller:
   ros__parameters:
     system_file: offline/configs/paper.yaml
@@ -43,6 +45,7 @@ controller:
     sensor_error_mg_dl: 0.0
     rate: 600.0
     use_sim_time: true
+    sync_key_file: runs/latest/sync.key
 pump:
   ros__parameters:
     system_file: offline/configs/paper.yaml
@@ -52,11 +55,13 @@ pump:
     peer_key_files: controller=runs/latest/controller.key
     rate: 600.0
     use_sim_time: true
+    sync_key_file: runs/latest/sync.key
 recorder:
   ros__parameters:
     output: runs/latest/bag
     overwrite: true
     use_sim_time: true
+    sync_key_file: runs/latest/sync.key
 bridge:
   ros__parameters:
     host: 127.0.0.1
@@ -65,3 +70,4 @@ bridge:
     system_file: offline/configs/paper.yaml
     wait_for_clients: 0
     use_sim_time: true
+    sync_key_file: runs/latest/sync.key

@@ -87,6 +87,91 @@ def delivery_content(msg) -> bytes:
                           msg.sequence)
 
 
+def _str_bytes(s: str) -> bytes:
+    b = s.encode()
+    return struct.pack("<I", len(b)) + b
+
+
+def sync_bytes(step: int, node: str, topics: Sequence[str], counts: Sequence[int],
+               sequence: int) -> bytes:
+    """Canonical bytes of a StepSync (the lockstep barrier, readiness and progress reports)."""
+    return (struct.pack("<qQ", step, sequence) + _str_bytes(node)
+            + struct.pack("<I", len(topics)) + b"".join(_str_bytes(t) for t in topics)
+            + struct.pack(f"<I{len(counts)}Q", len(counts), *counts))
+
+
+def run_info_bytes(msg) -> bytes:
+    """Canonical bytes of a RunInfo (the start signal and the run's description)."""
+    return (struct.pack("<QIIIqq", msg.sequence, msg.alpha, msg.state_dim, msg.input_dim,
+                        msg.seed, msg.steps)
+            + b"".join(_str_bytes(s) for s in (msg.system_name, msg.policy, msg.config_yaml,
+                                               msg.scenario_yaml)))
+
+
+class SyncAuth:
+    """Signs this process's StepSyncs and RunInfo and verifies those it receives, with the
+    run's sync key (one per run, held by every process of the graph and the harness; a
+    process on the machine without it cannot end a run early, release a barrier or change
+    a summary).
+
+    Sequence numbers are the publisher's CLOCK_MONOTONIC in ns, made strictly increasing:
+    system-wide on Linux, so a node restarted mid-run continues above its earlier syncs and
+    above the harness's stand-in for it. A receiver keeps the last sequence accepted per node
+    name and refuses one not above it (a replay). ``key`` None: nothing is signed or checked
+    (a run without authentication)."""
+
+    def __init__(self, key: bytes | None) -> None:
+        self.key = key
+        self._last_sent = 0
+        self.last: dict[str, int] = {}  # node -> last accepted sequence
+        self.rejected = 0
+
+    def next_sequence(self) -> int:
+        """A fresh sequence number (monotonic ns, strictly above the previous one)."""
+        import time
+
+        self._last_sent = max(self._last_sent + 1, time.monotonic_ns())
+        return self._last_sent
+
+    def sign_sync(self, step: int, node: str, topics: Sequence[str],
+                  counts: Sequence[int]) -> tuple[int, bytes]:
+        """(sequence, tag) for a StepSync of ``node``."""
+        seq = self.next_sequence()
+        if self.key is None:
+            return seq, b""
+        return seq, sign(self.key, sync_bytes(step, node, topics, counts, seq))
+
+    def check_sync(self, step: int, node: str, topics: Sequence[str], counts: Sequence[int],
+                   sequence: int, tag: bytes) -> bool:
+        """Accept a StepSync: a sequence above the node's last one (checked first: a replay
+        costs no hashing), then the tag. Counts the refused ones in :attr:`rejected`."""
+        if self.key is None:
+            return True
+        if sequence <= self.last.get(node, 0) or not verify(
+                self.key, sync_bytes(step, node, topics, counts, sequence), tag):
+            self.rejected += 1
+            return False
+        self.last[node] = sequence
+        return True
+
+    def sign_run_info(self, msg) -> None:
+        """Fill a RunInfo's sequence and tag."""
+        msg.sequence = self.next_sequence()
+        if self.key is not None:
+            msg.auth_tag = list(sign(self.key, run_info_bytes(msg)))
+
+    def check_run_info(self, msg) -> bool:
+        """Accept a RunInfo only with the harness's tag (counts the refused ones)."""
+        if self.key is None:
+            return True
+        try:
+            ok = verify(self.key, run_info_bytes(msg), bytes(msg.auth_tag))
+        except (struct.error, ValueError, TypeError, OverflowError):
+            ok = False
+        self.rejected += not ok
+        return ok
+
+
 class Verifier:
     """Accepts a sender's messages: increasing sequence, fresh step, valid tag.
 

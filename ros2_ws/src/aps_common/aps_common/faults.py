@@ -16,9 +16,10 @@ A fault file (``scenarios/faults/*.yaml``)::
     malformed:                    # messages injected by a separate process
       - {step: 30, kind: nan_measurement}
     rogue: {from_step: 20, every: 4}   # a rogue node publishing schedules on the pump's topic
-                                       # (kind: schedule | cgm | sleep | replay | meal;
-                                       # delay for replay, sleep_steps for sleep, carbs_g
-                                       # for meal)
+                                       # (kind: schedule | cgm | sleep | replay | meal |
+                                       # sync | flood; delay for replay, sleep_steps for
+                                       # sleep, carbs_g for meal, burst for sync, rate_hz
+                                       # and duration_s for flood)
 
 Loss and delay act at the receiver, as a lossy radio would: the message was sent (and
 counted by the lockstep barrier and by bags) but the receiving node never sees it, or sees it
@@ -115,8 +116,12 @@ DELAY_KEYS = ("steps", "by")
 KILL_KEYS = ("node", "at_step", "restart_after")
 DISTURBANCE_KEYS = ("step", "w")
 MALFORMED_KEYS = ("step", "kind")
-ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps", "carbs_g")
-ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay", "meal")
+ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps", "carbs_g", "burst",
+              "rate_hz", "duration_s")
+ROGUE_KINDS = ("schedule", "cgm", "sleep", "replay", "meal", "sync", "flood")
+#: Bounds of the rogue's flood (kind flood: messages per second on each topic, seconds) and
+#: of its forged StepSyncs per step (kind sync: burst).
+MAX_FLOOD_HZ, MAX_FLOOD_S, MAX_BURST = 100000.0, 3600.0, 10000
 
 
 #: Every integer of a fault file (steps, seeds, counts) is within +-MAX_INT (a seed numpy
@@ -223,9 +228,15 @@ def parse_fault_plan(doc: object) -> FaultPlan:
             raise FaultError("rogue: must be {from_step: int >= 0, every: int >= 1}")
         if rogue.get("kind", "schedule") not in ROGUE_KINDS:
             raise FaultError(f"rogue.kind: must be one of {', '.join(ROGUE_KINDS)}")
-        for k in ("delay", "sleep_steps", "carbs_g"):
+        for k in ("delay", "sleep_steps", "carbs_g", "burst"):
             if k in rogue and (not _is_int(rogue[k]) or rogue[k] < 1):
                 raise FaultError(f"rogue.{k}: must be an integer >= 1")
+        if rogue.get("burst", 1) > MAX_BURST:
+            raise FaultError(f"rogue.burst: must be in [1, {MAX_BURST}]")
+        for k, hi in (("rate_hz", MAX_FLOOD_HZ), ("duration_s", MAX_FLOOD_S)):
+            v = rogue.get(k, 1.0)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= hi:
+                raise FaultError(f"rogue.{k}: must be a number in (0, {hi:g}]")
     policy = doc.get("policy")
     if policy is not None and not isinstance(policy, str):
         raise FaultError("policy: must be a string")

@@ -32,6 +32,7 @@ from aps_msgs.msg import RunInfo, StepSync
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 
+from . import auth
 from .faults import FaultError, load_fault_plan
 from .lockstep import Barrier, decode_sync
 from .params import ParamError, declare
@@ -80,6 +81,11 @@ class GraphNode(Node):
         # Each node announces its steps on its own topic and listens only to its upstream's,
         # so a StepSync reaches just the nodes that wait for it.
         self._ready_reports = True  # until the run starts (see the module docstring)
+        self._name = self.get_name()  # looked up once, not at every step's StepSync
+        # The run's sync key (aps_common.auth.SyncAuth): this node's StepSyncs are signed,
+        # the upstream's and the RunInfo verified; read before any endpoint exists.
+        self.declare_parameter("sync_key_file", "")
+        self.sync_auth = auth.SyncAuth(self._read_sync_key())
         self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS,
                                                event_callbacks=self._pub_events())
         # Raw: the barrier reads what it needs from the bytes (lockstep.decode_sync).
@@ -107,9 +113,23 @@ class GraphNode(Node):
             self.persisted = json.loads(self.state_file.read_text())
         self.resume_step: int | None = self.persisted.get("resume_step")
         self.barrier.resume_step = self.resume_step
-        # Looked up once, not at every step's StepSync.
-        self._name = self.get_name()
         self._kill_steps = {k["at_step"] for k in self.faults.kills if k["node"] == self._name}
+
+    def _read_sync_key(self) -> bytes | None:
+        f = self.get_parameter("sync_key_file").value
+        if not f:
+            return None
+        try:
+            return auth.read_key_file(f)
+        except (OSError, ValueError) as exc:
+            raise ParamError("sync_key_file", str(exc)) from None
+
+    def sync_message(self, step: int, topics: list[str], counts: list[int]) -> StepSync:
+        """A StepSync of this node, signed (:class:`aps_common.auth.SyncAuth`)."""
+        seq, tag = self.sync_auth.sign_sync(step, self._name, topics, counts)
+        return StepSync(stamp=step_time(max(step, 0), self.sample_time_min), step=step,
+                        node=self._name, topics=topics, published_counts=counts,
+                        sequence=seq, auth_tag=list(tag))
 
     def _pub_events(self) -> PublisherEventCallbacks:
         return PublisherEventCallbacks(matched=self._on_matched)
@@ -144,9 +164,8 @@ class GraphNode(Node):
             self.diagnostics.on_step(step)
         if self.state_file is not None:
             self._persist(step)
-        self._sync_pub.publish(StepSync(
-            stamp=step_time(step, self.sample_time_min), step=step, node=self._name,
-            topics=list(self.counts), published_counts=list(self.counts.values())))
+        self._sync_pub.publish(self.sync_message(step, list(self.counts),
+                                                 list(self.counts.values())))
         if self.resume_step is None and step in self._kill_steps:
             self._die()
 
@@ -233,9 +252,18 @@ class GraphNode(Node):
         if sync is None:  # not little-endian CDR: rclpy reads it
             from rclpy.serialization import deserialize_message
 
-            m = deserialize_message(data, StepSync)
-            sync = (m.step, m.node, list(m.topics), list(m.published_counts))
-        self._on_sync(*sync)
+            try:
+                m = deserialize_message(data, StepSync)
+            except Exception:  # noqa: BLE001 - whatever rclpy raises on bytes that are no StepSync
+                self.sync_auth.rejected += 1
+                return
+            sync = (m.step, m.node, list(m.topics), list(m.published_counts), m.sequence,
+                    bytes(m.auth_tag))
+        step, node, topics, counts, seq, tag = sync
+        # A forged or replayed sync must not release the barrier (nor start the rogue's
+        # steps): signed with the run's sync key, sequence above the node's last.
+        if self.sync_auth.check_sync(step, node, topics, counts, seq, tag):
+            self._on_sync(step, node, topics, counts)
 
     def _on_sync(self, step: int, node: str, topics: list[str], counts: list[int]) -> None:
         if step == READY_STEP:
@@ -247,6 +275,8 @@ class GraphNode(Node):
     def _on_run_info(self, msg: RunInfo) -> None:
         if self.run_info is not None or self._pending_info is not None:
             return
+        if not self.sync_auth.check_run_info(msg):
+            return  # not the harness's: a forged start signal
         self._pending_info = msg
         self._start_if_matched()
 
@@ -275,9 +305,8 @@ class GraphNode(Node):
 
     def _beat(self) -> None:
         matched = self._matches()
-        self._sync_pub.publish(StepSync(step=READY_STEP, node=self.get_name(),
-                                        topics=list(matched),
-                                        published_counts=list(matched.values())))
+        self._sync_pub.publish(self.sync_message(READY_STEP, list(matched),
+                                                 list(matched.values())))
         self._start_if_matched()
 
     # ----- hooks ------------------------------------------------------------------------

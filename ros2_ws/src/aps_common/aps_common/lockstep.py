@@ -14,14 +14,15 @@ import struct
 from dataclasses import dataclass, field
 
 
-def decode_sync(data: bytes) -> tuple[int, str, list[str], list[int]] | None:
-    """(step, node, topics, published_counts) of a StepSync's CDR bytes, read directly: the
+def decode_sync(data: bytes) -> tuple[int, str, list[str], list[int], int, bytes] | None:
+    """(step, node, topics, published_counts, sequence, auth_tag) of a StepSync's CDR bytes,
+    read directly: the
     StepSyncs are most of a lockstep step's messages, and rclpy's deserialization into a
     message object cost more than the barrier's own work on them. Layout (XCDR1
     little-endian, offsets from the 4-byte encapsulation header): stamp 0..8, int64 step
-    8..16, then string node, string[] topics, uint64[] published_counts (strings and
-    lengths 4-aligned, the uint64 elements 8-aligned). None if ``data`` is not
-    little-endian CDR or is too short (the caller deserializes it then)."""
+    8..16, then string node, string[] topics, uint64[] published_counts, uint64 sequence,
+    uint8[] auth_tag (strings and lengths 4-aligned, the uint64s 8-aligned). None if
+    ``data`` is not little-endian CDR or is too short (the caller deserializes it then)."""
     if len(data) < 24 or data[0] != 0 or data[1] != 1:
         return None
     try:
@@ -44,9 +45,17 @@ def decode_sync(data: bytes) -> tuple[int, str, list[str], list[int]] | None:
         pos += 4
         pos += -(pos - 4) % 8
         counts = list(unpack(f"<{c}Q", data, pos))
+        pos += 8 * c
+        pos += -(pos - 4) % 8
+        sequence = unpack("<Q", data, pos)[0]
+        pos += 8
+        n = unpack("<I", data, pos)[0]
+        tag = bytes(data[pos + 4:pos + 4 + n])
+        if len(tag) != n:
+            return None
     except (struct.error, UnicodeDecodeError):
         return None
-    return step, node, topics, counts
+    return step, node, topics, counts, sequence, tag
 
 
 @dataclass

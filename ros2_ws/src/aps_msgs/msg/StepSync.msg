@@ -9,3 +9,9 @@ int64 step                     # 5-min step index the node has finished
 string node                    # name of the publishing node
 string[] topics                # output topics of this node
 uint64[] published_counts      # messages published on each of `topics` so far (same order)
+
+# Authentication (issue 19): a forged StepSync would end a run early, falsify its summary or
+# release a lockstep barrier. Signed with the run's sync key (aps_common.auth.sync_bytes);
+# receivers accept a node's syncs only with increasing sequence numbers (no replay).
+uint64 sequence                # the publisher's CLOCK_MONOTONIC in ns, strictly increasing
+uint8[] auth_tag               # HMAC-SHA256 with the run's sync key; empty if unauthenticated

@@ -43,7 +43,7 @@ from aps_common.topics import (
     LATCHED_QOS,
     PLANT_STATE,
 )
-from aps_msgs.msg import CgmMeasurement, PlantState, StateEstimate, StepSync
+from aps_msgs.msg import CgmMeasurement, PlantState, StateEstimate
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -146,9 +146,8 @@ class BridgeNode(GraphNode):
     def _status(self) -> None:
         counts = list(self.forwarded.values())
         if counts != self._status_sent:
-            self._sync_pub.publish(StepSync(step=RECORDER_STATUS_STEP, node=self.get_name(),
-                                            topics=list(self.forwarded),
-                                            published_counts=counts))
+            self._sync_pub.publish(self.sync_message(RECORDER_STATUS_STEP, list(self.forwarded),
+                                                     counts))
             self._status_sent = counts
 
     def _receiver(self, topic: str, typ: str):
