@@ -141,3 +141,24 @@ def test_read_key_file_refuses_readable_by_others(tmp_path, mode):
     path.chmod(mode)
     with pytest.raises(PermissionError):
         auth.read_key_file(path)
+
+
+def test_refusal_codes_travel_with_their_text() -> None:
+    """A refusal's code survives the node's prefix, maps to a SafetyEvent constant, and the
+    monitor's names cover every code (aps_common.reasons)."""
+    from aps_common import auth
+    from aps_common.reasons import REJECT_CODES, Reason, code_names, code_of, event_code, prefixed
+    from aps_msgs.msg import SafetyEvent
+
+    v = auth.Verifier(b"k" * 32, 12)
+    stale = v.check(b"x", b"", -1, 0, 0)
+    assert code_of(stale) == "stale_or_repeated"
+    bad = v.check(b"x", b"\0" * 32, 5, 0, 0)
+    assert code_of(bad) == "unauthenticated" and "unauthenticated" in bad
+    r = prefixed("measurement rejected", bad)
+    assert r.startswith("measurement rejected: ") and code_of(r) == "unauthenticated"
+    assert event_code(r, SafetyEvent) == SafetyEvent.CODE_UNAUTHENTICATED
+    assert event_code("no code", SafetyEvent) == SafetyEvent.CODE_NONE
+    names = code_names(SafetyEvent)
+    assert set(REJECT_CODES) <= set(names.values()) and len(names) == len(set(names))
+    assert names[event_code(Reason("x", "outside_U"), SafetyEvent)] == "outside_U"

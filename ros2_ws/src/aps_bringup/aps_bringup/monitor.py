@@ -20,6 +20,7 @@ from aps_common.faults import injector_roles
 from aps_common.glycemia import consensus_metrics
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
 from aps_common.profile import run_profile
+from aps_common.reasons import BOLUS_LIMITED, code_names
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -70,16 +71,6 @@ MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
              PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, ESTIMATE: StateEstimate,
              MEAL_ANNOUNCEMENT: MealAnnouncement,
              **SYNC_TOPICS}
-#: Rejection reasons (SafetyEvent texts of the nodes) by category, first match wins.
-REJECT_CATEGORIES = (
-    ("authentication", "unauthenticated"), ("non-finite", "non_finite"),
-    ("sensor range", "glucose_out_of_range"), ("no samples", "no_samples"),
-    ("out of order", "samples_out_of_order"), ("conflicts with", "conflicting_sample"),
-    ("last sample is of step", "wrong_last_sample"), ("stale or repeated", "stale_or_repeated"),
-    ("already past", "past_start"), ("outside U", "outside_U"), ("input_dim", "wrong_input_dim"),
-    ("arrived at step", "late"), ("acknowledges", "unexpected_ack"), ("malformed", "malformed"),
-    ("not active", "node_not_active"),
-)
 
 
 def _latency_stats(values_s: list[float]) -> dict | None:
@@ -91,14 +82,13 @@ def _latency_stats(values_s: list[float]) -> dict | None:
             "p95": round(float(np.percentile(ms, 95)), 3), "max": round(float(ms.max()), 3)}
 
 
-def reject_category(reason: str) -> str:
-    """The category of a rejection reason."""
-    for needle, cat in REJECT_CATEGORIES:
-        if needle in reason:
-            return cat
-    return "other"
+#: SafetyEvent.code -> the name rejected_messages counts (aps_common.reasons).
+CODE_NAMES = code_names(SafetyEvent)
+#: SafetyEvent.kind -> its name (the kind constants; the CODE_* ones are codes, not kinds).
 EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
-               if k.isupper() and isinstance(v, int)}
+               if k.isupper() and isinstance(v, int) and not k.startswith("CODE_")}
+
+
 class StepTable:
     """Float rows indexed by step, grown by doubling as steps arrive: what the monitor keeps
     per step (8 bytes per value, not a ROS message object per step). A later row for the
@@ -234,7 +224,7 @@ class Monitor:
         self.n_events = 0
         self.event_kinds: Counter = Counter()
         self.rejected: Counter = Counter()
-        self.rejected_by_link: Counter = Counter()  # (source node, link) of rejections
+        self.rejected_by_link: Counter = Counter()  # (source node, topic) of rejections
         self.bolus_limited: Counter = Counter()  # by node
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
@@ -325,13 +315,11 @@ class Monitor:
             elif topic == SAFETY_EVENTS:
                 self.n_events += 1
                 self.event_kinds[EVENT_KINDS.get(msg.kind, str(msg.kind))] += 1
+                code = CODE_NAMES.get(msg.code, "other")
                 if msg.kind == SafetyEvent.REJECTED_MESSAGE:
-                    self.rejected[reject_category(msg.reason)] += 1
-                    link = msg.reason.split(" rejected", 1)[0] if " rejected" in msg.reason \
-                        else "other"
-                    self.rejected_by_link[(msg.source_node, link)] += 1
-                elif msg.kind == SafetyEvent.INPUT_CLIPPED and msg.reason.startswith(
-                        "bolus limited"):
+                    self.rejected[code] += 1
+                    self.rejected_by_link[(msg.source_node, msg.topic)] += 1
+                elif msg.kind == SafetyEvent.INPUT_CLIPPED and code == BOLUS_LIMITED:
                     self.bolus_limited[msg.source_node] += 1
             elif topic == TRANSMISSION_REQUEST:
                 from aps_common.auth import request_content
@@ -677,7 +665,7 @@ class Monitor:
             # rejections of announcements (what its bolus logic refused)
             "meal_announcements_forged": self.forged_announcements,
             "meal_announcements_rejected": self.rejected_by_link.get(
-                ("controller", "meal announcement"), 0),
+                ("controller", MEAL_ANNOUNCEMENT), 0),
             # boluses the controller's and the pump's limits cut (aps_common.insulin)
             "boluses_limited": dict(self.bolus_limited),
             # StepSyncs seen here that were not the run's (forged, replayed, another node's

@@ -22,6 +22,7 @@ from typing import Any
 
 from aps_common import auth
 from aps_common.diagnostics import OK, Status
+from aps_common.events import safety_event
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -34,6 +35,7 @@ from aps_common.params import (
     require_key_file,
     require_peer_keys,
 )
+from aps_common.reasons import Reason, prefixed
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -134,19 +136,18 @@ class CgmNode(GraphNode):
             reason = self.announcements.check(lambda: auth.announcement_content(msg),
                                               bytes(msg.auth_tag), msg.sequence, msg.step, self.t)
         except (OverflowError, ValueError, TypeError) as exc:
-            reason = f"malformed announcement: {exc}"
+            reason = Reason(f"malformed announcement: {exc}", "malformed")
         if reason is not None:
             self.get_logger().warning(f"rejected meal announcement seq {msg.sequence}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        f"meal announcement rejected: {reason}")
+                        prefixed("meal announcement rejected", reason), MEAL_ANNOUNCEMENT)
             return False
         self.logic.wake(int(msg.step))
         return True
 
-    def _event(self, step: int, kind: int, reason: str) -> None:
-        self.publish(SAFETY_EVENTS, SafetyEvent(
-            stamp=step_time(step, self.sample_time_min), step=step, source_node="cgm",
-            kind=kind, reason=reason))
+    def _event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
+        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, "cgm", kind,
+                                                 reason, topic))
 
     def _on_request(self, msg: TransmissionRequest) -> bool:
         """A request from the controller; False (not the controller's: it must not advance
@@ -156,8 +157,8 @@ class CgmNode(GraphNode):
         if reason is not None:
             if not authentic:
                 self.get_logger().warning(f"rejected request seq {msg.sequence}: {reason}")
-                reason = f"request rejected: {reason}"
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, reason)
+                reason = prefixed("request rejected", reason)
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, reason, TRANSMISSION_REQUEST)
             return authentic
         if self.logic.sleeps_refused > refused:
             self._event(msg.step, SafetyEvent.SLEEP_REFUSED,
@@ -196,7 +197,7 @@ def accept_request(verifier: auth.Verifier, logic: CgmLogic, msg: Any,
         reason = verifier.check(lambda: auth.request_content(msg), bytes(msg.auth_tag),
                                 msg.sequence, msg.step, now, commit=False)
     except (OverflowError, ValueError, TypeError) as exc:  # fields out of range: malformed
-        reason = f"malformed request: {exc}"
+        reason = Reason(f"malformed request: {exc}", "malformed")
     if reason is not None:
         return reason, False
     reason = logic.on_request(msg.acknowledged_sequence, msg.next_transmission_step)

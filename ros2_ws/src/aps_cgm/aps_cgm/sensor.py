@@ -25,6 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from aps_common.reasons import Reason
+
 #: What the sensor can report [mg/dL]; readings at the limits are flagged ``CLIPPED``.
 SENSOR_RANGE_MG_DL = (39.0, 600.0)
 QUALITY_OK, QUALITY_CLIPPED, QUALITY_BACKFILL = 0, 1, 2
@@ -157,9 +159,11 @@ class CgmLogic:
         """The controller's request; returns a rejection reason or None if accepted (a sleep
         beyond ``max_sleep`` is accepted capped; see :attr:`sleeps_refused`)."""
         if self.awaiting_ack is None or acknowledged != self.awaiting_ack:
-            return f"acknowledges sequence {acknowledged}, expected {self.awaiting_ack}"
+            return Reason(f"acknowledges sequence {acknowledged}, expected {self.awaiting_ack}",
+                          "unexpected_ack")
         if next_step <= self.last_step:
-            return f"next transmission step {next_step} is not after {self.last_step}"
+            return Reason(f"next transmission step {next_step} is not after {self.last_step}",
+                          "other")
         self.awaiting_ack = None
         if self.max_sleep is not None and next_step - self.last_step > self.max_sleep:
             self.sleeps_refused += 1

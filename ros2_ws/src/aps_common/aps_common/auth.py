@@ -26,6 +26,8 @@ import struct
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .reasons import Reason
+
 KEY_BYTES = 32
 
 
@@ -190,14 +192,15 @@ class Verifier:
         sequence unless ``commit`` is False: then the caller checks the content and calls
         :meth:`commit` only if it accepts the message."""
         if sequence <= self.last_sequence:
-            return f"stale or repeated sequence {sequence} (last {self.last_sequence})"
+            return Reason(f"stale or repeated sequence {sequence} (last {self.last_sequence})",
+                          "stale_or_repeated")
         if abs(int(step) - int(now)) > self.window:
-            return (f"step {step} outside the freshness window of {self.window} steps "
-                    f"around {now} (stale or repeated)")
+            return Reason(f"step {step} outside the freshness window of {self.window} "
+                          f"steps around {now} (stale or repeated)", "stale_or_repeated")
         if self.key is not None:
             data = content() if callable(content) else content
             if not verify(self.key, data, bytes(tag)):
-                return "authentication failed (unauthenticated)"
+                return Reason("authentication failed (unauthenticated)", "unauthenticated")
         if commit:
             self.commit(sequence)
         return None

@@ -21,6 +21,7 @@ from typing import Any
 from aps_common.params import ParamError, require_choice
 from aps_common.policy import CLINICAL_BASE, OREF_POLICIES, is_clinical
 from aps_common.pump_model import PumpModel
+from aps_common.reasons import BOLUS_LIMITED, Reason
 
 from .clinical_loop import ClinicalLoop
 from .clinical_model import PatientDesign
@@ -124,10 +125,10 @@ class ClinicalSide:
         before = ()
         if loop.bolus_limited > limited:
             lim = loop.limits
-            before = (Event("INPUT_CLIPPED", (
+            before = (Event("INPUT_CLIPPED", Reason(
                 f"bolus limited: {plan.bolus_u + loop.bolus_cut_u - cut:.2f} U asked, "
                 f"{plan.bolus_u:.2f} U given (at most {lim.max_bolus_u:.2f} U a bolus, "
-                f"{lim.max_iob_u:.2f} U on board)")),)
+                f"{lim.max_iob_u:.2f} U on board)", BOLUS_LIMITED)),)
         u = [float(v) for v in plan.inputs]
         self._plan(step, u, plan.bolus_u)
         inputs = [x for i, v in enumerate(u) for x in (v, plan.bolus_u if i == 0 else 0.0)]

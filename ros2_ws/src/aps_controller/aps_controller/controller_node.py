@@ -37,6 +37,7 @@ from typing import Any
 
 from aps_common import auth
 from aps_common.diagnostics import Status
+from aps_common.events import safety_event
 from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -51,6 +52,7 @@ from aps_common.params import (
 )
 from aps_common.policy import FIXED_POLICIES, OREF_POLICIES, PAPER_POLICIES, is_clinical
 from aps_common.profile import resolve, run_profile
+from aps_common.reasons import Reason, prefixed
 from aps_common.stamp import step_time
 from aps_common.topics import (
     CGM_MEASUREMENT,
@@ -150,10 +152,9 @@ class ControllerNode(ManagedGraphNode):
         self.latency_ms = []
         return out
 
-    def _event(self, step: int, kind: int, reason: str) -> None:
-        self.publish(SAFETY_EVENTS, SafetyEvent(
-            stamp=step_time(step, self.sample_time_min), step=step, source_node="controller",
-            kind=kind, reason=reason))
+    def _event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
+        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, "controller",
+                                                 kind, reason, topic))
 
     def _emit(self, step: int, events: tuple[Event, ...]) -> None:
         for e in events:
@@ -190,17 +191,17 @@ class ControllerNode(ManagedGraphNode):
                 lambda: auth.announcement_content(msg), bytes(msg.auth_tag), msg.sequence,
                 msg.step, self._now(msg.step), commit=False)
         except (OverflowError, ValueError, TypeError) as exc:
-            reason = f"malformed announcement: {exc}"
+            reason = Reason(f"malformed announcement: {exc}", "malformed")
         if reason is None:
             try:
                 self.side.announce(int(msg.step), float(msg.carbs_g))
             except ValueError as exc:
-                reason = f"malformed announcement: {exc}"
+                reason = Reason(f"malformed announcement: {exc}", "malformed")
         if reason is not None:
             self.get_logger().warning(f"rejected meal announcement seq {msg.sequence}: "
                                       f"{reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        f"meal announcement rejected: {reason}")
+                        prefixed("meal announcement rejected", reason), MEAL_ANNOUNCEMENT)
             return False
         self.announcement_auth.commit(msg.sequence)
         self._accepted(msg.step)
@@ -212,13 +213,13 @@ class ControllerNode(ManagedGraphNode):
             reason = self.delivery_auth.check(auth.delivery_content(msg), bytes(msg.auth_tag),
                                               msg.sequence, msg.step, self._now(msg.step))
         except (OverflowError, ValueError, TypeError) as exc:
-            reason = f"malformed delivery report: {exc}"
+            reason = Reason(f"malformed delivery report: {exc}", "malformed")
         if reason is None and len(msg.input) != self.side.input_dim:
-            reason = f"malformed delivery report: {len(msg.input)} inputs"
+            reason = Reason(f"malformed delivery report: {len(msg.input)} inputs", "malformed")
         if reason is not None:
             self.get_logger().warning(f"rejected delivery report of step {msg.step}: {reason}")
             self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        f"delivery report rejected: {reason}")
+                        prefixed("delivery report rejected", reason), PUMP_DELIVERY)
             return False
         self.side.add_delivery(msg.step, list(msg.input))
         self._accepted(msg.step + 1)  # delivered at its step: the plant is at the next
@@ -239,10 +240,11 @@ class ControllerNode(ManagedGraphNode):
                     auth.measurement_content(msg), bytes(msg.auth_tag), msg.sequence, msg.step,
                     self._now(msg.step))
             except (OverflowError, ValueError, TypeError) as exc:
-                reason = f"malformed measurement: {exc}"
+                reason = Reason(f"malformed measurement: {exc}", "malformed")
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        prefixed("measurement rejected", reason), CGM_MEASUREMENT)
             return False
         # The newest reading outside what a CGM reports: no decision on it. Readings of an
         # authentic transmission still feed the estimate: it is what the sensor read, and one
@@ -253,7 +255,8 @@ class ControllerNode(ManagedGraphNode):
         reason = reason or self.side.add_samples(samples)
         if reason is not None:
             self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"measurement rejected: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        prefixed("measurement rejected", reason), CGM_MEASUREMENT)
             return True
         self._accepted(msg.step)
         if self.mode == "realtime":
@@ -266,8 +269,9 @@ class ControllerNode(ManagedGraphNode):
         if not self.active:
             # Deactivated mid-run: no plan and no request (the CGM retransmits, the pump
             # runs out of plan and infuses basal); the samples still feed the estimate.
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        "controller not active: no schedule planned")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, Reason(
+                "controller not active: no schedule planned", "node_not_active"),
+                CGM_MEASUREMENT)
             return
         out: Outcome = self.side.decide(msg.step)
         self.latency_ms.append(out.latency_ms)
@@ -321,8 +325,9 @@ class ControllerNode(ManagedGraphNode):
             msg = self.pending.pop(t, None)
             for old in [k for k in self.pending if k < t]:
                 # A measurement that arrives steps late: its plan would start in the past.
-                self._event(old, SafetyEvent.REJECTED_MESSAGE,
-                            f"measurement of step {old} arrived at step {t}: stale")
+                self._event(old, SafetyEvent.REJECTED_MESSAGE, Reason(
+                    f"measurement of step {old} arrived at step {t}: stale", "late"),
+                    CGM_MEASUREMENT)
                 del self.pending[old]
             if msg is not None:
                 self._handle(msg)

@@ -21,6 +21,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from aps_common.reasons import Reason
 from aps_offline.system import System
 from aps_offline.system import glucose_deviation as deviation
 
@@ -41,24 +42,25 @@ def implausible(samples: Sequence[tuple[int, float]],
 
 def range_reason(g: float, glucose_range: tuple[float, float] = PLAUSIBLE_MG_DL) -> str:
     """The refusal text of an implausible sample."""
-    return f"glucose {g:g} mg/dL outside the sensor range [{glucose_range[0]:g}, " \
-           f"{glucose_range[1]:g}]"
+    return Reason(f"glucose {g:g} mg/dL outside the sensor range [{glucose_range[0]:g}, "
+                  f"{glucose_range[1]:g}]", "glucose_out_of_range")
 
 
 def check_samples(samples: Sequence[tuple[int, float]], step: int) -> str | None:
     """Why a transmission's samples ((step, glucose mg/dL), oldest first) are unreadable —
     empty, non-finite, out of order, not ending at its step — or None."""
     if not samples:
-        return "no samples"
+        return Reason("no samples", "no_samples")
     prev = None
     for k, g in samples:
         if not math.isfinite(g):
-            return f"non-finite value in the sample of step {k}"
+            return Reason(f"non-finite value in the sample of step {k}", "non_finite")
         if prev is not None and k <= prev:
-            return f"sample steps out of order ({k} after {prev})"
+            return Reason(f"sample steps out of order ({k} after {prev})", "samples_out_of_order")
         prev = k
     if samples[-1][0] != step:
-        return f"last sample is of step {samples[-1][0]}, the transmission of step {step}"
+        return Reason(f"last sample is of step {samples[-1][0]}, the transmission of step {step}",
+                      "wrong_last_sample")
     return None
 
 
@@ -85,8 +87,8 @@ class Observer:
             if k <= self.estimator.step or k in self.samples:
                 known = self.samples.get(k, self.consumed.get(k))
                 if known is not None and known != g:
-                    return (f"sample of step {k} ({g:g} mg/dL) conflicts with the one "
-                            f"received before ({known:g})")
+                    return Reason(f"sample of step {k} ({g:g} mg/dL) conflicts with the one "
+                                  f"received before ({known:g})", "conflicting_sample")
                 self.duplicates += 1
                 continue
             fresh.append((k, g))

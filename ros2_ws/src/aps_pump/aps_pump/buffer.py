@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from aps_common import auth
+from aps_common.reasons import Reason
 from aps_offline.polytope import Polytope
 
 
@@ -100,30 +101,34 @@ class PumpLogic:
         its content is then refused."""
         self.authenticated = False
         if s.sequence <= self.last_sequence:
-            return f"stale or repeated sequence {s.sequence} (last {self.last_sequence})"
+            return Reason(f"stale or repeated sequence {s.sequence} (last {self.last_sequence})",
+                          "stale_or_repeated")
         if self.window is not None and abs(int(s.step) - self.next_step) > self.window:
-            return (f"step {s.step} outside the freshness window of {self.window} steps "
-                    f"around {self.next_step} (stale or repeated)")
+            return Reason(f"step {s.step} outside the freshness window of {self.window} "
+                          f"steps around {self.next_step} (stale or repeated)",
+                          "stale_or_repeated")
         if self.key is not None:
             try:
                 content = s.content()
             except (struct.error, UnicodeEncodeError, OverflowError, TypeError) as exc:
-                return f"malformed schedule: {exc}"
+                return Reason(f"malformed schedule: {exc}", "malformed")
             if not auth.verify(self.key, content, s.auth_tag):
-                return "authentication tag invalid or missing"
+                return Reason("authentication tag invalid or missing", "unauthenticated")
             self.authenticated = True
         if s.input_dim != self.m:
-            return f"input_dim {s.input_dim}, expected {self.m}"
+            return Reason(f"input_dim {s.input_dim}, expected {self.m}", "wrong_input_dim")
         if len(s.inputs) == 0 or len(s.inputs) % self.m:
-            return f"{len(s.inputs)} inputs is not a positive multiple of {self.m}"
+            return Reason(f"{len(s.inputs)} inputs is not a positive multiple of {self.m}",
+                          "other")
         self.authenticated = True  # without a key: a fresh, well-formed schedule
         u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
         if not np.all(np.isfinite(u)):
-            return "non-finite input"
+            return Reason("non-finite input", "non_finite")
         if not all(self.U.contains_point(ui, self.rtol) for ui in u):
-            return "input outside U"
+            return Reason("input outside U", "outside_U")
         if s.start_step < self.next_step:
-            return f"starts at step {s.start_step}, already past (now {self.next_step})"
+            return Reason(f"starts at step {s.start_step}, already past (now {self.next_step})",
+                          "past_start")
         return None
 
     def offer(self, s: ScheduleData) -> str | None:
@@ -132,7 +137,7 @@ class PumpLogic:
         if reason is not None:
             return reason
         if self.suspended:
-            return "pump not active: schedule refused"
+            return Reason("pump not active: schedule refused", "node_not_active")
         u = np.asarray(s.inputs, dtype=float).reshape(-1, self.m)
         self.buffer = {k: v for k, v in self.buffer.items() if k < s.start_step}
         if self._box is not None:

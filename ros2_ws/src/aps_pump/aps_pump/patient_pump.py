@@ -10,6 +10,7 @@ from typing import Any
 
 from aps_common.params import ParamError
 from aps_common.pump_model import PumpModel
+from aps_common.reasons import BOLUS_LIMITED, Reason
 
 
 class PatientPump:
@@ -33,8 +34,9 @@ class PatientPump:
         if not u[1] < asked:
             return u, None
         lim = self.guard.limits
-        return u, (f"bolus limited: {asked:.2f} U asked, {u[1]:.2f} U delivered (at most "
-                   f"{lim.max_bolus_u:.2f} U a bolus, {lim.max_iob_u:.2f} U on board)")
+        return u, Reason(f"bolus limited: {asked:.2f} U asked, {u[1]:.2f} U delivered (at "
+                         f"most {lim.max_bolus_u:.2f} U a bolus, {lim.max_iob_u:.2f} U on "
+                         "board)", BOLUS_LIMITED)
 
 
 def patient_pump(info: Any, limits: Any, sample_time_min: float) -> PatientPump | None:

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from aps_common import auth
 from aps_common.diagnostics import OK, WARN, Status
+from aps_common.events import safety_event
 from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -40,6 +41,7 @@ from aps_common.params import (
     require_peer_keys,
 )
 from aps_common.profile import run_profile
+from aps_common.reasons import Reason, prefixed
 from aps_common.stamp import step_time
 from aps_common.topics import CGM_MEASUREMENT, PLANT_STATE, PUMP_DELIVERY, SAFETY_EVENTS, SCHEDULE
 from aps_msgs.msg import InsulinSchedule, PlantState, PumpDelivery, SafetyEvent
@@ -123,10 +125,9 @@ class PumpNode(ManagedGraphNode):
         self.enable_diagnostics(lambda: pump_status(self.logic, self.last_delivery,
                                                     self.fallback_steps), self.mode)
 
-    def _event(self, step: int, kind: int, reason: str) -> None:
-        self.publish(SAFETY_EVENTS, SafetyEvent(
-            stamp=step_time(step, self.sample_time_min), step=step, source_node="pump",
-            kind=kind, reason=reason))
+    def _event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
+        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, "pump", kind,
+                                                 reason, topic))
 
     def on_active(self) -> None:
         self.logic.resume()
@@ -149,10 +150,11 @@ class PumpNode(ManagedGraphNode):
             reason = self.logic.offer(data)
             authentic = self.logic.authenticated
         except (ValueError, TypeError) as exc:  # never crash on a malformed message
-            authentic, reason = False, f"malformed schedule: {exc}"
+            authentic, reason = False, Reason(f"malformed schedule: {exc}", "malformed")
         if reason is not None:
             self.get_logger().warning(f"rejected schedule seq {msg.sequence}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, f"schedule rejected: {reason}")
+            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
+                        prefixed("schedule rejected", reason), SCHEDULE)
         return authentic
 
     def _deliver(self, t: int) -> None:
