@@ -304,15 +304,16 @@ def test_replay_reproduces_insulin_schedules(runs, tmp_path):
                                  "--ros-args", "-r", "__node:=controller", "--params-file",
                                  str(params)], env=env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
+        # A managed node makes its topics when configured and plans only once active (as a
+        # lifecycle manager would bring it up).
+        from aps_bringup.lifecycle import Supervisor
+
+        supervisor = Supervisor(node, ["controller"])
+        supervisor.run([("controller", "configure")], lambda: ex.spin_once(timeout_sec=0.05))
         wait_until(lambda: beats.get("pub:/controller/schedule", 0) >= 1 or proc.poll() is not None,
                    "the controller", 120, step=lambda: ex.spin_once(timeout_sec=0.05))
         assert proc.poll() is None, (tmp_path / "controller.log").read_text()
-        # A managed node plans only once active (as a lifecycle manager would bring it up).
-        from aps_bringup.lifecycle import Supervisor
-
-        Supervisor(node, ["controller"]).run(
-            [("controller", "configure"), ("controller", "activate")],
-            lambda: ex.spin_once(timeout_sec=0.05))
+        supervisor.run([("controller", "activate")], lambda: ex.spin_once(timeout_sec=0.05))
         rp = subprocess.Popen([sys.executable, "-m", "aps_bag.cli", "replay", _bag(s),
                                "--topics", "/cgm/measurement", "/run/info", "--rate", "0",
                                "--wait-for-subscribers", "60"], env=env,

@@ -155,9 +155,7 @@ def _refused(proc: subprocess.CompletedProcess, needle: str) -> None:
 
 
 def test_schedule_with_gap_4_refused(tmp_path):
-    p = _node("aps_controller.controller_node",
-              {"system_file": PAPER, "policy": "schedule", "schedule": [0, 3, 7]}, tmp_path)
-    _refused(p, "gap of 4")
+    # The controller node's own refusal (at its configure): tests/test_lifecycle.py.
     r = subprocess.run([sys.executable, "-m", "aps_bringup.run", "--policy", "schedule",
                         "--schedule", "0,3,7", "--config", PAPER, "--scenario", DAY,
                         "--out", str(tmp_path / "x")], capture_output=True, text=True, check=False,
@@ -165,14 +163,11 @@ def test_schedule_with_gap_4_refused(tmp_path):
     assert r.returncode == 2 and "gap of 4" in r.stderr and len(r.stderr.splitlines()) == 1
 
 
+# The managed nodes (controller, pump) refuse bad values at their configure transition, not at
+# start: tests/test_lifecycle.py.
 @pytest.mark.parametrize("module,params,needle", [
-    ("aps_controller.controller_node", {"system_file": PAPER, "policy": "sometimes"}, "policy"),
-    ("aps_controller.controller_node", {"system_file": "/nonexistent.yaml"}, "system_file"),
     ("aps_cgm.cgm_node", {"system_file": PAPER, "mode": "fast"}, "mode"),
     ("aps_cgm.cgm_node", {"system_file": PAPER, "steps": 0}, "steps"),
-    ("aps_pump.pump_node", {"system_file": PAPER, "rate": -1.0}, "rate"),
-    ("aps_pump.pump_node", {"system_file": PAPER, "auth_key_file": "/nonexistent.key"},
-     "auth_key_file"),
     ("aps_plant.plant_node", {"system_file": PAPER, "scenario_file": ""}, "scenario_file"),
     ("aps_plant.plant_node", {"system_file": PAPER, "scenario_file": DAY, "seed": -5}, "seed"),
 ])

@@ -286,6 +286,7 @@ def test_pump_node_accepts_schedules_only_when_active() -> None:
 
     import rclpy
     from aps_bringup.processes import DomainLease
+    from aps_common.topics import SCHEDULE
     from aps_msgs.msg import InsulinSchedule
 
     lease = DomainLease()
@@ -299,25 +300,30 @@ def test_pump_node_accepts_schedules_only_when_active() -> None:
         events: list[str] = []
         node._event = lambda step, kind, reason: events.append(reason)
 
+        def subscribed(n) -> bool:
+            return any(sub.topic_name == SCHEDULE for sub in n.subscriptions)
+
         def offer(seq: int) -> None:
             node._on_schedule(InsulinSchedule(step=0, start_step=0, input_dim=1,
                                               inputs=[1.0, 1.0], next_transmission_step=2,
                                               sequence=seq, policy="self-triggered"))
         refused = "schedule rejected: pump not active: schedule refused"
         assert node.lifecycle_state == "unconfigured"
-        offer(1)
+        assert not subscribed(node)  # unconfigured: no schedule can arrive
         node.trigger_configure()
-        assert node.lifecycle_state == "inactive"
+        assert node.lifecycle_state == "inactive" and subscribed(node)
         offer(2)
-        assert events == [refused] * 2 and node.logic.buffer == {}
+        assert events == [refused] and node.logic.buffer == {}
         node.trigger_activate()
         assert node.active
         offer(3)
-        assert len(events) == 2 and sorted(node.logic.buffer) == [0, 1]
+        assert len(events) == 1 and sorted(node.logic.buffer) == [0, 1]
         node.trigger_deactivate()
         assert node.lifecycle_state == "inactive" and node.logic.buffer == {}
         offer(4)
-        assert events == [refused] * 3
+        assert events == [refused] * 2
+        node.trigger_cleanup()
+        assert node.lifecycle_state == "unconfigured" and not subscribed(node)
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

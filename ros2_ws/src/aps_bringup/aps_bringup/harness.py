@@ -4,8 +4,8 @@
 ``RunConfig(composed=True)``, builds them all in this process on the monitor's executor (as a
 component container would, :mod:`aps_bringup.container`); either way on a
 ``ROS_DOMAIN_ID`` no concurrent run holds and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
-waits until the graph is connected (every node's readiness heartbeat shows its endpoints
-matched); starts the run by publishing the latched RunInfo; follows it with a monitor node in
+configures the managed nodes (:mod:`aps_bringup.lifecycle`), waits until the graph is
+connected (every node's readiness heartbeat shows its endpoints matched), activates them; starts the run by publishing the latched RunInfo; follows it with a monitor node in
 this process; shuts every node down (SIGINT, then SIGTERM, then SIGKILL) even when one fails;
 and returns the run's summary. The summary's ``connect_s`` is the wall time from the call to
 the start signal, ``first_step_s`` to the plant's first closed-loop step (step 1), ``run_s``
@@ -44,7 +44,7 @@ from .config import (
     write_run_files,
 )
 from .killer import Killer
-from .lifecycle import DOWN, UP, LifecycleError, Supervisor
+from .lifecycle import ACTIVATE, CONFIGURE, DOWN, LifecycleError, Supervisor
 from .monitor import Monitor
 from .processes import ComposedGraph, DomainLease, Graph, LaunchedGraph, MemoryProbe, ros_env
 from .rundir import RUN_UMASK, make_private_dir, write_private
@@ -127,16 +127,22 @@ def _run(cfg: RunConfig, on_step: Callable[[int, int], None] | None, launched: b
         elif launched:
             graph = LaunchedGraph(monitor, nodes)
         try:
-            deadline = time.monotonic() + cfg.connect_timeout_s
-            while not monitor.connected(nodes):
+            def spin() -> None:
                 check_stop()
                 check(graph)
+                monitor.spin_once(0.05)
+
+            # The managed nodes make their endpoints when configured: before the graph can
+            # be connected.
+            supervisor = Supervisor(monitor.node, nodes, explain=graph.configure_error)
+            supervisor.run(CONFIGURE, spin, timeout_s=cfg.connect_timeout_s, together=True)
+            deadline = time.monotonic() + cfg.connect_timeout_s
+            while not monitor.connected(nodes):
                 if time.monotonic() > deadline:
                     raise HarnessError(f"graph not connected after {cfg.connect_timeout_s:g} "
                                        f"s: {monitor.unmatched(nodes)}")
-                monitor.spin_once(0.05)
-            supervisor = Supervisor(monitor.node, nodes)
-            supervisor.run(UP, lambda: (check_stop(), check(graph), monitor.spin_once(0.05)))
+                spin()
+            supervisor.run(ACTIVATE, spin)
             t_start = time.monotonic()
             monitor.start_run()
             budget, stall_s = run_budget(cfg.steps, cfg.mode, cfg.rate,

@@ -1,7 +1,10 @@
 """The supervisor of the managed nodes: lifecycle transitions in a defined order.
 
-Bring-up (before the start signal): configure the pump, then the controller; activate the
-pump, then the controller, so that no schedule can reach a pump that would refuse it.
+Bring-up (before the start signal): configure the pump and the controller (both at once: each
+reads its parameters, keys and design and creates its endpoints, and neither acts before it is
+active), then, once the graph is connected, activate the pump, then the controller, so that no
+schedule can reach a pump that would refuse it. A refused ``configure`` is an error naming the
+node and its reason (``explain``: the reason the node logged).
 Shut-down (after the last step): deactivate the controller, then the pump; clean both up.
 A node restarted mid-run (fault injection) comes back ``unconfigured`` and is configured and
 activated again, without blocking the run (:meth:`Supervisor.poll`). Every transition is
@@ -19,7 +22,9 @@ from lifecycle_msgs.srv import ChangeState, GetState
 
 #: The managed nodes, in bring-up order.
 MANAGED = ("pump", "controller")
-UP = [(n, "configure") for n in MANAGED] + [(n, "activate") for n in MANAGED]
+CONFIGURE = [(n, "configure") for n in MANAGED]
+ACTIVATE = [(n, "activate") for n in MANAGED]
+UP = CONFIGURE + ACTIVATE
 DOWN = [(n, "deactivate") for n in reversed(MANAGED)] + [(n, "cleanup") for n in reversed(MANAGED)]
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "activate": Transition.TRANSITION_ACTIVATE,
@@ -40,8 +45,10 @@ class LifecycleError(RuntimeError):
 class Supervisor:
     """Drives ``/<node>/change_state`` from the harness's monitor node."""
 
-    def __init__(self, node: Any, names: list[str]) -> None:
+    def __init__(self, node: Any, names: list[str],
+                 explain: Callable[[str], str] | None = None) -> None:
         self.node = node
+        self.explain = explain
         self.names = [n for n in MANAGED if n in names]
         self.clients = {n: node.create_client(ChangeState, f"/{n}/change_state")
                         for n in self.names}
@@ -60,27 +67,37 @@ class Supervisor:
     def _record(self, name: str, transition: str, ok: bool) -> None:
         self.log.append({"node": name, "transition": transition, "success": ok,
                          "t_s": round(time.monotonic() - self._t0, 3)})
-        if not ok:
-            raise LifecycleError(f"{name}: lifecycle transition '{transition}' refused")
+        if ok:
+            return
+        if transition == "configure":
+            reason = self.explain(name) if self.explain is not None else ""
+            raise LifecycleError(f"node '{name}' refused to start: " + (
+                reason or "lifecycle transition 'configure' failed (its log says why)"))
+        raise LifecycleError(f"{name}: lifecycle transition '{transition}' refused")
 
     def run(self, steps: list[tuple[str, str]], spin: Callable[[], None],
-            timeout_s: float = 30.0) -> None:
-        """Carry out ``steps`` (``UP`` or ``DOWN``) one after the other, spinning the node."""
-        for name, transition in steps:
-            if name not in self.clients:
-                continue
+            timeout_s: float = 30.0, together: bool = False) -> None:
+        """Carry out ``steps`` (``UP``, ``CONFIGURE``, ``ACTIVATE`` or ``DOWN``) one after the
+        other, spinning the node; ``together``: all requests at once, once every node's service
+        is there (their results are recorded in the order of ``steps``)."""
+        steps = [(n, t) for n, t in steps if n in self.clients]
+        for batch in ([steps] if together else [[s] for s in steps]):
             deadline = time.monotonic() + timeout_s
-            while not self.clients[name].service_is_ready():
+            for name, _ in batch:
+                while not self.clients[name].service_is_ready():
+                    if time.monotonic() > deadline:
+                        raise LifecycleError(f"{name}: no lifecycle service after "
+                                             f"{timeout_s:g} s")
+                    spin()
+            futs = [self._request(name, transition) for name, transition in batch]
+            while not all(f.done() for f in futs):
                 if time.monotonic() > deadline:
-                    raise LifecycleError(f"{name}: no lifecycle service after {timeout_s:g} s")
-                spin()
-            fut = self._request(name, transition)
-            while not fut.done():
-                if time.monotonic() > deadline:
-                    raise LifecycleError(f"{name}: '{transition}' did not complete in "
+                    late = [f"'{t}' of {n}" for (n, t), f in zip(batch, futs) if not f.done()]
+                    raise LifecycleError(f"{', '.join(late)} did not complete in "
                                          f"{timeout_s:g} s")
                 spin()
-            self._record(name, transition, bool(fut.result().success))
+            for (name, transition), fut in zip(batch, futs):
+                self._record(name, transition, bool(fut.result().success))
 
     def restarted(self, name: str) -> None:
         """``name`` came back unconfigured: configure and activate it (see :meth:`poll`)."""

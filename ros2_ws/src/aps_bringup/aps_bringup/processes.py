@@ -136,6 +136,18 @@ class Graph:
             return ""
         return " | ".join(text[-lines:])
 
+    def configure_error(self, name: str) -> str:
+        """Why ``name`` last refused its ``configure`` (the line it logged; "" if none).
+        The node writes it before it answers the transition request, so it is there."""
+        from aps_common.lifecycle import CONFIGURE_FAILED
+
+        try:
+            text = self.logs[name].read_text(errors="replace").splitlines()
+        except (KeyError, OSError):
+            return ""
+        found = [ln.split(CONFIGURE_FAILED, 1)[1].strip() for ln in text if CONFIGURE_FAILED in ln]
+        return found[-1] if found else ""
+
     def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
         """SIGINT every node, then SIGTERM and SIGKILL those that do not exit in time.
 
@@ -254,6 +266,10 @@ class ComposedGraph:
         """Composed nodes log to this process's console."""
         return ""
 
+    def configure_error(self, name: str) -> str:
+        """Why ``name`` last refused its ``configure`` ("" if it did not)."""
+        return getattr(self.nodes.get(name), "configure_error", None) or ""
+
     def stop(self, grace_s: float = 10.0) -> dict[str, int | None]:
         """Take every node off the executor and finish the recorder's bag; the nodes are
         destroyed by the monitor once its executor is shut down (:meth:`Monitor.close`)."""
@@ -289,6 +305,10 @@ class LaunchedGraph:
     def kill(self, name: str) -> None:
         """Not possible: the process is the launcher's."""
         raise HarnessError(f"cannot kill node '{name}': its process is the launcher's")
+
+    def configure_error(self, name: str) -> str:
+        """Not known here: the node's log (the launcher's screen) has it."""
+        return ""
 
     def failed(self, planned: set[str] = frozenset()) -> tuple[str, str] | None:
         """The first node that was in the ROS graph and has left it, if any."""

@@ -7,7 +7,9 @@ StepSync with ``step = -1`` whose ``topics`` are ``pub:<topic>`` / ``sub:<topic>
 counts are the matched endpoint counts of its publishers and subscriptions. The sync topic
 keeps its history for late subscribers, so the last report is the node's current state. The
 harness knows the graph, waits until every expected endpoint is matched, then publishes the
-latched RunInfo on ``/run/info``: that is the start.
+latched RunInfo on ``/run/info``: that is the start. A managed node (:mod:`.lifecycle`) has its
+endpoints, and reports, only once configured: the harness configures the managed nodes first,
+waits for the graph, then activates them (a node starts the run only when active).
 
 A node restarted mid-run (fault injection) finds the latched RunInfo at once; it repeats the
 same check before it acts: the harness writes the endpoint counts the node must see matched
@@ -67,53 +69,141 @@ def drop_event_handlers(node: Node, endpoints: Iterable[Any]) -> int:
 
 
 class GraphNode(Node):
-    """A node of the graph with counted outputs and a lockstep barrier on its upstream."""
+    """A node of the graph with counted outputs and a lockstep barrier on its upstream.
 
-    def __init__(self, name: str, upstream: tuple[str, ...] = (), **kwargs: Any) -> None:
+    Its endpoints (the sync topics, RunInfo, and what the subclass creates with
+    :meth:`output` / :meth:`input`) and the files it reads (fault plan, state file) are made by
+    :meth:`configure_graph`: at construction, or, for a managed node (``managed=True``,
+    :mod:`aps_common.lifecycle`), at its ``configure`` transition; :meth:`release_graph`
+    destroys them again (its ``cleanup``).
+    """
+
+    def __init__(self, name: str, upstream: tuple[str, ...] = (), managed: bool = False,
+                 **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        self._upstream = tuple(upstream)
         self._pubs: dict[str, Any] = {}
         self._subs: dict[str, Any] = {}
+        self._sync_pub: Any = None
+        self._sync_subs: dict[str, Any] = {}
+        self._run_info_sub: Any = None
         self.counts: dict[str, int] = {}
-        self.barrier = Barrier(upstream, frozenset())
         self.sample_time_min = 5.0
         self.run_info: RunInfo | None = None
         self._pending_info: RunInfo | None = None
-        # Each node announces its steps on its own topic and listens only to its upstream's,
-        # so a StepSync reaches just the nodes that wait for it.
-        self._ready_reports = True  # until the run starts (see the module docstring)
-        self._name = self.get_name()  # looked up once, not at every step's StepSync
-        # The run's sync key (aps_common.auth.SyncAuth): this node's StepSyncs are signed,
-        # the upstream's and the RunInfo verified; read before any endpoint exists.
+        self.diagnostics: Any = None  # a DiagnosticsPublisher (enable_diagnostics)
+        #: Bumped by every configure and release: a callback of an older endpoint does nothing.
+        self._epoch = 0
+        #: Released endpoints and timers not destroyed yet (see release_graph).
+        self._retired: list[Any] = []
+        # The run's sync key (aps_common.auth.SyncAuth): this node's StepSyncs are signed, the
+        # upstream's and the RunInfo verified; read (configure_graph) before any endpoint exists.
         self.declare_parameter("sync_key_file", "")
-        self.sync_auth = auth.SyncAuth(self._read_sync_key())
-        self._sync_pub = self.create_publisher(StepSync, sync_topic(self.get_name()), DATA_QOS,
-                                               event_callbacks=self._pub_events())
-        # Raw: the barrier reads what it needs from the bytes (lockstep.decode_sync).
-        self._sync_subs = {
-            sync_topic(u): self.create_subscription(StepSync, sync_topic(u), self._on_sync_data,
-                                                    DATA_QOS, raw=True,
-                                                    event_callbacks=self._sub_events())
-            for u in upstream}
-        self.create_subscription(RunInfo, RUN_INFO, self._on_run_info, LATCHED_QOS,
-                                 event_callbacks=self._sub_events())
         # Fault injection at the receiver (see aps_common.faults) and the state a node keeps
         # across a restart (its "non-volatile memory", a JSON file).
         declare(self, {"faults_file": "", "state_file": ""})
+        # Looked up once, not at every step's StepSync.
+        self._name = self.get_name()
+        if not managed:
+            self.configure_graph()
+
+    def configure_graph(self) -> None:
+        """The node's graph machinery: fault plan and state file read (a bad one is a
+        :class:`ParamError`), the barrier, the sync topics and the RunInfo subscription."""
         try:
             self.faults = load_fault_plan(self.get_parameter("faults_file").value)
         except FaultError as exc:
             raise ParamError("faults_file", str(exc)) from None
-        self.faults_seen: Counter = Counter()
-        self._delayed: list[tuple[int, Callable[[Any], Any], Any]] = []
-        self.diagnostics: Any = None  # a DiagnosticsPublisher (enable_diagnostics)
         sf = self.get_parameter("state_file").value
         self.state_file = Path(sf) if sf else None
         self.persisted: dict = {}
         if self.state_file is not None and self.state_file.is_file():
-            self.persisted = json.loads(self.state_file.read_text())
+            try:
+                self.persisted = json.loads(self.state_file.read_text())
+            except (OSError, ValueError) as exc:
+                raise ParamError("state_file", f"unreadable {sf}: {exc}") from None
         self.resume_step: int | None = self.persisted.get("resume_step")
+        self.barrier = Barrier(self._upstream, frozenset())
         self.barrier.resume_step = self.resume_step
+        self.faults_seen: Counter = Counter()
+        self._delayed: list[tuple[int, Callable[[Any], Any], Any]] = []
         self._kill_steps = {k["at_step"] for k in self.faults.kills if k["node"] == self._name}
+        self.run_info = self._pending_info = None
+        self.sync_auth = auth.SyncAuth(self._read_sync_key())
+        self._epoch += 1
+        # Each node announces its steps on its own topic and listens only to its upstream's,
+        # so a StepSync reaches just the nodes that wait for it.
+        self._ready_reports = True  # until the run starts (see the module docstring)
+        self._sync_pub = self.create_publisher(StepSync, sync_topic(self._name), DATA_QOS,
+                                               event_callbacks=self._pub_events())
+        # Raw: the barrier reads what it needs from the bytes (lockstep.decode_sync).
+        self._sync_subs = {
+            sync_topic(u): self.create_subscription(StepSync, sync_topic(u),
+                                                    self._current(self._on_sync_data),
+                                                    DATA_QOS, raw=True,
+                                                    event_callbacks=self._sub_events())
+            for u in self._upstream}
+        self._run_info_sub = self.create_subscription(RunInfo, RUN_INFO,
+                                                      self._current(self._on_run_info),
+                                                      LATCHED_QOS,
+                                                      event_callbacks=self._sub_events())
+
+    def release_graph(self) -> None:
+        """Release what :meth:`configure_graph` and the subclass made (endpoints, timers): from
+        here on none of their callbacks acts, and the node is as constructed.
+
+        On rclpy's events executor an endpoint with DDS event handlers (the matched events
+        of every endpoint here) cannot be destroyed while that executor holds it: it crashes
+        (SIGSEGV; ros2/rclpy#1644, seen at the end of every run). So there they are only
+        retired (timers cancelled) and destroyed by whoever spins the executor, once it has
+        let go of them (a node process: :func:`aps_common.node_main.renew_executor`, right
+        after the transition; a node composed into the harness: when the harness shuts its
+        executor down and destroys the node). Elsewhere (a wait-set executor, none): at once.
+        """
+        from rclpy.executors import Executor
+
+        self._epoch += 1
+        self._retired += [*self._pubs.values(), *self._subs.values(),
+                          *self._sync_subs.values(),
+                          *(e for e in (self._sync_pub, self._run_info_sub) if e is not None)]
+        for timer in list(self.timers):
+            timer.cancel()
+            self._retired.append(timer)
+        self._pubs, self._subs, self._sync_subs, self.counts = {}, {}, {}, {}
+        self._sync_pub = self._run_info_sub = self.diagnostics = None
+        self.run_info = self._pending_info = None
+        if self.executor is None or isinstance(self.executor, Executor):
+            self.destroy_retired()
+
+    @property
+    def retired(self) -> bool:
+        """Released endpoints or timers wait to be destroyed (:meth:`destroy_retired`)."""
+        return bool(self._retired)
+
+    def destroy_retired(self) -> None:
+        """Destroy the released endpoints and timers (the node must be on no events
+        executor that may still dispatch their events: :meth:`release_graph`)."""
+        from rclpy.publisher import Publisher
+        from rclpy.timer import Timer
+
+        for ent in self._retired:
+            if isinstance(ent, Publisher):
+                self.destroy_publisher(ent)
+            elif isinstance(ent, Timer):
+                self.destroy_timer(ent)
+            else:
+                self.destroy_subscription(ent)
+        self._retired = []
+
+    def _current(self, callback: Callable[[Any], Any]) -> Callable[[Any], Any]:
+        """``callback`` for an endpoint made now: inert once the endpoint is released."""
+        epoch = self._epoch
+
+        def call(arg: Any) -> Any:
+            if epoch == self._epoch:
+                return callback(arg)
+            return None
+        return call
 
     def _read_sync_key(self) -> bytes | None:
         f = self.get_parameter("sync_key_file").value
@@ -132,10 +222,10 @@ class GraphNode(Node):
                         sequence=seq, auth_tag=list(tag))
 
     def _pub_events(self) -> PublisherEventCallbacks:
-        return PublisherEventCallbacks(matched=self._on_matched)
+        return PublisherEventCallbacks(matched=self._current(self._on_matched))
 
     def _sub_events(self) -> SubscriptionEventCallbacks:
-        return SubscriptionEventCallbacks(matched=self._on_matched)
+        return SubscriptionEventCallbacks(matched=self._current(self._on_matched))
 
     def _on_matched(self, _info: Any) -> None:
         """An endpoint of this node matched or unmatched a peer: report, and start if due."""
@@ -199,8 +289,11 @@ class GraphNode(Node):
             self.barrier.listening = self.barrier.listening | {topic}
 
         link = None if raw else self.faults.link_for(topic, self.get_name())
+        epoch = self._epoch
 
         def handler(msg: Any) -> None:
+            if epoch != self._epoch:
+                return  # released (cleanup)
             if raw:
                 callback(msg)
                 return

@@ -208,6 +208,8 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
     try:
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            if getattr(node, "retired", False):  # a lifecycle cleanup released endpoints
+                executor = renew_executor(executor, node, stop)
         stop.leaving()
         drain = getattr(node, "drain", None)
         if drain is not None:
@@ -224,6 +226,37 @@ def run_node(factory: Callable[[], Any], name: str, argv: list[str] | None = Non
         finish()
     leave(code)  # every output is written: no rclpy teardown (see leave)
     return code
+
+
+#: Events executors shut down by :func:`renew_executor`, kept: nothing of theirs is freed while
+#: the process lives (a handful per process: one per lifecycle cleanup).
+_OLD_EXECUTORS: list[Any] = []
+
+
+def renew_executor(executor: Any, node: Any, stop: StopRequest | None = None) -> Any:
+    """Destroy what ``node`` has released (:meth:`aps_common.graph_node.GraphNode.
+    release_graph`) and go on with a new events executor.
+
+    rclpy's events executor crashes (SIGSEGV) when an endpoint with DDS event handlers is
+    destroyed while it holds the endpoint (ros2/rclpy#1644). Taking the node off it is not
+    enough: destroyed then, the endpoints crashed it when it was spun again (it still had
+    events of them), and with the executor merely left alone they were never destroyed (it
+    keeps them in use). Shut down, it lets go of them: they are destroyed, and a new
+    executor takes the node on (checked: 300 configure/cleanup cycles under a discovery
+    storm, none crashed, every endpoint gone)."""
+    from rclpy.experimental import EventsExecutor
+
+    if stop is not None:
+        stop.detach()
+    executor.remove_node(node)
+    executor.shutdown()
+    _OLD_EXECUTORS.append(executor)
+    node.destroy_retired()
+    fresh = EventsExecutor(context=node.context)
+    fresh.add_node(node)
+    if stop is not None:
+        stop.attach(fresh)
+    return fresh
 
 
 def take_backlog(sub: Any, callback: Callable[[Any], None], limit: int) -> int:

@@ -42,7 +42,6 @@ from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
     ParamError,
-    declare,
     require_choice,
     require_file,
     require_float,
@@ -91,8 +90,11 @@ class ControllerNode(ManagedGraphNode):
     ``active``, and plans only while active)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("controller", upstream=("cgm", "pump", "plant"), **kwargs)
-        p = declare(self, DEFAULTS)
+        super().__init__("controller", upstream=("cgm", "pump", "plant"), parameters=DEFAULTS,
+                         **kwargs)
+
+    def configure(self, p: dict) -> None:
+        """Parameters, keys, the design (QPs built and warmed) and the endpoints."""
         policy = p["policy"]
         if policy not in PAPER_POLICIES and not is_clinical(policy) and \
                 policy not in OREF_POLICIES:

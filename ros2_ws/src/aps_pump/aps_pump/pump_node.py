@@ -14,7 +14,8 @@ increments, each bolus held to the patient's limits on what the pump itself deli
 (:mod:`aps_pump.bolus_guard`; a cut bolus is an ``INPUT_CLIPPED`` event), and reports what it
 delivered. ``freshness_steps``: largest |schedule step - own step| accepted (default 12).
 
-A managed (lifecycle) node (:mod:`aps_common.lifecycle`): until the supervisor has activated
+A managed (lifecycle) node (:mod:`aps_common.lifecycle`): all of the above is read, validated
+and created at its ``configure`` transition. Until the supervisor has activated
 it, and again once deactivated, it refuses every schedule (a ``REJECTED_MESSAGE`` event) and
 infuses basal only, so a pump that is not active never delivers a scheduled bolus.
 Diagnostics on ``/diagnostics``: buffer depth, fallback state (WARN on fallback).
@@ -32,7 +33,6 @@ from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
     ParamError,
-    declare,
     require_choice,
     require_file,
     require_float,
@@ -83,8 +83,10 @@ class PumpNode(ManagedGraphNode):
     """The insulin pump (a managed node: it accepts schedules only while ``active``)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("pump", upstream=("controller", "cgm"), **kwargs)
-        p = declare(self, DEFAULTS)
+        super().__init__("pump", upstream=("controller", "cgm"), parameters=DEFAULTS, **kwargs)
+
+    def configure(self, p: dict) -> None:
+        """Parameters, keys, the system or design, the buffer and the endpoints."""
         try:
             system = load_system(require_file(p, "system_file"))
         except ConfigError as exc:
@@ -114,7 +116,7 @@ class PumpNode(ManagedGraphNode):
         self.report_sequence = int(self.persisted.get("report_sequence", 0))
         self.t = self.resume_step or 0
         self.logic.next_step = self.t
-        self.logic.suspend()  # unconfigured until the supervisor activates it
+        self.logic.suspend()  # inactive until the supervisor activates it
         self.output(PUMP_DELIVERY, PumpDelivery)
         self.output(SAFETY_EVENTS, SafetyEvent)
         self.input(SCHEDULE, InsulinSchedule, self._on_schedule)

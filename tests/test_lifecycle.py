@@ -1,0 +1,223 @@
+"""The managed nodes' lifecycle, on real node processes (``ros2 lifecycle`` equivalents).
+
+Each node runs as its own OS process on a leased ROS_DOMAIN_ID; this test process drives its
+standard ``change_state`` / ``get_state`` services with rclpy (what ``ros2 lifecycle set/get``
+call). An unconfigured node has read nothing and made no topic; ``configure`` reads and
+validates its parameters, keys and design and creates its endpoints; a bad input (a key file
+group-readable, a missing file, a value out of range) fails the transition with the reason
+logged as one line, and the node stays unconfigured and alive; once the input is fixed the
+same process configures; ``cleanup`` destroys its endpoints again.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from aps_bringup.processes import DomainLease, ros_env
+from aps_common.lifecycle import CONFIGURE_FAILED
+from aps_common.topics import PUMP_DELIVERY, SCHEDULE
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.executors import SingleThreadedExecutor
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = str(ROOT / "offline/configs/paper.yaml")
+WAIT_S = 120.0
+KEY_HEX = "00112233445566778899aabbccddeeff" * 2
+TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
+               "activate": Transition.TRANSITION_ACTIVATE,
+               "deactivate": Transition.TRANSITION_DEACTIVATE,
+               "cleanup": Transition.TRANSITION_CLEANUP}
+
+
+class ManagedProcess:
+    """A managed node as its own process (``python -m <module>``, a parameter file) and an
+    rclpy node of this test on the same leased domain that calls its lifecycle services."""
+
+    def __init__(self, module: str, name: str, params: dict, workdir: Path) -> None:
+        self.name = name
+        self.lease = DomainLease()
+        pfile = workdir / f"{name}_params.yaml"
+        pfile.write_text(yaml.safe_dump({name: {"ros__parameters": params}}))
+        self.log = workdir / f"{name}.log"
+        with open(self.log, "wb") as f:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}",
+                 "--params-file", str(pfile)],
+                env=ros_env(self.lease.domain_id), stdout=f, stderr=subprocess.STDOUT)
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=self.lease.domain_id)
+        self.node = rclpy.create_node("lifecycle_test", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+
+    def _call(self, srv_type, service: str, request):
+        client = self.node.create_client(srv_type, f"/{self.name}/{service}")
+        try:
+            if not client.wait_for_service(timeout_sec=WAIT_S):
+                pytest.fail(f"no /{self.name}/{service} after {WAIT_S:g} s: {self.output()}")
+            fut = client.call_async(request)
+            self.executor.spin_until_future_complete(fut, timeout_sec=WAIT_S)
+            assert fut.done(), f"/{self.name}/{service} did not answer: {self.output()}"
+            return fut.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def state(self) -> str:
+        """``ros2 lifecycle get``: the current state's label."""
+        return self._call(GetState, "get_state", GetState.Request()).current_state.label
+
+    def change(self, transition: str) -> bool:
+        """``ros2 lifecycle set``: whether the transition succeeded."""
+        req = ChangeState.Request()
+        req.transition.id = TRANSITIONS[transition]
+        return bool(self._call(ChangeState, "change_state", req).success)
+
+    def publishes(self, topic: str) -> bool:
+        """Whether the ROS graph shows a publisher of the node on ``topic``."""
+        pubs = self.node.get_publisher_names_and_types_by_node(self.name, "/")
+        return any(t == topic for t, _ in pubs)
+
+    def wait_publishes(self, topic: str, want: bool) -> None:
+        """Spin until discovery shows the node's publisher on ``topic`` (or its removal)."""
+        deadline = time.monotonic() + WAIT_S
+        while self.publishes(topic) != want:
+            assert time.monotonic() < deadline, (topic, want, self.output())
+            self.executor.spin_once(timeout_sec=0.1)  # graph events arrive while spinning
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def failures(self) -> list[str]:
+        """The reasons of the configure failures the node logged, in order."""
+        return [ln.split(CONFIGURE_FAILED, 1)[1] for ln in self.output().splitlines()
+                if CONFIGURE_FAILED in ln]
+
+    def close(self) -> int:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            rc = self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        self.lease.release()
+        return rc
+
+
+def _key(path: Path, mode: int) -> str:
+    path.write_text(KEY_HEX + "\n")
+    os.chmod(path, mode)
+    return str(path)
+
+
+def test_bad_key_file_fails_configure_then_the_fixed_one_configures(tmp_path):
+    own = _key(tmp_path / "pump.key", 0o644)  # group- and world-readable: refused
+    peer = _key(tmp_path / "controller.key", 0o600)
+    m = ManagedProcess("aps_pump.pump_node", "pump",
+                       {"system_file": PAPER, "auth_key_file": own,
+                        "peer_key_files": f"controller={peer}"}, tmp_path)
+    try:
+        assert m.state() == "unconfigured"
+        assert not m.publishes(PUMP_DELIVERY)  # nothing is made before configure
+        assert m.change("configure") is False
+        assert m.state() == "unconfigured" and m.proc.poll() is None
+        want = f"parameter 'auth_key_file': key file {own} has mode 644; expected 600"
+        assert m.failures() == [want], m.output()
+        assert "Traceback" not in m.output()
+        assert not m.publishes(PUMP_DELIVERY)
+        os.chmod(own, 0o600)
+        assert m.change("configure") is True  # the failed configure left it unconfigured
+        assert m.state() == "inactive"
+        m.wait_publishes(PUMP_DELIVERY, True)
+        assert m.change("activate") and m.state() == "active"
+        assert m.change("deactivate") and m.state() == "inactive"
+        assert m.change("cleanup") and m.state() == "unconfigured"
+        m.wait_publishes(PUMP_DELIVERY, False)  # released
+        # A key that became unreadable while unconfigured is found at the next configure.
+        os.chmod(own, 0o640)
+        assert m.change("configure") is False and m.state() == "unconfigured"
+        os.chmod(own, 0o600)
+        assert m.change("configure") is True and m.state() == "inactive"
+        assert len(m.failures()) == 2
+    finally:
+        rc = m.close()
+    assert rc == 0, m.output()
+
+
+def test_controller_configure_loads_keys_and_design(tmp_path):
+    """The controller: a peer key file that is no key fails configure; fixed, configure
+    loads the design (its log line names α) and creates the schedule topic."""
+    own = _key(tmp_path / "controller.key", 0o600)
+    peers = {n: tmp_path / f"{n}.key" for n in ("cgm", "pump", "plant")}
+    for p in peers.values():
+        _key(p, 0o600)
+    peers["pump"].write_text("not a key\n")
+    m = ManagedProcess("aps_controller.controller_node", "controller",
+                       {"system_file": PAPER, "auth_key_file": own,
+                        "peer_key_files": ",".join(f"{n}={p}" for n, p in peers.items())},
+                       tmp_path)
+    try:
+        assert m.change("configure") is False and m.state() == "unconfigured"
+        want = f"parameter 'peer_key_files': key file {peers['pump']} does not hold a hex key"
+        assert m.failures() == [want], m.output()
+        assert not m.publishes(SCHEDULE)
+        _key(peers["pump"], 0o600)
+        assert m.change("configure") is True and m.state() == "inactive"
+        assert "policy self-triggered, alpha" in m.output()
+        m.wait_publishes(SCHEDULE, True)
+    finally:
+        rc = m.close()
+    assert rc == 0, m.output()
+
+
+@pytest.mark.parametrize("module,name,params,needle", [
+    ("aps_controller.controller_node", "controller",
+     {"system_file": PAPER, "policy": "sometimes"}, "parameter 'policy': must be one of"),
+    ("aps_controller.controller_node", "controller", {"system_file": "/nonexistent.yaml"},
+     "parameter 'system_file': no such file: /nonexistent.yaml"),
+    ("aps_controller.controller_node", "controller",
+     {"system_file": PAPER, "policy": "schedule", "schedule": [0, 3, 7]}, "gap of 4"),
+    ("aps_pump.pump_node", "pump", {"system_file": PAPER, "rate": -1.0},
+     "parameter 'rate': must be > 0, got -1.0"),
+    ("aps_pump.pump_node", "pump", {"system_file": PAPER, "auth_key_file": "/nonexistent.key"},
+     "parameter 'auth_key_file': no such file: /nonexistent.key"),
+])
+def test_bad_parameter_fails_configure(tmp_path, module, name, params, needle):
+    """A managed node's bad parameter value is a failed configure: one line naming it, no
+    traceback, the node unconfigured and still running."""
+    m = ManagedProcess(module, name, params, tmp_path)
+    try:
+        assert m.change("configure") is False
+        assert m.state() == "unconfigured" and m.proc.poll() is None
+    finally:
+        rc = m.close()
+    out = m.output()
+    assert len(m.failures()) == 1 and needle in m.failures()[0], out
+    assert "Traceback" not in out and rc == 0, out
+
+
+def test_run_cleans_up_and_every_node_exits_0(tmp_path):
+    """Through the harness: the managed nodes are configured, activated, deactivated and
+    cleaned up while their peers still run, then every process exits with 0 (destroying the
+    released endpoints on rclpy's events executor crashed the nodes, ros2/rclpy#1644:
+    aps_common.node_main.renew_executor)."""
+    from aps_bringup.harness import RunConfig, run
+
+    s = run(RunConfig(system_file=PAPER, scenario_file=str(ROOT / "scenarios/paper_day.yaml"),
+                      steps=12, out_dir=str(tmp_path / "run")))
+    assert s["steps"] == 12
+    assert [(e["node"], e["transition"]) for e in s["lifecycle"]][-2:] == [
+        ("controller", "cleanup"), ("pump", "cleanup")]
+    assert all(e["success"] for e in s["lifecycle"])
+    assert s["exit_codes"] and set(s["exit_codes"].values()) == {0}, s["exit_codes"]
