@@ -79,7 +79,13 @@ class Supervisor:
             timeout_s: float = 30.0, together: bool = False) -> None:
         """Carry out ``steps`` (``UP``, ``CONFIGURE``, ``ACTIVATE`` or ``DOWN``) one after the
         other, spinning the node; ``together``: all requests at once, once every node's service
-        is there (their results are recorded in the order of ``steps``)."""
+        is there (their results are recorded in the order of ``steps``).
+
+        A service that is ready has matched this client's requests, not necessarily its
+        replies: a node that answers at once (configure right after its start) may answer
+        into the void. So, as in :meth:`poll`, a request without a reply for
+        :data:`RETRY_S` is checked against the node's state (``get_state``) and counts as
+        carried out if the node is in the transition's target state, else is sent again."""
         steps = [(n, t) for n, t in steps if n in self.clients]
         for batch in ([steps] if together else [[s] for s in steps]):
             deadline = time.monotonic() + timeout_s
@@ -89,15 +95,36 @@ class Supervisor:
                         raise LifecycleError(f"{name}: no lifecycle service after "
                                              f"{timeout_s:g} s")
                     spin()
-            futs = [self._request(name, transition) for name, transition in batch]
-            while not all(f.done() for f in futs):
-                if time.monotonic() > deadline:
-                    late = [f"'{t}' of {n}" for (n, t), f in zip(batch, futs) if not f.done()]
+            now = time.monotonic()
+            # name, transition -> [request future, sent at, get_state probe, outcome]
+            pending = {(n, t): [self._request(n, t), now, None, None] for n, t in batch}
+            while any(p[3] is None for p in pending.values()):
+                now = time.monotonic()
+                if now > deadline:
+                    late = [f"'{t}' of {n}" for (n, t), p in pending.items() if p[3] is None]
                     raise LifecycleError(f"{', '.join(late)} did not complete in "
                                          f"{timeout_s:g} s")
+                for (name, transition), p in pending.items():
+                    if p[3] is None:
+                        self._advance(name, transition, p, now)
                 spin()
-            for (name, transition), fut in zip(batch, futs):
-                self._record(name, transition, bool(fut.result().success))
+            for (name, transition), p in pending.items():
+                self._record(name, transition, p[3])
+
+    def _advance(self, name: str, transition: str, p: list, now: float) -> None:
+        """One request of :meth:`run` (``p``: future, sent at, probe, outcome)."""
+        fut, sent, probe, _ = p
+        if fut.done():
+            p[3] = bool(fut.result().success)
+        elif probe is not None and probe.done():
+            if probe.result().current_state.label == AFTER[transition]:
+                p[3] = True  # carried out; the reply was lost
+            else:  # not received (or its refusal's reply lost): send again
+                p[:3] = [self._request(name, transition), now, None]
+        elif probe is None and now - sent > RETRY_S:
+            p[2] = self.state_clients[name].call_async(GetState.Request())
+        elif probe is not None and now - sent > 2 * RETRY_S:  # the probe's reply lost too
+            p[1:3] = [now, None]
 
     def restarted(self, name: str) -> None:
         """``name`` came back unconfigured: configure and activate it (see :meth:`poll`)."""
