@@ -31,11 +31,15 @@ from rclpy.executors import SingleThreadedExecutor
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = str(ROOT / "offline/configs/paper.yaml")
 WAIT_S = 120.0
+#: How long a call waits for its reply before it is checked and, if not carried out, sent again.
+REPLY_S = 5.0
 KEY_HEX = "00112233445566778899aabbccddeeff" * 2
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "activate": Transition.TRANSITION_ACTIVATE,
                "deactivate": Transition.TRANSITION_DEACTIVATE,
                "cleanup": Transition.TRANSITION_CLEANUP}
+AFTER = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+         "cleanup": "unconfigured"}
 
 
 class ManagedProcess:
@@ -59,15 +63,26 @@ class ManagedProcess:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
 
-    def _call(self, srv_type, service: str, request):
+    def _call(self, srv_type, service: str, request, resend=None):
+        """Call ``/<node>/<service>``. A reply can be lost while the node has not yet matched
+        this client's reply reader (the request path is what ``wait_for_service`` sees): after
+        :data:`REPLY_S` without one, ``resend()`` says whether to send again (default: yes)
+        or gives the answer itself."""
         client = self.node.create_client(srv_type, f"/{self.name}/{service}")
         try:
             if not client.wait_for_service(timeout_sec=WAIT_S):
                 pytest.fail(f"no /{self.name}/{service} after {WAIT_S:g} s: {self.output()}")
-            fut = client.call_async(request)
-            self.executor.spin_until_future_complete(fut, timeout_sec=WAIT_S)
-            assert fut.done(), f"/{self.name}/{service} did not answer: {self.output()}"
-            return fut.result()
+            deadline = time.monotonic() + WAIT_S
+            while True:
+                fut = client.call_async(request)
+                self.executor.spin_until_future_complete(fut, timeout_sec=REPLY_S)
+                if fut.done():
+                    return fut.result()
+                assert time.monotonic() < deadline, f"/{self.name}/{service}: no answer"
+                if resend is not None:
+                    answer = resend()
+                    if answer is not None:
+                        return answer
         finally:
             self.node.destroy_client(client)
 
@@ -76,10 +91,19 @@ class ManagedProcess:
         return self._call(GetState, "get_state", GetState.Request()).current_state.label
 
     def change(self, transition: str) -> bool:
-        """``ros2 lifecycle set``: whether the transition succeeded."""
+        """``ros2 lifecycle set``: whether the transition succeeded (a lost reply: the node's
+        state tells, and a request the node did not carry out is sent again)."""
         req = ChangeState.Request()
         req.transition.id = TRANSITIONS[transition]
-        return bool(self._call(ChangeState, "change_state", req).success)
+        before = self.state()
+
+        def resend():
+            now = self.state()
+            if now == AFTER[transition]:
+                return ChangeState.Response(success=True)
+            assert now == before, (transition, before, now)
+            return None
+        return bool(self._call(ChangeState, "change_state", req, resend).success)
 
     def publishes(self, topic: str) -> bool:
         """Whether the ROS graph shows a publisher of the node on ``topic``."""
@@ -133,7 +157,7 @@ def test_bad_key_file_fails_configure_then_the_fixed_one_configures(tmp_path):
         assert m.change("configure") is False
         assert m.state() == "unconfigured" and m.proc.poll() is None
         want = f"parameter 'auth_key_file': key file {own} has mode 644; expected 600"
-        assert m.failures() == [want], m.output()
+        assert set(m.failures()) == {want}, m.output()
         assert "Traceback" not in m.output()
         assert not m.publishes(PUMP_DELIVERY)
         os.chmod(own, 0o600)
@@ -147,9 +171,9 @@ def test_bad_key_file_fails_configure_then_the_fixed_one_configures(tmp_path):
         # A key that became unreadable while unconfigured is found at the next configure.
         os.chmod(own, 0o640)
         assert m.change("configure") is False and m.state() == "unconfigured"
+        assert m.failures()[-1] == want.replace("644", "640"), m.output()
         os.chmod(own, 0o600)
         assert m.change("configure") is True and m.state() == "inactive"
-        assert len(m.failures()) == 2
     finally:
         rc = m.close()
     assert rc == 0, m.output()
@@ -170,7 +194,7 @@ def test_controller_configure_loads_keys_and_design(tmp_path):
     try:
         assert m.change("configure") is False and m.state() == "unconfigured"
         want = f"parameter 'peer_key_files': key file {peers['pump']} does not hold a hex key"
-        assert m.failures() == [want], m.output()
+        assert set(m.failures()) == {want}, m.output()
         assert not m.publishes(SCHEDULE)
         _key(peers["pump"], 0o600)
         assert m.change("configure") is True and m.state() == "inactive"
@@ -203,7 +227,7 @@ def test_bad_parameter_fails_configure(tmp_path, module, name, params, needle):
     finally:
         rc = m.close()
     out = m.output()
-    assert len(m.failures()) == 1 and needle in m.failures()[0], out
+    assert m.failures() and all(needle in f for f in m.failures()), out
     assert "Traceback" not in out and rc == 0, out
 
 
