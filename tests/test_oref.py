@@ -223,10 +223,6 @@ def test_worker_error_reply_raises(recorded) -> None:
         w.close()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect: the study exits 1 with the reason, but Dask's worker logs the failed task's "
-    "traceback on stderr (distributed.worker 'Compute Failed'); the one-line error needs the "
-    "workers' logging silenced"))
 def test_study_run_fails_instead_of_basal(tmp_path: Path, monkeypatch) -> None:
     """aps-study with an oref policy and no oref0 installed: the run fails with the reason
     (exit 1, one line), no table written."""
@@ -239,7 +235,11 @@ def test_study_run_fails_instead_of_basal(tmp_path: Path, monkeypatch) -> None:
                         "--out", str(out), "--quiet", "--no-figures"],
                        capture_output=True, text=True, env=env, timeout=300, check=False)
     assert p.returncode == 1, p.stderr
-    assert "oref0" in p.stderr and "Traceback" not in p.stderr
+    # One line: the reason, not the worker's "Compute Failed" log with the task's traceback
+    # (nor the scheduler's port warning).
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith("aps-study: error: ") and "oref0" in lines[0]
     assert not (out / "study.json").exists()
 
 

@@ -8,6 +8,12 @@ import os
 import sys
 from collections.abc import Callable, Iterable
 
+#: Log level of the embedded cluster's scheduler and worker processes. A task that raises is
+#: logged by its worker at ERROR ("Compute Failed" and the task's traceback, on the study's
+#: stderr); the client gets the same exception and records it once, as one line (the row's
+#: ``error``, or the front end's one-line error), so only CRITICAL goes through.
+WORKER_LOG_LEVEL = logging.CRITICAL
+
 
 def open_client(scheduler: str | None = None, workers: int | None = None,
                 dashboard: bool = False):
@@ -18,9 +24,13 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
     if scheduler:
         return Client(scheduler, timeout="30s"), None
     n = workers or os.cpu_count() or 1
+    # The scheduler's HTTP server (health and metrics routes) starts even without the
+    # dashboard, by default on :8787: a second study on the machine then warns that the port
+    # is taken. Without the dashboard it gets a free port.
+    http = {} if dashboard else {"scheduler_kwargs": {"dashboard_address": "127.0.0.1:0"}}
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=":8787" if dashboard else None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=WORKER_LOG_LEVEL, **http)
     return Client(cluster), cluster
 
 
