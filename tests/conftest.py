@@ -10,8 +10,10 @@ holds it (the same for all), with ``out_dir``; the run's directory is shared, so
 changes a file of it copies it first.
 
 It also holds what the test files share (they import it: ``from conftest import ROOT``;
-pytest puts this folder on ``sys.path``): the repository's paths and the one polling helper
-(:func:`wait_until`).
+pytest puts this folder on ``sys.path``): the repository's paths, the one polling helper
+(:func:`wait_until`) and the search for a run's processes (:func:`run_processes`: every
+process whose environment holds a marker the test set, so a process that left its group or
+lost its parent is still found; :func:`assert_all_gone`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import signal
 import subprocess
 import time
 from collections.abc import Callable
@@ -112,3 +115,62 @@ def wait_until(cond: Callable[[], Any], what: str, timeout_s: float = 60.0, *,
             step()
         else:
             time.sleep(poll_s)
+
+
+#: The environment variable that marks every process of one run (inherited by every
+#: descendant): ``{MARK: mark}`` in the environment of the process the test starts.
+MARK = "APS_TEST_RUN_MARK"
+#: Issue 23's bound: no process of a run is left this long after its end [s].
+GONE_S = 5.0
+NODE_MODULES = ("aps_plant.plant_node", "aps_cgm.cgm_node", "aps_controller.controller_node",
+                "aps_pump.pump_node", "aps_bag.recorder_node")
+
+
+def run_processes(mark: str) -> dict[int, str]:
+    """pid -> command line of every live process whose environment holds ``MARK=mark``."""
+    want = f"{MARK}={mark}".encode()
+    found = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if want not in (d / "environ").read_bytes().split(b"\0"):
+                continue
+            if (d / "stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                continue  # exited, waiting for its reaper
+            found[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError):
+            continue  # gone meanwhile, or not ours to read
+    return found
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU time of ``pid`` so far [s] (0 if it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def nodes_of(procs: dict[int, str]) -> dict[str, int]:
+    """module -> pid of the node processes among ``procs``."""
+    return {m: pid for pid, cmd in procs.items() for m in NODE_MODULES if f"-m {m} " in cmd}
+
+
+def assert_all_gone(mark: str, since: float) -> None:
+    """Every process of the run is gone within GONE_S of ``since`` (polling); any that is
+    left is SIGKILLed so it does not outlive the test either, and named."""
+    while True:
+        left = run_processes(mark)
+        if not left:
+            return
+        if time.monotonic() - since > GONE_S:
+            for pid in left:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            raise AssertionError(f"{len(left)} process(es) of the run left {GONE_S:g} s after "
+                                 f"its end: {left}")
+        time.sleep(0.05)  # polling /proc

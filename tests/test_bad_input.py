@@ -279,6 +279,7 @@ CASES = dict([
     fault("kill int", "kill: 5\n", "kill"),
     fault("kill bool step", "kill:\n  - {node: pump, at_step: true}\n", "kill[0].at_step"),
     fault("kill after run", "kill:\n  - {node: pump, at_step: 50}\n", "kill[0].at_step"),
+    fault("stall after run", "stall:\n  - {node: cgm, at_step: 50}\n", "stall[0].at_step"),
     fault("loss nan", "links:\n  cgm_to_controller: {loss: .nan}\n", "loss"),
     fault("meal w string", "disturbance:\n  - {step: 2, w: [\"a\"]}\n", "disturbance[0].w"),
     fault("meal w length", "disturbance:\n  - {step: 2, w: [1, 2]}\n", "disturbance[0].w"),

@@ -3,8 +3,11 @@
 SIGINT and resumed, a task that raises, and bad study files.
 
 Tasks are the linear model's in-process loop for one day (a few tenths of a second each).
-Every process is started by the test and stopped in a fixture's finally; every wait is on a
-condition with a bounded timeout.
+Where a test must act while the study is half done (a worker killed, the client interrupted),
+the tasks wait at a gate the test holds (tests/dask_gate.py, a Dask worker preload): the test
+lets a given number of tasks through, so what has finished when it acts is decided by the
+test, not by how slow a task is. Every process is started by the test and stopped in a
+fixture's finally; every wait is on a condition with a bounded timeout.
 """
 
 from __future__ import annotations
@@ -14,13 +17,16 @@ import signal
 import socket
 import subprocess
 import sys
+import time
+import uuid
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 import yaml
 from aps_study.store import Dataset, is_run_column
-from conftest import ROOT, wait_until
+from conftest import MARK, ROOT, assert_all_gone, nodes_of, run_processes, wait_until
+from dask_gate import Gate
 
 BIN = Path(sys.executable).parent
 TIMEOUT_S = 120.0
@@ -63,8 +69,19 @@ def _n_workers(address: str) -> int:
 
 
 @pytest.fixture()
-def cluster():
-    """A scheduler and two single-threaded workers (no nanny, so SIGKILL kills the worker)."""
+def gate(tmp_path):
+    """The tasks' gate (tests/dask_gate.py), closed: no task runs before the test says so."""
+    g = Gate(tmp_path / "gate")
+    try:
+        yield g
+    finally:
+        g.open_all()  # nothing left waiting on it when the processes are stopped
+
+
+@pytest.fixture()
+def cluster(gate):
+    """A scheduler and two single-threaded workers (no nanny, so SIGKILL kills the worker),
+    their tasks behind ``gate``."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     procs: list[subprocess.Popen] = []
@@ -79,10 +96,11 @@ def cluster():
             procs.append(subprocess.Popen(
                 [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
                  "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
-                stdout=log, stderr=log))
+                stdout=log, stderr=log, env={**os.environ, **gate.env()}))
         wait_until(lambda: _n_workers(address) == 2, "two workers")
         yield address, procs
     finally:
+        gate.open_all()
         for p in reversed(procs):
             if p.poll() is None:
                 p.terminate()
@@ -95,8 +113,9 @@ def cluster():
         log.close()
 
 
-def test_external_scheduler_and_local_cluster_give_identical_rows(tmp_path, cluster):
+def test_external_scheduler_and_local_cluster_give_identical_rows(tmp_path, cluster, gate):
     address, _ = cluster
+    gate.open_all()  # no test signal needed: every task runs at once
     study = _study(tmp_path, "six", [1, 2, 3], ["periodic", "self-triggered"])
     r = _run("run", str(study), "--out", str(tmp_path / "ext"), "--scheduler", address,
              "--quiet")
@@ -115,40 +134,54 @@ def test_external_scheduler_and_local_cluster_give_identical_rows(tmp_path, clus
     assert r.returncode == 0 and "6 already" in r.stdout and " 0 run" in r.stdout
 
 
-def test_worker_killed_mid_study_every_task_once(tmp_path, cluster):
+def test_worker_killed_mid_study_every_task_once(tmp_path, cluster, gate):
     address, procs = cluster
+    workers = {p.pid: p for p in procs[1:]}
     seeds = list(range(1, 9))
-    study = _study(tmp_path, "kill", seeds, ["periodic", "self-triggered"], days=3)
+    study = _study(tmp_path, "kill", seeds, ["periodic", "self-triggered"])
     out = tmp_path / "out"
-    # 3-day tasks and --window 2 (at most two in flight): the workers cannot finish the study
-    # while the test (descheduled on a loaded machine) sees two rows and kills a worker.
     client = subprocess.Popen(_cli("run", str(study), "--out", str(out), "--scheduler",
                                    address, "--window", "2", "--quiet"),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        n_at_kill = wait_until(lambda: len(Dataset(out).status()) >= 2 and len(Dataset(out).status()),
-                          "two finished tasks", proc=client)
-        procs[1].send_signal(signal.SIGKILL)
-        procs[1].wait(timeout=10)
+        # Two tasks through the gate and back; then (--window 2) two more are in flight and
+        # held at the gate: the study is at 2 of 16, and stays there until the test says.
+        gate.release(2)
+        done = wait_until(lambda: len(Dataset(out).status()) >= 2 and Dataset(out).status(),
+                          "two finished tasks", TIMEOUT_S, proc=client)
+
+        def held() -> list[tuple[int, str]]:
+            return [(pid, key) for pid, key in gate.waiting() if key not in done]
+        # The worker holding a task (not an idle one) is killed while it holds it.
+        victim, victim_key = wait_until(lambda: held() and held()[0],
+                                        "a task held at the gate", TIMEOUT_S, proc=client)
+        workers[victim].send_signal(signal.SIGKILL)
+        workers[victim].wait(timeout=10)
+        n_at_kill = len(Dataset(out).status())  # sampled after the kill: nothing could finish
+        gate.open_all()
         _, stderr = client.communicate(timeout=TIMEOUT_S)
     finally:
         if client.poll() is None:
             client.kill()
             client.wait(timeout=10)
     assert client.returncode == 0, stderr
-    assert n_at_kill < 16  # the kill came mid-study
+    assert n_at_kill == 2  # the kill came mid-study: 2 of 16 done, the killed worker's held
     files = sorted((out / "results").glob("*.parquet"))
     keys = [k for f in files for k in pq.read_table(f, columns=["key"]).column("key").to_pylist()]
     assert len(keys) == 16 and len(set(keys)) == 16
     assert not list((out / "results").glob(".*.tmp"))
-    assert {r["status"] for r in Dataset(out).rows()} == {"ok"}
+    rows = Dataset(out).rows()
+    assert {r["status"] for r in rows} == {"ok"}
+    # The killed worker's task was run again, by the other worker; only tasks it finished
+    # before the kill come from the victim.
+    by_key = {r["key"]: r for r in rows}
+    assert not by_key[victim_key]["run_worker"].endswith(f":{victim}")
+    assert all(not r["run_worker"].endswith(f":{victim}") for k, r in by_key.items()
+               if k not in done)
 
 
-def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
-    # 4-day tasks, --window 2 (at most two in flight): a task lasts longer than the test's
-    # poll and signal take on a loaded machine, so the interrupt lands with work still to do.
-    study = _study(tmp_path, "intr", list(range(1, 7)), ["periodic", "self-triggered"],
-                   days=4)
+def test_interrupted_client_resumes_only_missing_tasks(tmp_path, gate):
+    study = _study(tmp_path, "intr", list(range(1, 7)), ["periodic", "self-triggered"])
     out, ref = tmp_path / "out", tmp_path / "ref"
     # The client starts as under a terminal, SIGINT at its default: a shell ignores SIGINT
     # for its background jobs (CI run as `... &`), and an ignored SIGINT is inherited through
@@ -157,11 +190,17 @@ def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
     try:
         client = subprocess.Popen(_cli("run", str(study), "--out", str(out), "--workers", "2",
                                        "--window", "2", "--quiet"),
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                  env={**os.environ, **gate.env()})
     finally:
         signal.signal(signal.SIGINT, prev)
     try:
-        wait_until(lambda: len(Dataset(out).status()) >= 2, "two finished tasks", proc=client)
+        # Two tasks through and back, two more held at the gate: SIGINT at 2 of 12.
+        gate.release(2)
+        wait_until(lambda: len(Dataset(out).status()) >= 2, "two finished tasks", TIMEOUT_S,
+                   proc=client)
+        wait_until(lambda: len(gate.waiting()) >= 4, "two more tasks held at the gate", TIMEOUT_S,
+                   proc=client)
         client.send_signal(signal.SIGINT)
         _, stderr = client.communicate(timeout=60)
     finally:
@@ -171,7 +210,8 @@ def test_interrupted_client_resumes_only_missing_tasks(tmp_path):
     assert client.returncode == 130, stderr
     assert "interrupted" in stderr and "Traceback" not in stderr
     n1 = len(Dataset(out).status())
-    assert 2 <= n1 < 12
+    assert n1 == 2
+    gate.open_all()
     r = _run("run", str(study), "--out", str(out), "--workers", "2", "--quiet")
     assert r.returncode == 0, r.stderr
     assert f"{n1} already in" in r.stdout and f"{12 - n1} run" in r.stdout
@@ -200,12 +240,40 @@ def test_task_that_raises_is_recorded_and_the_rest_complete(tmp_path):
         assert x["transmissions"] is None
     assert all(x["transmissions"] > 0 for x in good)
     assert "2 failed" in r.stdout
+    # Recorded once, in the rows: the workers do not log the failed tasks' tracebacks.
+    assert "Traceback" not in r.stderr and "Compute Failed" not in r.stderr, r.stderr
     # The report lists the failures and is built from the rest.
     r = _run("report", str(out), "--no-figures")
     assert r.returncode == 0, r.stderr
     md = (out / "report.md").read_text()
     assert "2 tasks ok, 2 failed" in md and "alpha(5 mg/dL) = 0" in md
     assert "<table>" in (out / "report.html").read_text()
+
+
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM"])
+def test_killed_study_leaves_no_graph_task_process(tmp_path, sig):
+    """aps-study killed (SIGKILL, SIGTERM) while its embedded cluster's workers run graph
+    tasks (each a harness with its node processes): no process of the study, its Dask
+    workers, their harnesses and nodes, is left 5 s later."""
+    study = _study(tmp_path, "graph", [1, 2], ["self-triggered"], graph=True)
+    mark = uuid.uuid4().hex
+    client = subprocess.Popen(_cli("run", str(study), "--out", str(tmp_path / "out"),
+                                   "--workers", "2", "--quiet"),
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              env={**os.environ, MARK: mark}, start_new_session=True)
+    try:
+        # Both tasks' graphs are up: every node of a harness is running.
+        want = {"aps_plant.plant_node", "aps_cgm.cgm_node", "aps_controller.controller_node",
+                "aps_pump.pump_node"}
+        wait_until(lambda: want <= set(nodes_of(run_processes(mark))),
+                   "the graph tasks' nodes", TIMEOUT_S, proc=client)
+        client.send_signal(getattr(signal, sig))
+        client.wait(timeout=30)
+        assert_all_gone(mark, time.monotonic())
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait(timeout=10)
 
 
 BAD = [

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from aps_common.node_main import PARENT_PID_ENV
+from aps_common.node_main import PARENT_PID_ENV, parent_death_preexec
 from aps_common.topology import BRIDGE, RECORDER, node_module
 
 from .config import HarnessError, RunConfig
@@ -102,12 +102,16 @@ class Graph:
         # The node stays in this process's process group (no new session): whatever ends
         # the run from outside as a group (a terminal's Ctrl-C, `timeout`, kill -- -PGID)
         # reaches every node too; and it dies with this process (aps_common.node_main's
-        # die_with_parent) if this one is killed alone.
+        # die_with_parent) if this one is killed alone, from its fork on (before its imports).
+        # The preexec function only calls prctl and getppid (no lock, no import, no
+        # allocation outside the GIL the child holds alone), what makes preexec_fn unsafe
+        # among threads.
         from .private_files import open_private_log
 
         with open_private_log(log) as f:
             self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=f,
-                                                stderr=subprocess.STDOUT)
+                                                stderr=subprocess.STDOUT,
+                                                preexec_fn=parent_death_preexec())  # noqa: PLW1509
         self.logs[name] = log
 
     def kill(self, name: str) -> None:

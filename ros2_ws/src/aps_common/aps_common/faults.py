@@ -11,6 +11,8 @@ A fault file (``scenarios/faults/*.yaml``)::
       controller_to_cgm:  {loss: 0.3}
     kill:                         # kill a node mid-run, restart it `restart_after` steps later
       - {node: controller, at_step: 100, restart_after: 3}
+    stall:                        # a node stuck in a computation that never ends (a busy loop
+      - {node: cgm, at_step: 3}   # on its main thread) once it has announced that step
     disturbance:                  # meals outside W at given steps (added to the scenario)
       - {step: 150, w: [25.0]}
     malformed:                    # messages injected by a separate process
@@ -24,6 +26,11 @@ A fault file (``scenarios/faults/*.yaml``)::
 Loss and delay act at the receiver, as a lossy radio would: the message was sent (and
 counted by the lockstep barrier and by bags) but the receiving node never sees it, or sees it
 only ``by`` whole steps later. Dropped or delayed messages are faults the summary counts.
+
+A stalled node never gets to its next step: it stands for a computation that does not end (a
+solver that does not converge), which the node's stop path must cut (aps_common.node_main: a
+signal ends it within its grace period) and the harness reports as a stalled run. It is how
+the tests make a run's nodes spin (tests/test_no_orphans.py).
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ LINKS = {
     "pump_to_controller": (PUMP_DELIVERY, "controller"),
 }
 NODES_KILLABLE = ("controller", "cgm", "pump", "recorder")
+NODES_STALLABLE = ("plant", "cgm", "controller", "pump")
 MALFORMED_KINDS = ("nan_measurement", "inf_measurement", "neg_inf_measurement",
                    "glucose_out_of_range", "unordered_samples", "empty_samples", "stale_sequence",
                    "repeated_sequence", "schedule_outside_U", "schedule_past",
@@ -71,6 +79,7 @@ class FaultPlan:
     policy: str | None = None
     links: dict[str, LinkFaults] = field(default_factory=dict)
     kills: tuple[dict, ...] = ()
+    stalls: tuple[dict, ...] = ()
     disturbance: tuple[dict, ...] = ()
     malformed: tuple[dict, ...] = ()
     rogue: dict | None = None
@@ -110,10 +119,12 @@ def _uniform(seed: int, link: str, step: int, sequence: int) -> float:
 
 #: The keys each part of a fault file may have: anything else is a typo that would silently
 #: inject nothing (``link:`` for ``links:``), so it is refused.
-TOP_KEYS = ("name", "seed", "policy", "links", "kill", "disturbance", "malformed", "rogue")
+TOP_KEYS = ("name", "seed", "policy", "links", "kill", "stall", "disturbance", "malformed",
+            "rogue")
 LINK_KEYS = ("loss", "drop_steps", "delay")
 DELAY_KEYS = ("steps", "by")
 KILL_KEYS = ("node", "at_step", "restart_after")
+STALL_KEYS = ("node", "at_step")
 DISTURBANCE_KEYS = ("step", "w")
 MALFORMED_KEYS = ("step", "kind")
 ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps", "carbs_g", "burst",
@@ -202,6 +213,14 @@ def parse_fault_plan(doc: object) -> FaultPlan:
         if not _is_int(k.get("restart_after", 0)) or k.get("restart_after", 0) < 0:
             raise FaultError(f"kill[{i}].restart_after: must be an integer >= 0")
         kills.append(dict(k))
+    stalls = []
+    for i, k in enumerate(_list(doc.get("stall"), "stall")):
+        k = _mapping(k, f"stall[{i}]", STALL_KEYS)
+        if k.get("node") not in NODES_STALLABLE:
+            raise FaultError(f"stall[{i}].node: must be one of {', '.join(NODES_STALLABLE)}")
+        if not _is_int(k.get("at_step")) or k["at_step"] < 0:
+            raise FaultError(f"stall[{i}].at_step: must be an integer >= 0")
+        stalls.append(dict(k))
     dist = []
     for i, d in enumerate(_list(doc.get("disturbance"), "disturbance")):
         d = _mapping(d, f"disturbance[{i}]", DISTURBANCE_KEYS)
@@ -241,7 +260,7 @@ def parse_fault_plan(doc: object) -> FaultPlan:
     if policy is not None and not isinstance(policy, str):
         raise FaultError("policy: must be a string")
     return FaultPlan(str(doc.get("name", "faults")), seed, policy, links, tuple(kills),
-                     tuple(dist), tuple(mal), rogue)
+                     tuple(stalls), tuple(dist), tuple(mal), rogue)
 
 
 def check_plan_for_run(plan: FaultPlan, steps: int, disturbance_dim: int) -> None:
@@ -252,6 +271,10 @@ def check_plan_for_run(plan: FaultPlan, steps: int, disturbance_dim: int) -> Non
         if k["at_step"] >= steps:
             raise FaultError(f"kill[{i}].at_step: {k['at_step']} is not before the run's last "
                              f"step ({steps})")
+    for i, k in enumerate(plan.stalls):
+        if k["at_step"] >= steps:
+            raise FaultError(f"stall[{i}].at_step: {k['at_step']} is not before the run's "
+                             f"last step ({steps})")
     for i, d in enumerate(plan.disturbance):
         if d["step"] >= steps:
             raise FaultError(f"disturbance[{i}].step: {d['step']} is not before the run's "

@@ -128,6 +128,7 @@ class GraphNode(Node):
         self.faults_seen: Counter = Counter()
         self._delayed: list[tuple[int, Callable[[Any], Any], Any]] = []
         self._kill_steps = {k["at_step"] for k in self.faults.kills if k["node"] == self._name}
+        self._stall_steps = {k["at_step"] for k in self.faults.stalls if k["node"] == self._name}
         self.run_info = self._pending_info = None
         self.sync_auth = auth.SyncAuth(self._read_sync_key())
         self._epoch += 1
@@ -258,6 +259,8 @@ class GraphNode(Node):
                                                  list(self.counts.values())))
         if self.resume_step is None and step in self._kill_steps:
             self._die()
+        if step in self._stall_steps:
+            self._stall(step)
 
     def enable_diagnostics(self, collect: Callable[[], list], mode: str) -> None:
         """Publish ``collect()`` (a list of :class:`aps_common.diagnostics.Status`) on
@@ -274,6 +277,17 @@ class GraphNode(Node):
         for pub in (*self._pubs.values(), self._sync_pub):
             pub.wait_for_all_acked(Duration(seconds=5.0))
         os.kill(os.getpid(), signal.SIGKILL)
+
+    def _stall(self, step: int) -> None:
+        """Fault injection: a computation that never ends, right after announcing ``step``:
+        the main thread spins inside this callback until a signal ends the process
+        (aps_common.node_main.StopRequest's grace deadline)."""
+        import sys
+
+        print(f"[{self._name}] fault injection: stalled after step {step} (busy loop until "
+              "a signal ends the process)", file=sys.stderr, flush=True)
+        while True:
+            pass
 
     # ----- inputs -----------------------------------------------------------------------
     def input(self, topic: str, msg_type: type, callback: Callable[[Any], None],

@@ -42,6 +42,31 @@ def die_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def parent_death_preexec() -> Callable[[], None] | None:
+    """A ``preexec_fn`` for :class:`subprocess.Popen` that asks the kernel, in the child
+    between fork and exec, for SIGTERM when the parent (the thread that starts it) dies: the
+    setting survives exec, so a node whose harness is killed while the node still imports
+    (seconds on a loaded machine, before :func:`die_with_parent` runs) is not left importing
+    and starting as an orphan. A parent that died before the call ends the child at once.
+    None where prctl does not exist. The libc function is looked up here, in the parent: the
+    child only calls it (no import, no lock between fork and exec)."""
+    import ctypes
+    import os
+
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    parent, sig = os.getpid(), int(signal.SIGTERM)
+
+    def preexec() -> None:
+        prctl(PR_SET_PDEATHSIG, sig, 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(128 + sig)
+
+    return preexec
+
+
 def enable_stack_dumps() -> None:
     """Write every thread's Python stack to stderr (the node's log) on
     :data:`DUMP_STACKS_SIGNAL`: a process deaf to SIGINT and SIGTERM is a bug, and the
