@@ -1,23 +1,22 @@
 """The harness's own node: readiness check, start signal, and the run's summary.
 
 It subscribes to every topic of the graph, so the summary is computed from what was actually
-published (the nodes' StepSync counts) and received here.
+published (the nodes' StepSync counts) and received here. What it records is kept in the
+tables of :mod:`.records`; the summary and trace are computed in :mod:`.run_summary`, the
+readiness counts in :mod:`.readiness`.
 """
 
 from __future__ import annotations
 
 import struct
 import time
-from array import array
 from collections import Counter
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import rclpy
 from aps_common.faults import injector_roles
-from aps_common.glycemia import consensus_metrics
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
 from aps_common.profile import run_profile
 from aps_common.reasons import BOLUS_LIMITED, code_names
@@ -28,7 +27,6 @@ from aps_common.topics import (
     ESTIMATE,
     LATCHED_QOS,
     MEAL_ANNOUNCEMENT,
-    NODES,
     PLANT_STATE,
     PUMP_DELIVERY,
     RUN_INFO,
@@ -41,19 +39,18 @@ from aps_common.topology import BRIDGE, RECORDER
 from aps_msgs.msg import (
     CgmMeasurement,
     InsulinSchedule,
-    MealAnnouncement,
     PlantState,
     PumpDelivery,
     RunInfo,
     SafetyEvent,
-    StateEstimate,
     StepSync,
-    TransmissionRequest,
 )
 from aps_offline.design import load_design
-from aps_offline.schedule import gaps as schedule_gaps
-from aps_offline.schedule import reduction_percent
 from rclpy.event_handler import PublisherEventCallbacks
+
+from . import run_summary
+from .readiness import expected_matches, unmatched
+from .records import MONITORED, SYNC_TOPICS, PairLog, StepTable
 
 
 def make_executor(context: Any) -> Any:
@@ -65,95 +62,11 @@ def make_executor(context: Any) -> Any:
     return EventsExecutor(context=context)
 
 
-SYNC_TOPICS = {sync_topic(n): StepSync for n in (*NODES, "injector", "rogue")}
-MONITORED = {PLANT_STATE: PlantState, CGM_MEASUREMENT: CgmMeasurement,
-             TRANSMISSION_REQUEST: TransmissionRequest, SCHEDULE: InsulinSchedule,
-             PUMP_DELIVERY: PumpDelivery, SAFETY_EVENTS: SafetyEvent, ESTIMATE: StateEstimate,
-             MEAL_ANNOUNCEMENT: MealAnnouncement,
-             **SYNC_TOPICS}
-
-
-def _latency_stats(values_s: list[float]) -> dict | None:
-    """Median, 95th percentile and maximum of latencies [ms] (None without any)."""
-    if not values_s:
-        return None
-    ms = np.asarray(values_s) * 1e3
-    return {"n": int(ms.size), "median": round(float(np.median(ms)), 3),
-            "p95": round(float(np.percentile(ms, 95)), 3), "max": round(float(ms.max()), 3)}
-
-
 #: SafetyEvent.code -> the name rejected_messages counts (aps_common.reasons).
 CODE_NAMES = code_names(SafetyEvent)
 #: SafetyEvent.kind -> its name (the kind constants; the CODE_* ones are codes, not kinds).
 EVENT_KINDS = {v: k for k, v in vars(SafetyEvent).items()
                if k.isupper() and isinstance(v, int) and not k.startswith("CODE_")}
-
-
-class StepTable:
-    """Float rows indexed by step, grown by doubling as steps arrive: what the monitor keeps
-    per step (8 bytes per value, not a ROS message object per step). A later row for the
-    same step replaces the earlier one, as a dict would."""
-
-    def __init__(self, width: int) -> None:
-        self.width = width
-        self.rows = np.zeros((0, width))
-        self.have = np.zeros(0, dtype=bool)
-
-    def set(self, step: int, values: Sequence[float]) -> None:
-        """Store the row of ``step`` (a step < 0 is ignored)."""
-        if step < 0:
-            return
-        if step >= len(self.have):
-            size = max(64, 2 * len(self.have), step + 1)
-            rows, have = np.zeros((size, self.width)), np.zeros(size, dtype=bool)
-            rows[:len(self.have)], have[:len(self.have)] = self.rows, self.have
-            self.rows, self.have = rows, have
-        self.rows[step] = values
-        self.have[step] = True
-
-    def steps(self) -> list[int]:
-        """The steps with a row, in order."""
-        return np.flatnonzero(self.have).tolist()
-
-    def __contains__(self, step: int) -> bool:
-        return 0 <= step < len(self.have) and bool(self.have[step])
-
-    def __len__(self) -> int:
-        return int(self.have.sum())
-
-
-class PairLog:
-    """An append-only list of integer pairs in two ``array('q')`` columns (16 bytes a pair
-    instead of a tuple of two Python ints)."""
-
-    def __init__(self) -> None:
-        self.a, self.b = array("q"), array("q")
-
-    def append(self, a: int, b: int) -> None:
-        """Add the pair (a, b)."""
-        self.a.append(a)
-        self.b.append(b)
-
-    def pairs(self) -> list[tuple[int, int]]:
-        """All pairs, in order."""
-        return list(zip(self.a, self.b))
-
-
-def expected_matches(graph: dict, extra_subscribers: int) -> dict[str, dict[str, int]]:
-    """For every node, the matched-endpoint count each of its endpoints must reach.
-
-    ``extra_subscribers``: processes outside ``graph`` that subscribe to every topic (this
-    monitor, a recorder).
-    """
-    subs = Counter(t for n in graph.values() for t in n["sub"])
-    pubs = Counter(t for n in graph.values() for t in n["pub"])
-    out = {}
-    for name, n in graph.items():
-        exp = {f"pub:{t}": subs[t] + (extra_subscribers if t != "/clock" else 0)
-               for t in n["pub"]}
-        exp.update({f"sub:{t}": pubs[t] for t in n["sub"]})
-        out[name] = exp
-    return out
 
 
 class Monitor:
@@ -424,17 +337,7 @@ class Monitor:
 
     def unmatched(self, nodes: list[str]) -> dict[str, dict[str, str]]:
         """Endpoints not yet matched, per node (for error messages)."""
-        out = {}
-        for n in nodes:
-            hb = self.heartbeats.get(n)
-            if hb is None:
-                out[n] = {"heartbeat": "none yet"}
-                continue
-            bad = {k: f"{hb.get(k, 0)}/{v}" for k, v in self.expected[n].items()
-                   if hb.get(k, 0) < v}
-            if bad:
-                out[n] = bad
-        return out
+        return unmatched(self.heartbeats, self.expected, nodes)
 
     def expected_without(self, name: str, down: set[str]) -> dict[str, int]:
         """What ``name`` must see matched when the nodes in ``down`` are not running (the
@@ -515,21 +418,7 @@ class Monitor:
 
     def trace(self) -> dict:
         """Per-step true state, disturbance, delivered input and transmissions."""
-        n, m = self._n, self._m
-        steps = self.states.steps()
-        rows, dl = self.states.rows, self.deliveries.rows
-        return {
-            "step": steps,
-            "state": [rows[t, :n].tolist() if not np.isnan(rows[t, 0]) else []
-                      for t in steps],
-            "disturbance": [rows[t, n:n + self._p].tolist() for t in steps],
-            "input": [dl[t, :m].tolist() if t in self.deliveries else None for t in steps],
-            "fallback": [bool(dl[t, m]) if t in self.deliveries else None for t in steps],
-            "transmissions": self._tx.a.tolist(),
-            "glucose": [float(rows[t, n + self._p]) for t in steps],
-            "cgm": [float(rows[t, n + self._p + 1]) for t in steps],
-            "estimate": {str(t): e for t, (e, _) in sorted(self.estimates.items())},
-        }
+        return run_summary.trace(self)
 
     def cgm_measurements(self) -> list[tuple[int, int]]:
         """(step, sequence) of the CGM's own transmissions (see :meth:`_on_measurement`)."""
@@ -541,165 +430,11 @@ class Monitor:
 
     def fault_summary(self, tx: list[tuple[int, int]], sched: list[tuple[int, int]]) -> dict:
         """The fault-related summary fields (issue 5)."""
-        from .guarantee import beyond_alpha_since_received, classify_violations, guaranteed_steps
-
-        steps, C, s = self.cfg.steps, self.design.C, self.design.system
-        n, m = self._n, self._m
-        by_kind: Counter = Counter()
-        for link, msgs in (("cgm_to_controller", tx), ("controller_to_pump",
-                                                       [(t, q) for q, t in sched]),
-                           ("controller_to_cgm", self._requests.pairs())):
-            for step, seq in msgs:
-                act, _ = self.plan.action(link, step, seq)
-                if act != "deliver":
-                    by_kind[f"{link}_{act}"] += 1
-        by_kind["disturbance_outside_W"] = sum(1 for d in self.plan.disturbance
-                                               if 0 <= d["step"] < steps)
-        by_kind["malformed"] = sum(1 for m_ in self.plan.malformed if m_["step"] <= steps)
-        by_kind["rogue_schedules"] = self.rogue_schedules
-        rogue = self.syncs.get("rogue")
-        if rogue is not None and (self.plan.rogue or {}).get("kind", "schedule") != "schedule":
-            # What the rogue published on each link (its own StepSync counts).
-            kind = self.plan.rogue["kind"]
-            for t, c in zip(rogue.topics, rogue.published_counts):
-                if c:
-                    by_kind[f"rogue_{kind}:{t}"] += int(c)
-        authentic = dict(sched)
-        rows = self.states.rows[self.states.steps()]
-        states, dist = rows[:, :n], rows[:, n:n + self._p]
-        dsteps = self.deliveries.steps()
-        dl = self.deliveries.rows[dsteps]
-        # A delivery counts as from its plan only if the plant applied it (x_{k+1} reports
-        # u_k): in realtime a delivery that misses the plant's tick is not applied (basal).
-        applied = [k + 1 not in self.states or bool(np.array_equal(
-            self.states.rows[k + 1, n + self._p + 2:], row[:m])) for k, row in zip(dsteps, dl)]
-        from_plan = [None if f or not ok else int(q)
-                     for f, q, ok in zip(dl[:, m], dl[:, m + 1], applied)]
-        inside = [bool(np.isnan(x).any()) or C.contains_point(x, 1e-6) for x in states]
-        guaranteed = guaranteed_steps(steps, authentic, from_plan, inside, self.design.alpha)
-        U = self.U
-        return {
-            "faults": self.plan.name,
-            "faults_injected": sum(by_kind.values()),
-            "faults_injected_by_kind": {k: v for k, v in by_kind.items() if v},
-            "deliveries_outside_U": sum(not U.contains_point(u, 1e-9) for u in dl[:, :m]),
-            "deliveries_not_applied": applied.count(False),
-            "rejected_messages": dict(self.rejected),
-            "unauthenticated_accepted": sum(
-                1 for q in from_plan if q is not None and q not in authentic and q != 0),
-            "unguaranteed_steps": steps - len(guaranteed),
-            "steps_beyond_alpha_since_received": beyond_alpha_since_received(
-                steps, [t for _, t in sched], self.design.alpha),
-            "state_violations": classify_violations(
-                states, dist, C, s.W, guaranteed,
-                [None if q is None else authentic.get(q) for q in from_plan]),
-        }
+        return run_summary.fault_summary(self, tx, sched)
 
     def summary(self) -> dict:
         """The run's summary (the keys `make run` and the tests rely on)."""
-        steps = self.cfg.steps
-        C = self.design.C
-        n, m = self._n, self._m
-        cgm_tx = self.cgm_measurements()
-        tx_steps = [t for t, _ in cgm_tx]
-        g = schedule_gaps(tx_steps)
-        pub = self.published()
-        cgm_sync = self.syncs.get("cgm")
-        tx = (dict(zip(cgm_sync.topics, cgm_sync.published_counts)).get(CGM_MEASUREMENT, 0)
-              if cgm_sync is not None else len(tx_steps))
-        state_steps = self.states.steps()
-        rows = self.states.rows
-        violations = [t for t in state_steps
-                      if not np.isnan(rows[t, 0]) and not C.contains_point(rows[t, :n], 1e-6)]
-        est_out = [t for t, (e, _) in sorted(self.estimates.items())
-                   if not C.contains_point(np.asarray(e), 1e-6)]
-        errors = [float(np.max(np.abs(np.asarray(e) - rows[t, :n])))
-                  for t, (e, _) in self.estimates.items()
-                  if t in self.states and len(e) == n and not np.isnan(rows[t, 0])]
-        n_samples = self._tx_samples
-        fallback = int(self.deliveries.rows[self.deliveries.steps(), m].sum())
-        glucose = [float(rows[t, n + self._p]) for t in state_steps]
-        faults = self.fault_summary(cgm_tx, self.controller_schedules())
-        return {
-            "system": self.design.system.name,
-            "policy": self.cfg.policy,
-            "mode": self.cfg.mode,
-            "seed": self.cfg.seed,
-            "steps": steps,
-            "alpha": self.design.alpha,
-            "transmissions": tx,
-            "transmissions_received": len(tx_steps),
-            "periodic_transmissions": steps,
-            "reduction_percent": round(reduction_percent(tx, steps), 4),
-            "min_gap": min(g) if g else None,
-            "max_gap": max(g) if g else None,
-            "gap_histogram": {str(k): v for k, v in sorted(Counter(g).items())},
-            "transmission_steps": tx_steps,
-            "state_violations_total": len(violations),
-            "violation_steps": violations,
-            # judged on the true state (above: every step) and on the controller's estimate
-            # (at the transmissions, where it has one)
-            "state_violations_estimate": len(est_out),
-            "estimate_violation_steps": est_out,
-            "estimation_error_max": max(errors) if errors else None,
-            "estimates": len(self.estimates),
-            "assumed_inputs": max((a for _, a in self.estimates.values()), default=0),
-            "samples": sum(n_samples),
-            "samples_per_transmission": {
-                "mean": round(sum(n_samples) / len(n_samples), 4) if n_samples else None,
-                "max": max(n_samples) if n_samples else None,
-                "histogram": {str(k): v for k, v in sorted(Counter(n_samples).items())}},
-            "fallback_steps": fallback,
-            "safety_events": self.n_events,
-            "safety_events_by_kind": dict(self.event_kinds),
-            "schedules": self.n_schedules,
-            "deliveries": len(self.deliveries),
-            "glucose_min_mg_dl": min(glucose) if glucose else None,
-            "glucose_max_mg_dl": max(glucose) if glucose else None,
-            "glucose_metrics": consensus_metrics(glucose) if glucose else None,
-            # a sleeping CGM judged (aps_common.sleep_metrics), on the patient's glucose
-            "sleep_metrics": self._sleep_metrics(state_steps, glucose, tx_steps),
-            "meal_announcements": len(self.announced_carbs),
-            "announced_carbs_g": sum(self.announced_carbs),
-            # forged announcements seen (not the announcer's) and the controller's
-            # rejections of announcements (what its bolus logic refused)
-            "meal_announcements_forged": self.forged_announcements,
-            "meal_announcements_rejected": self.rejected_by_link.get(
-                ("controller", MEAL_ANNOUNCEMENT), 0),
-            # boluses the controller's and the pump's limits cut (aps_common.insulin)
-            "boluses_limited": dict(self.bolus_limited),
-            # StepSyncs seen here that were not the run's (forged, replayed, another node's
-            # name): none of them moved the run's end or a figure of this summary
-            "sync_messages_rejected": self.sync_auth.rejected,
-            # every message refused by a node (its safety events) or by this monitor's
-            # sync check: what a flood of forgeries amounted to
-            "messages_rejected_total": sum(self.rejected.values()) + self.sync_auth.rejected,
-            "loop_latency_ms": _latency_stats(self._loop_latency),
-            "bolus_u": (None if (b := self.profile.bolus_channel) is None else
-                        float(self.deliveries.rows[self.deliveries.steps(), b].sum())),
-            "published": dict(pub),
-            "received_by_monitor": {t: self.received[t] for t in MONITORED},
-            **faults,
-        }
-
-    def _sleep_metrics(self, steps: list[int], glucose: list[float],
-                       tx_steps: list[int]) -> dict | None:
-        """Detection delay, unguarded band exits and time below on the CGM of a run on a
-        virtual patient (None on the linear model); CGM samples are the transmitted ones
-        (backfilled, so every sample the controller received)."""
-        from aps_common.sleep_metrics import sleep_metrics
-
-        band = self.profile.band_mg_dl
-        if not glucose or band is None:
-            return None
-        n = max(steps) + 1
-        bg = np.full(n, np.nan)
-        bg[list(steps)] = glucose
-        cgm = np.full(n, np.nan)
-        for t, v in self._cgm_samples.items():
-            if 0 <= t < n:
-                cgm[t] = v
-        return sleep_metrics(bg, cgm, tx_steps, band)
+        return run_summary.summary(self)
 
     def close(self) -> None:
         """Tear down this node, the composed nodes of the run (``retired``) and the context."""
