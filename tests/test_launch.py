@@ -46,7 +46,16 @@ VOLATILE = {"wall_s", "run_s", "connect_s", "first_step_s", "domain_id", "exit_c
 
 
 def _strip(summary: dict) -> dict:
-    return {k: v for k, v in summary.items() if k not in VOLATILE}
+    out = {k: v for k, v in summary.items() if k not in VOLATILE}
+    if isinstance(out.get("bag_counts"), dict):
+        # The sync topics' counts include the readiness reports (step -1), one per DDS
+        # matched-status event a node takes: matches that happen before the node takes the
+        # event are one event (the status is taken, not queued), so their number follows
+        # discovery timing, not the run. Every step's sync is compared message by message
+        # in the bag (_bag_messages).
+        out["bag_counts"] = {t: n for t, n in out["bag_counts"].items()
+                             if not t.startswith("/sim/sync/")}
+    return out
 
 
 def _without_tags(value):
@@ -65,7 +74,7 @@ def _bag_messages(bag: Path) -> dict[str, list]:
     for m, msg in BagReader(bag).decoded():
         if m.topic.startswith("/sim/sync/") and msg.step < 0:
             # readiness reports: the endpoint counts as discovery happened to match them
-            # (their number is in the summary's bag_counts, compared there)
+            # (and their number: see _strip)
             continue
         value = _without_tags(_plain(msg))
         if m.topic.startswith("/sim/sync/") or m.topic == "/run/info":
