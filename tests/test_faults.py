@@ -150,8 +150,15 @@ def test_every_link_is_authenticated(tmp_path, name, category):
                 if k.startswith(f"rogue_{plan.rogue['kind']}:")}
     assert injected and s["faults_injected"] == sum(injected.values())
     # Each injected message is refused by its receiver with a safety event (a replayed
-    # delivery report by the controller; the plant does not infuse it either).
-    assert s["rejected_messages"] == {category: sum(injected.values())}
+    # delivery report by the controller; the plant does not infuse it either). A forgery
+    # carries the next sequence the rogue sniffed; receivers check freshness before the tag
+    # (aps_common.auth.Verifier: the cheap check first), so one that arrives after the
+    # genuine message of that sequence is refused as repeated, not as unauthenticated: which
+    # of the two follows the arrival order (seen: 139 + 1 of 140 in a fresh-clone CI).
+    rejected = s["rejected_messages"]
+    assert sum(rejected.values()) == sum(injected.values()), rejected
+    allowed = {category} if category == "stale_or_repeated" else {category, "stale_or_repeated"}
+    assert set(rejected) <= allowed and rejected.get(category, 0) > 0, rejected
     assert s["unauthenticated_accepted"] == 0 and s["deliveries_outside_U"] == 0
     assert s["state_violations"] == {"inside_W_guaranteed": 0, "inside_W_unguaranteed": 0,
                                      "outside_W": 0}
