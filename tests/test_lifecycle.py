@@ -245,3 +245,29 @@ def test_run_cleans_up_and_every_node_exits_0(tmp_path):
         ("controller", "cleanup"), ("pump", "cleanup")]
     assert all(e["success"] for e in s["lifecycle"])
     assert s["exit_codes"] and set(s["exit_codes"].values()) == {0}, s["exit_codes"]
+
+
+def test_a_slow_release_after_cleanup_is_waited_for(tmp_path):
+    """Destroying a node's released endpoints happens after its cleanup reply and was seen to
+    take seconds on a loaded machine: the graph must not be stopped until it is over. With
+    that destruction made to last longer than a node's stop deadline (a slow_release fault),
+    a harness that stopped the nodes on the cleanup reply alone sees the managed nodes cut by
+    their deadline (exit 130, the CI flake of test_faults); waiting for their next answer, every
+    node exits with 0."""
+    from aps_bringup.harness import RunConfig, run
+    from aps_common.node_main import STOP_GRACE_S
+
+    slow = STOP_GRACE_S + 1.0
+    faults = tmp_path / "slow_release.yaml"
+    faults.write_text(yaml.safe_dump({"name": "slow_release", "slow_release": [
+        {"node": "controller", "seconds": slow}, {"node": "pump", "seconds": slow}]}))
+    s = run(RunConfig(system_file=PAPER, scenario_file=str(ROOT / "scenarios/paper_day.yaml"),
+                      steps=6, out_dir=str(tmp_path / "run"), faults_file=str(faults)))
+    assert s["steps"] == 6
+    cleanups = [e for e in s["lifecycle"] if e["transition"] == "cleanup"]
+    assert [e["node"] for e in cleanups] == ["controller", "pump"]
+    assert all(e["success"] for e in s["lifecycle"])
+    assert s["exit_codes"] and set(s["exit_codes"].values()) == {0}, s["exit_codes"]
+    for name in ("controller", "pump"):
+        log = (tmp_path / "run" / f"{name}.log").read_text()
+        assert "still busy" not in log, log

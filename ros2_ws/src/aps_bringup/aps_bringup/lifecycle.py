@@ -5,7 +5,12 @@ reads its parameters, keys and design and creates its endpoints, and neither act
 active), then, once the graph is connected, activate the pump, then the controller, so that no
 schedule can reach a pump that would refuse it. A refused ``configure`` is an error naming the
 node and its reason (``explain``: the reason the node logged).
-Shut-down (after the last step): deactivate the controller, then the pump; clean both up.
+Shut-down (after the last step): deactivate the controller, then the pump; clean both up,
+one after the other, each counted done only once the node answers ``get_state`` again: a node
+process destroys the endpoints it released after its cleanup reply, outside the service
+callback (aps_common.node_main.renew_executor), and answers nothing while it does, so a graph
+stopped on the reply alone could signal a node still inside the destruction (seen: seconds on
+a loaded machine, then its stop deadline cut it, exit 130).
 A node restarted mid-run (fault injection) comes back ``unconfigured`` and is configured and
 activated again, without blocking the run (:meth:`Supervisor.poll`). Every transition is
 recorded (``log``: node, transition, success, wall time since the supervisor started).
@@ -32,6 +37,8 @@ TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "cleanup": Transition.TRANSITION_CLEANUP}
 
 
+#: Transitions after which a node process destroys endpoints before it answers again.
+RELEASING = ("cleanup",)
 #: The state each transition leads to (lifecycle_msgs labels).
 AFTER = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
          "cleanup": "unconfigured"}
@@ -110,6 +117,29 @@ class Supervisor:
                 spin()
             for (name, transition), p in pending.items():
                 self._record(name, transition, p[3])
+            self._settle([n for (n, t), p in pending.items() if t in RELEASING and p[3]],
+                         spin, deadline, timeout_s)
+
+    def _settle(self, names: list[str], spin: Callable[[], None], deadline: float,
+                timeout_s: float) -> None:
+        """Wait until each of ``names`` answers ``get_state`` (asked again every
+        :data:`RETRY_S`: a reply may be lost): it is back in its spin loop, so what its last
+        transition released is destroyed (see the module docstring)."""
+        probes = {n: (self.state_clients[n].call_async(GetState.Request()), time.monotonic())
+                  for n in names}
+        while probes:
+            now = time.monotonic()
+            if now > deadline:
+                raise LifecycleError(f"{', '.join(probes)}: no answer to get_state "
+                                     f"{timeout_s:g} s after its cleanup (still destroying "
+                                     "its endpoints?)")
+            for n, (fut, sent) in list(probes.items()):
+                if fut.done():
+                    del probes[n]
+                elif now - sent > RETRY_S:
+                    probes[n] = (self.state_clients[n].call_async(GetState.Request()), now)
+            if probes:
+                spin()
 
     def _advance(self, name: str, transition: str, p: list, now: float) -> None:
         """One request of :meth:`run` (``p``: future, sent at, probe, outcome)."""

@@ -13,6 +13,8 @@ A fault file (``scenarios/faults/*.yaml``)::
       - {node: controller, at_step: 100, restart_after: 3}
     stall:                        # a node stuck in a computation that never ends (a busy loop
       - {node: cgm, at_step: 3}   # on its main thread) once it has announced that step
+    slow_release:                 # a managed node whose endpoints take `seconds` to be
+      - {node: pump, seconds: 2.5}  # destroyed after its lifecycle cleanup (a loaded DDS)
     disturbance:                  # meals outside W at given steps (added to the scenario)
       - {step: 150, w: [25.0]}
     malformed:                    # messages injected by a separate process
@@ -31,6 +33,12 @@ A stalled node never gets to its next step: it stands for a computation that doe
 solver that does not converge), which the node's stop path must cut (aps_common.node_main: a
 signal ends it within its grace period) and the harness reports as a stalled run. It is how
 the tests make a run's nodes spin (tests/test_no_orphans.py).
+
+A slow release stands for a DDS that takes seconds to destroy a node's endpoints (seen on a
+loaded machine when peers change at the same moment): whoever stops the graph after the last
+cleanup must wait until the endpoints are gone, or it signals a node still inside the
+destruction (aps_bringup.lifecycle.Supervisor: a cleanup counts as done once the node answers
+again; tests/test_lifecycle.py).
 """
 
 from __future__ import annotations
@@ -50,6 +58,9 @@ LINKS = {
 }
 NODES_KILLABLE = ("controller", "cgm", "pump", "recorder")
 NODES_STALLABLE = ("plant", "cgm", "controller", "pump")
+NODES_MANAGED = ("pump", "controller")
+#: Longest injected slow release [s].
+MAX_RELEASE_S = 60.0
 MALFORMED_KINDS = ("nan_measurement", "inf_measurement", "neg_inf_measurement",
                    "glucose_out_of_range", "unordered_samples", "empty_samples", "stale_sequence",
                    "repeated_sequence", "schedule_outside_U", "schedule_past",
@@ -80,6 +91,7 @@ class FaultPlan:
     links: dict[str, LinkFaults] = field(default_factory=dict)
     kills: tuple[dict, ...] = ()
     stalls: tuple[dict, ...] = ()
+    slow_releases: tuple[dict, ...] = ()
     disturbance: tuple[dict, ...] = ()
     malformed: tuple[dict, ...] = ()
     rogue: dict | None = None
@@ -105,6 +117,10 @@ class FaultPlan:
             return "drop", 0
         return "deliver", 0
 
+    def release_delay_s(self, node: str) -> float:
+        """How long ``node``'s endpoint destruction is made to take [s] (0: no fault)."""
+        return sum(r["seconds"] for r in self.slow_releases if r["node"] == node)
+
 
 def injector_roles(plan: FaultPlan) -> list[str]:
     """The fault-injection processes a plan needs (``injector``, ``rogue``)."""
@@ -119,12 +135,13 @@ def _uniform(seed: int, link: str, step: int, sequence: int) -> float:
 
 #: The keys each part of a fault file may have: anything else is a typo that would silently
 #: inject nothing (``link:`` for ``links:``), so it is refused.
-TOP_KEYS = ("name", "seed", "policy", "links", "kill", "stall", "disturbance", "malformed",
-            "rogue")
+TOP_KEYS = ("name", "seed", "policy", "links", "kill", "stall", "slow_release", "disturbance",
+            "malformed", "rogue")
 LINK_KEYS = ("loss", "drop_steps", "delay")
 DELAY_KEYS = ("steps", "by")
 KILL_KEYS = ("node", "at_step", "restart_after")
 STALL_KEYS = ("node", "at_step")
+SLOW_RELEASE_KEYS = ("node", "seconds")
 DISTURBANCE_KEYS = ("step", "w")
 MALFORMED_KEYS = ("step", "kind")
 ROGUE_KEYS = ("from_step", "every", "kind", "delay", "sleep_steps", "carbs_g", "burst",
@@ -205,22 +222,26 @@ def parse_fault_plan(doc: object) -> FaultPlan:
                                  _int_list(delay.get("steps"), f"links.{name}.delay.steps"), by)
     kills = []
     for i, k in enumerate(_list(doc.get("kill"), "kill")):
-        k = _mapping(k, f"kill[{i}]", KILL_KEYS)
-        if k.get("node") not in NODES_KILLABLE:
-            raise FaultError(f"kill[{i}].node: must be one of {', '.join(NODES_KILLABLE)}")
+        k = _node_entry(k, f"kill[{i}]", KILL_KEYS, NODES_KILLABLE)
         if not _is_int(k.get("at_step")) or k["at_step"] < 1:
             raise FaultError(f"kill[{i}].at_step: must be an integer >= 1")
         if not _is_int(k.get("restart_after", 0)) or k.get("restart_after", 0) < 0:
             raise FaultError(f"kill[{i}].restart_after: must be an integer >= 0")
-        kills.append(dict(k))
+        kills.append(k)
     stalls = []
     for i, k in enumerate(_list(doc.get("stall"), "stall")):
-        k = _mapping(k, f"stall[{i}]", STALL_KEYS)
-        if k.get("node") not in NODES_STALLABLE:
-            raise FaultError(f"stall[{i}].node: must be one of {', '.join(NODES_STALLABLE)}")
+        k = _node_entry(k, f"stall[{i}]", STALL_KEYS, NODES_STALLABLE)
         if not _is_int(k.get("at_step")) or k["at_step"] < 0:
             raise FaultError(f"stall[{i}].at_step: must be an integer >= 0")
-        stalls.append(dict(k))
+        stalls.append(k)
+    releases = []
+    for i, k in enumerate(_list(doc.get("slow_release"), "slow_release")):
+        k = _node_entry(k, f"slow_release[{i}]", SLOW_RELEASE_KEYS, NODES_MANAGED)
+        v = k.get("seconds")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= MAX_RELEASE_S:
+            raise FaultError(f"slow_release[{i}].seconds: must be a number in "
+                             f"(0, {MAX_RELEASE_S:g}]")
+        releases.append(k)
     dist = []
     for i, d in enumerate(_list(doc.get("disturbance"), "disturbance")):
         d = _mapping(d, f"disturbance[{i}]", DISTURBANCE_KEYS)
@@ -260,7 +281,16 @@ def parse_fault_plan(doc: object) -> FaultPlan:
     if policy is not None and not isinstance(policy, str):
         raise FaultError("policy: must be a string")
     return FaultPlan(str(doc.get("name", "faults")), seed, policy, links, tuple(kills),
-                     tuple(stalls), tuple(dist), tuple(mal), rogue)
+                     tuple(stalls), tuple(releases), tuple(dist), tuple(mal), rogue)
+
+
+def _node_entry(entry: object, where: str, keys: tuple[str, ...],
+                nodes: tuple[str, ...]) -> dict:
+    """One ``{node: ..., ...}`` entry of a fault list: only ``keys``, a node of ``nodes``."""
+    k = _mapping(entry, where, keys)
+    if k.get("node") not in nodes:
+        raise FaultError(f"{where}.node: must be one of {', '.join(nodes)}")
+    return dict(k)
 
 
 def check_plan_for_run(plan: FaultPlan, steps: int, disturbance_dim: int) -> None:

@@ -130,6 +130,8 @@ class StopRequest:
             print(f"[node_main] {signal.strsignal(signum)}: still busy {self._grace_s:g} s later (inside a "
                   "callback or the node's construction); exiting without waiting for it",
                   file=sys.stderr, flush=True)
+            # Where it was busy: the log says what a node that will not stop was doing.
+            faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
             os._exit(128 + signum)
 
     def attach(self, executor: Any) -> None:
