@@ -271,3 +271,43 @@ def test_a_slow_release_after_cleanup_is_waited_for(tmp_path):
     for name in ("controller", "pump"):
         log = (tmp_path / "run" / f"{name}.log").read_text()
         assert "still busy" not in log, log
+
+
+def test_requests_during_a_slow_release_are_each_answered(tmp_path):
+    """``get_state`` calls that reach a node while it releases its endpoints after a cleanup
+    (the old events executor still holds the node; slow_release makes that last 2 s) are
+    each answered once it is done: the new executor answers one request per new arrival, so
+    without serving the queued ones first these calls stay unanswered (and every later call
+    would get the answer of the one before it)."""
+    faults = tmp_path / "slow_release.yaml"
+    faults.write_text(yaml.safe_dump({"name": "slow_release",
+                                      "slow_release": [{"node": "pump", "seconds": 2.0}]}))
+    m = ManagedProcess("aps_pump.pump_node", "pump",
+                       {"system_file": PAPER, "auth_key_file": _key(tmp_path / "pump.key", 0o600),
+                        "peer_key_files": "controller=" + _key(tmp_path / "controller.key", 0o600),
+                        "faults_file": str(faults)}, tmp_path)
+    client = None
+    try:
+        for transition in ("configure", "activate", "deactivate"):
+            assert m.change(transition), (transition, m.output())
+        # One client, matched both ways (its requests reach the node, the replies come back)
+        # before the cleanup: what is then lost is lost in the node.
+        client = m.node.create_client(GetState, "/pump/get_state")
+        assert client.wait_for_service(timeout_sec=WAIT_S)
+        first = client.call_async(GetState.Request())
+        m.executor.spin_until_future_complete(first, timeout_sec=WAIT_S)
+        assert first.done() and first.result().current_state.label == "inactive"
+        assert m.change("cleanup"), m.output()
+        during = [client.call_async(GetState.Request()) for _ in range(3)]
+        for fut in during:
+            m.executor.spin_until_future_complete(fut, timeout_sec=30.0)
+            assert fut.done(), ([f.done() for f in during], m.output())
+            assert fut.result().current_state.label == "unconfigured"
+        after = client.call_async(GetState.Request())
+        m.executor.spin_until_future_complete(after, timeout_sec=30.0)
+        assert after.done() and after.result().current_state.label == "unconfigured"
+    finally:
+        if client is not None:
+            m.node.destroy_client(client)
+        rc = m.close()
+    assert rc == 0, m.output()

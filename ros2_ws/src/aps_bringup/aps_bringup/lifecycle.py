@@ -43,6 +43,8 @@ RELEASING = ("cleanup",)
 AFTER = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
          "cleanup": "unconfigured"}
 RETRY_S = 1.0
+#: How often a node that has just cleaned up is asked again whether it answers [s].
+SETTLE_RETRY_S = 0.25
 
 
 class LifecycleError(RuntimeError):
@@ -123,9 +125,10 @@ class Supervisor:
     def _settle(self, names: list[str], spin: Callable[[], None], deadline: float,
                 timeout_s: float) -> None:
         """Wait until each of ``names`` answers ``get_state`` (asked again every
-        :data:`RETRY_S`: a reply may be lost): it is back in its spin loop, so what its last
-        transition released is destroyed (see the module docstring)."""
-        probes = {n: (self.state_clients[n].call_async(GetState.Request()), time.monotonic())
+        :data:`SETTLE_RETRY_S`, a reply may be lost; an answer to any of the calls counts):
+        it is back in its spin loop, so what its last transition released is destroyed (see
+        the module docstring)."""
+        probes = {n: ([self.state_clients[n].call_async(GetState.Request())], time.monotonic())
                   for n in names}
         while probes:
             now = time.monotonic()
@@ -133,11 +136,12 @@ class Supervisor:
                 raise LifecycleError(f"{', '.join(probes)}: no answer to get_state "
                                      f"{timeout_s:g} s after its cleanup (still destroying "
                                      "its endpoints?)")
-            for n, (fut, sent) in list(probes.items()):
-                if fut.done():
+            for n, (futs, sent) in list(probes.items()):
+                if any(f.done() for f in futs):
                     del probes[n]
-                elif now - sent > RETRY_S:
-                    probes[n] = (self.state_clients[n].call_async(GetState.Request()), now)
+                elif now - sent > SETTLE_RETRY_S:
+                    futs.append(self.state_clients[n].call_async(GetState.Request()))
+                    probes[n] = (futs, now)
             if probes:
                 spin()
 

@@ -13,8 +13,8 @@ A fault file (``scenarios/faults/*.yaml``)::
       - {node: controller, at_step: 100, restart_after: 3}
     stall:                        # a node stuck in a computation that never ends (a busy loop
       - {node: cgm, at_step: 3}   # on its main thread) once it has announced that step
-    slow_release:                 # a managed node whose endpoints take `seconds` to be
-      - {node: pump, seconds: 2.5}  # destroyed after its lifecycle cleanup (a loaded DDS)
+    slow_release:                 # a managed node that takes `seconds` to release its
+      - {node: pump, seconds: 2.5}  # endpoints after its lifecycle cleanup (a loaded DDS)
     disturbance:                  # meals outside W at given steps (added to the scenario)
       - {step: 150, w: [25.0]}
     malformed:                    # messages injected by a separate process

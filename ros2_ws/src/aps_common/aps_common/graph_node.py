@@ -181,17 +181,18 @@ class GraphNode(Node):
         """Released endpoints or timers wait to be destroyed (:meth:`destroy_retired`)."""
         return bool(self._retired)
 
+    @property
+    def release_delay_s(self) -> float:
+        """Fault injection (``slow_release``): how long releasing the retired endpoints is
+        made to take [s], 0 without the fault."""
+        return self.faults.release_delay_s(self._name) if self._retired else 0.0
+
     def destroy_retired(self) -> None:
         """Destroy the released endpoints and timers (the node must be on no events
         executor that may still dispatch their events: :meth:`release_graph`)."""
-        import time
-
         from rclpy.publisher import Publisher
         from rclpy.timer import Timer
 
-        slow = self.faults.release_delay_s(self._name) if self._retired else 0.0
-        if slow:  # fault injection: a DDS that takes this long to destroy the endpoints
-            time.sleep(slow)
         for ent in self._retired:
             if isinstance(ent, Publisher):
                 self.destroy_publisher(ent)

@@ -270,20 +270,59 @@ def renew_executor(executor: Any, node: Any, stop: StopRequest | None = None) ->
     events of them), and with the executor merely left alone they were never destroyed (it
     keeps them in use). Shut down, it lets go of them: they are destroyed, and a new
     executor takes the node on (checked: 300 configure/cleanup cycles under a discovery
-    storm, none crashed, every endpoint gone)."""
+    storm, none crashed, every endpoint gone).
+
+    Requests that reached the old executor while it ran its last callback (a ``get_state``
+    sent right after the cleanup reply) are queued in it as handlers it never runs once shut
+    down; the requests themselves stay in the service's queue, and the new executor, which
+    takes one request per new arrival, would answer each later call with the one before it
+    (the caller waits one call behind, forever). So the requests already queued are served
+    first (:func:`serve_queued_requests`)."""
+    import time
+
     from rclpy.experimental import EventsExecutor
 
     if stop is not None:
         stop.detach()
     executor.remove_node(node)
+    slow = getattr(node, "release_delay_s", 0.0)
+    if slow:  # fault injection: a release this slow (the old executor still holds the node)
+        time.sleep(slow)
     executor.shutdown()
     _OLD_EXECUTORS.append(executor)
     node.destroy_retired()
+    serve_queued_requests(node)
     fresh = EventsExecutor(context=node.context)
     fresh.add_node(node)
     if stop is not None:
         stop.attach(fresh)
     return fresh
+
+
+#: Most service requests served by one :func:`serve_queued_requests` (a bound: a client that
+#: floods a service cannot hold the node there).
+MAX_QUEUED_REQUESTS = 64
+
+
+def serve_queued_requests(node: Any, limit: int = MAX_QUEUED_REQUESTS) -> int:
+    """Answer the service requests already waiting for ``node`` (on no executor), taking
+    each service's queue until it is empty, as an executor's service handler does. Not a
+    wait-set executor: rmw_fastrtps marks a request *read* when it reports its arrival (to
+    the executor that lost it), and a wait set sees only unread ones. Returns how many
+    requests were answered."""
+    n = 0
+    for srv in list(node.services):
+        while n < limit:
+            try:
+                with srv.handle:
+                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+            except Exception:  # noqa: BLE001 - destroyed handle (shutdown): nothing to serve
+                break
+            if header is None:
+                break
+            srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+            n += 1
+    return n
 
 
 def take_backlog(sub: Any, callback: Callable[[Any], None], limit: int) -> int:
