@@ -168,3 +168,29 @@ def test_outputs_are_private_and_keys_kept_only_on_request(tmp_path: Path, umask
     assert not wrong, wrong
     keys = sorted(p.name for p in out.glob("*.key"))
     assert keys == (sorted(f"{n}.key" for n in KEY_NAMES) if keep else [])
+
+
+def test_a_node_that_does_not_exit_0_fails_the_run(tmp_path: Path, monkeypatch, capfd) -> None:
+    """aps-run exits 1 and names the node when a node's process ends with another code than
+    0, although the run itself completed (its summary is written). Made to happen by undoing
+    the supervisor's wait after a cleanup (Supervisor._settle) while the managed nodes are
+    still releasing (a slow_release longer than their stop deadline): they are cut at the
+    stop, exit 130 (what fresh-clone CIs saw before that wait existed)."""
+    import yaml
+    from aps_bringup import lifecycle
+    from aps_bringup.run import main
+    from aps_common.node_main import STOP_GRACE_S
+
+    faults = tmp_path / "slow.yaml"
+    faults.write_text(yaml.safe_dump({"name": "slow", "slow_release": [
+        {"node": "controller", "seconds": STOP_GRACE_S + 1.0}]}))
+    monkeypatch.setattr(lifecycle.Supervisor, "_settle", lambda *a, **k: None)
+    out = tmp_path / "run"
+    rc = main(["--config", str(PAPER), "--steps", "6", "--no-bag",
+               "--faults", str(faults), "--out", str(out)])
+    err = capfd.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 6 and summary["exit_codes"]["controller"] != 0
+    assert rc == 1, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("aps-run: error:")]
+    assert len(lines) == 1 and "controller exited with" in lines[0], err

@@ -12,8 +12,8 @@ controller, the design's pump; the summary adds the consensus glucose metrics an
 ``--composed`` runs every node in this process on one executor (:mod:`aps_bringup.container`)
 with the same messages, topics, bag and summary; one process per node stays the default
 (fault plans that kill nodes need it).
-Exit codes: 0 ok, 2 bad input (a second run on an --out in use too), 1 the run failed,
-130 / 143 interrupted by SIGINT / SIGTERM (every node stopped, the summary marked
+Exit codes: 0 ok, 2 bad input (a second run on an --out in use too), 1 the run failed (a
+node that did not exit with 0 too: the summary is written, the error line names it), 130 / 143 interrupted by SIGINT / SIGTERM (every node stopped, the summary marked
 ``interrupted``). Everything in --out is owner-only; the key files are removed when the run
 ends (``--keep-keys`` leaves them).
 """
@@ -275,7 +275,20 @@ def main(argv: list[str] | None = None) -> int:
     if "bag_dir" in main_summary:
         print(f"bag: {main_summary['bag_dir']} (messages lost: "
               f"{main_summary['bag_messages_lost']})")
+    failed = failed_nodes(results)
+    if failed:  # a node that crashed or was cut at its stop: the run's files may lack its part
+        print(f"aps-run: error: {failed}", file=sys.stderr)
+        return 1
     return 0
+
+
+def failed_nodes(results: dict[str, dict]) -> str:
+    """The nodes of ``results`` (policy -> summary) whose process did not exit with 0, as
+    one line naming each with its exit code and log; empty when every node exited 0."""
+    bad = [f"{name} exited with {code} (log: {Path(s['out_dir']) / f'{name}.log'})"
+           for s in results.values() for name, code in s.get("exit_codes", {}).items()
+           if code != 0]
+    return "; ".join(bad)
 
 
 if __name__ == "__main__":
