@@ -19,7 +19,11 @@ all: pkgs
 UV_VERSION := 0.13.8
 UV ?= 1
 # Expanded when a recipe runs, i.e. after the venv exists: uv if the venv step installed it.
-PIP_INSTALL = $(if $(and $(filter 1,$(UV)),$(wildcard $(VENV)/bin/uv)),$(VENV)/bin/uv pip install --python $(VPY),$(VPY) -m pip install)
+# uv installs with --compile-bytecode, as pip does by default: without .pyc files every Python
+# process (each node, CLI, Dask worker) compiles the modules it imports from source, ~3.5 s of
+# CPU for rclpy + numpy + scipy + cvxpy + pandas, and where PYTHONDONTWRITEBYTECODE is set (as on
+# the CI machine) that is paid again by every process, hundreds of times in `make test`.
+PIP_INSTALL = $(if $(and $(filter 1,$(UV)),$(wildcard $(VENV)/bin/uv)),$(VENV)/bin/uv pip install --compile-bytecode --python $(VPY),$(VPY) -m pip install)
 # With uv the venv is made without pip (ensurepip alone cost 5 s of CPU, a fifth of the set-up
 # before the build) and uv goes into it through the interpreter's own pip (`pip --python`, pip
 # >= 22.3); without such a pip, the venv gets pip and pip installs uv. Without uv, pip installs
@@ -34,7 +38,7 @@ $(STAMPS)/venv: requirements.txt offline/pyproject.toml offline/setup.py
 	fi
 	@if [ "$(UV)" = 1 ] && $(HAVE_UV); then \
 	  echo "installing requirements.txt with uv $(UV_VERSION)"; \
-	  $(VENV)/bin/uv pip install --python $(VPY) -q -r requirements.txt -e offline; \
+	  $(VENV)/bin/uv pip install --compile-bytecode --python $(VPY) -q -r requirements.txt -e offline; \
 	else \
 	  echo "uv unavailable: installing requirements.txt with pip"; \
 	  test -x $(VPY) || $(PY) -m venv $(VENV); \
@@ -66,6 +70,11 @@ oref0: $(STAMPS)/oref0
 
 $(STAMPS)/pkgs: $(STAMPS)/ros $(foreach p,$(ROS_PY_PKGS),ros2_ws/src/$(p)/setup.py)
 	$(PIP_INSTALL) -q --no-deps --no-build-isolation $(foreach p,$(ROS_PY_PKGS),-e ros2_ws/src/$(p))
+	@# uv compiles only what it installs: the editable packages' sources and the interface
+	@# package the ROS build installed into the venv get their .pyc files here (a source edited
+	@# later is recompiled in memory, its .pyc being stale).
+	$(VPY) -m compileall -q offline/src ros2_ws/src \
+	  "$$($(VPY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))')/aps_msgs" >/dev/null
 	@touch $@
 
 # Everything: the venv, the workspace, the packages and oref0 (for the oref policies).
