@@ -55,6 +55,7 @@ def linear_metrics(trace: dict, design) -> dict:
 def _linear(task: dict, system_file: str, scenario_file: str) -> tuple[dict, dict]:
     from aps_bringup.loop import simulate
     from aps_controller.decision import Controller
+    from aps_controller.qp_cache import cache_dir as qp_cache_dir
     from aps_offline.design import load_design
     from aps_plant.scenario import load_scenario
 
@@ -88,8 +89,11 @@ def _linear(task: dict, system_file: str, scenario_file: str) -> tuple[dict, dic
         if r.alpha < 1:
             raise ValueError(f"alpha({v_max:g} mg/dL) = 0: the {r.estimator} estimator's "
                              "error set does not fit C∞, no open-loop plan is safe")
+    # The compiled QPs from the on-disk cache the controller node uses too (a hit is the same
+    # arrays a compile gives): a worker's first task then needs no cvxpy import and compile
+    # (~1.5 s of CPU, paid by every worker process of every study otherwise).
     ctrl = Controller(design.system, design.C, design.alpha, task["policy"],
-                      horizon_steps=task["steps"],
+                      qp_cache_dir=qp_cache_dir(), horizon_steps=task["steps"],
                       adaptive_max=int(ctl.get("adaptive_max", 0)) or None,
                       rho=float(ctl.get("rho", 1e-2)), tail_steps=int(ctl.get("tail_steps", 0)),
                       schedule_copies=int(ctl.get("schedule_copies", 0)) or None)
