@@ -56,6 +56,28 @@ def test_directory_in_a_keys_place_is_one_line(tmp_path: Path) -> None:
     assert len(errors) == 1 and "cgm.key" in errors[0], p.stderr[-2000:]
 
 
+def test_out_dir_locks_are_all_or_none_and_held_by_the_with_block(tmp_path: Path) -> None:
+    """``lock_out_dirs`` (aps-run's and aps-start's --out): a busy directory keeps none of the
+    others locked; the ``with`` block holds every lock, its end (a return too) drops them."""
+    from aps_bringup.rundir import OutDirBusy, OutDirLock, lock_out_dirs
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    held_b = lock_out_dirs([b])
+    with pytest.raises(OutDirBusy):
+        lock_out_dirs([a, b])
+    OutDirLock(a).release()  # a was not kept when b was refused
+    held_b.release()
+
+    def hold_and_return() -> str:
+        with lock_out_dirs([a, b]):
+            for d in (a, b):
+                with pytest.raises(OutDirBusy):
+                    OutDirLock(d)
+            return "done"
+    assert hold_and_return() == "done"
+    lock_out_dirs([a, b]).release()  # both free again
+
+
 # ----- a run's processes and files: signals, modes, keys kept on request ---------------------
 
 class LiveRun:

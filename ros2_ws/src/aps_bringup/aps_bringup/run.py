@@ -232,6 +232,23 @@ def run_config(args: argparse.Namespace, schedule: list[int], policy: str | None
                      connect_timeout_s=600.0 if args.viz_wait_clients else 60.0)
 
 
+def report_interrupted(prog: str, summary: dict, steps: int, out: Path) -> None:
+    """The stderr line of a run that SIGINT/SIGTERM ended early (``aps-run``, ``aps-start``)."""
+    print(f"{prog}: interrupted by {summary['interrupted_by']} at step "
+          f"{summary['steps_completed']} of {steps}; summary: {out / 'summary.json'}",
+          file=sys.stderr)
+
+
+def print_results(runs: dict[str, dict], main: str, out: Path) -> None:
+    """What a finished run prints: the table of ``runs``, then where the summary of the
+    ``main`` policy (in ``out``) and its bag are."""
+    print_table(runs)
+    print(f"summary: {out / 'summary.json'}")
+    if "bag_dir" in runs[main]:
+        print(f"bag: {runs[main]['bag_dir']} (messages lost: "
+              f"{runs[main]['bag_messages_lost']})")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-run``."""
     args = build_parser().parse_args(argv)
@@ -252,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, HarnessError) as exc:  # ConfigError, OutDirBusy...: one line
             print(f"aps-run: error: {exc}", file=sys.stderr)
             return 2
-        try:
+        with locks:
             results: dict[str, dict] = {}
             for pol in policies:
                 cfg = run_config(args, schedule, pol, outs[pol])
@@ -262,19 +279,9 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"aps-run: error: {exc}", file=sys.stderr)
                     return 1
                 if results[pol]["interrupted"]:
-                    print(f"aps-run: interrupted by {results[pol]['interrupted_by']} at step "
-                          f"{results[pol]['steps_completed']} of {args.steps}; summary: "
-                          f"{outs[pol] / 'summary.json'}", file=sys.stderr)
+                    report_interrupted("aps-run", results[pol], args.steps, outs[pol])
                     return stop.exit_code
-        finally:
-            for lk in locks:
-                lk.release()
-    print_table(results)
-    main_summary = results[args.policy]
-    print(f"summary: {Path(main_summary['out_dir']) / 'summary.json'}")
-    if "bag_dir" in main_summary:
-        print(f"bag: {main_summary['bag_dir']} (messages lost: "
-              f"{main_summary['bag_messages_lost']})")
+    print_results(results, args.policy, Path(results[args.policy]["out_dir"]))
     failed = failed_nodes(results)
     if failed:  # a node that crashed or was cut at its stop: the run's files may lack its part
         print(f"aps-run: error: {failed}", file=sys.stderr)

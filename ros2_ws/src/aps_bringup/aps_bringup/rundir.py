@@ -18,7 +18,7 @@ from pathlib import Path
 from .config import HarnessError
 from .private_files import open_private_log, write_private
 
-__all__ = ["OutDirBusy", "OutDirLock", "lock_out_dirs", "make_private_dir",
+__all__ = ["OutDirBusy", "OutDirLock", "OutDirLocks", "lock_out_dirs", "make_private_dir",
            "open_private_log", "write_private"]
 
 LOCK_NAME = ".aps-run.lock"
@@ -81,9 +81,29 @@ class OutDirLock:
             self._fd = None
 
 
-def lock_out_dirs(dirs: list[Path]) -> list[OutDirLock]:
+class OutDirLocks:
+    """The locks of a run's output directories, held until :meth:`release` or the end of a
+    ``with`` block (also on an exception or a return inside it)."""
+
+    def __init__(self, locks: list[OutDirLock]) -> None:
+        self.locks = locks
+
+    def release(self) -> None:
+        """Drop every lock."""
+        for lk in self.locks:
+            lk.release()
+
+    def __enter__(self) -> OutDirLocks:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def lock_out_dirs(dirs: list[Path]) -> OutDirLocks:
     """Make each of ``dirs`` private and lock it (all or none: raises HarnessError or
-    :class:`OutDirBusy`, releasing what it took)."""
+    :class:`OutDirBusy`, releasing what it took). Taken before the ``with`` block, so
+    that a caller tells a busy ``--out`` (a bad input) from a failure of the run."""
     locks: list[OutDirLock] = []
     try:
         for d in dirs:
@@ -93,4 +113,4 @@ def lock_out_dirs(dirs: list[Path]) -> list[OutDirLock]:
         for lk in locks:
             lk.release()
         raise
-    return locks
+    return OutDirLocks(locks)

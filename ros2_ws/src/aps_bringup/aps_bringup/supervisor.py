@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
             locks = lock_out_dirs([out])
         except HarnessError as exc:
             return _error(str(exc))
-        try:
+        with locks:
             if args.keygen:
                 try:
                     create_key_files(keys)
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
                                   "they start (aps-start --keygen, or ros2 launch aps_bringup "
                                   "graph.launch.py, writes them)")
             from .harness import run
-            from .run import print_table, progress
+            from .run import print_results, progress, report_interrupted
 
             try:
                 summary = run(cfg, on_step=progress(cfg.policy), launched=True, stop=stop)
@@ -92,17 +92,9 @@ def main(argv: list[str] | None = None) -> int:
                 if not cfg.keep_keys:
                     remove_key_files(keys)
             if summary["interrupted"]:
-                print(f"aps-start: interrupted by {summary['interrupted_by']} at step "
-                      f"{summary['steps_completed']} of {cfg.steps}; summary: "
-                      f"{out / 'summary.json'}", file=sys.stderr)
+                report_interrupted("aps-start", summary, cfg.steps, out)
                 return stop.exit_code
-        finally:
-            for lk in locks:
-                lk.release()
-    print_table({cfg.policy: summary})
-    print(f"summary: {out / 'summary.json'}")
-    if "bag_dir" in summary:
-        print(f"bag: {summary['bag_dir']} (messages lost: {summary['bag_messages_lost']})")
+    print_results({cfg.policy: summary}, cfg.policy, out)
     return 0
 
 
