@@ -21,10 +21,10 @@ from pathlib import Path
 import pytest
 import rclpy
 import yaml
+from aps_bringup.lifecycle import carried_out, change_request
 from aps_bringup.processes import DomainLease, ros_env
 from aps_common.lifecycle import CONFIGURE_FAILED
 from aps_common.topics import PUMP_DELIVERY, SCHEDULE
-from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.executors import SingleThreadedExecutor
 
@@ -34,12 +34,6 @@ WAIT_S = 120.0
 #: How long a call waits for its reply before it is checked and, if not carried out, sent again.
 REPLY_S = 5.0
 KEY_HEX = "00112233445566778899aabbccddeeff" * 2
-TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
-               "activate": Transition.TRANSITION_ACTIVATE,
-               "deactivate": Transition.TRANSITION_DEACTIVATE,
-               "cleanup": Transition.TRANSITION_CLEANUP}
-AFTER = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
-         "cleanup": "unconfigured"}
 
 
 class ManagedProcess:
@@ -93,13 +87,12 @@ class ManagedProcess:
     def change(self, transition: str) -> bool:
         """``ros2 lifecycle set``: whether the transition succeeded (a lost reply: the node's
         state tells, and a request the node did not carry out is sent again)."""
-        req = ChangeState.Request()
-        req.transition.id = TRANSITIONS[transition]
+        req = change_request(transition)
         before = self.state()
 
         def resend():
             now = self.state()
-            if now == AFTER[transition]:
+            if carried_out(transition, now):
                 return ChangeState.Response(success=True)
             assert now == before, (transition, before, now)
             return None

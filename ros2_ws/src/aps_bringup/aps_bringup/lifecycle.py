@@ -47,6 +47,19 @@ RETRY_S = 1.0
 SETTLE_RETRY_S = 0.25
 
 
+def change_request(transition: str) -> ChangeState.Request:
+    """The ``change_state`` request of ``transition`` (a key of :data:`TRANSITIONS`)."""
+    req = ChangeState.Request()
+    req.transition.id = TRANSITIONS[transition]
+    return req
+
+
+def carried_out(transition: str, label: str) -> bool:
+    """Whether a node in state ``label`` has carried out ``transition`` (how an unanswered
+    request is checked against ``get_state``)."""
+    return label == AFTER[transition]
+
+
 class LifecycleError(RuntimeError):
     """A transition was refused or did not complete in time."""
 
@@ -69,9 +82,7 @@ class Supervisor:
         self._pending: tuple | None = None
 
     def _request(self, name: str, transition: str) -> Any:
-        req = ChangeState.Request()
-        req.transition.id = TRANSITIONS[transition]
-        return self.clients[name].call_async(req)
+        return self.clients[name].call_async(change_request(transition))
 
     def _record(self, name: str, transition: str, ok: bool) -> None:
         self.log.append({"node": name, "transition": transition, "success": ok,
@@ -151,7 +162,7 @@ class Supervisor:
         if fut.done():
             p[3] = bool(fut.result().success)
         elif probe is not None and probe.done():
-            if probe.result().current_state.label == AFTER[transition]:
+            if carried_out(transition, probe.result().current_state.label):
                 p[3] = True  # carried out; the reply was lost
             else:  # not received (or its refusal's reply lost): send again
                 p[:3] = [self._request(name, transition), now, None]
@@ -195,7 +206,7 @@ class Supervisor:
             return
         if probe is not None and probe.done():
             label = probe.result().current_state.label
-            if label == AFTER[transition]:  # carried out; the reply was lost
+            if carried_out(transition, label):  # the reply was lost
                 self._queue.pop(0)
                 self._pending = None
                 self._record(name, transition, True)

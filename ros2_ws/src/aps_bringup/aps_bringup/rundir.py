@@ -14,6 +14,7 @@ import contextlib
 import fcntl
 import os
 from pathlib import Path
+from typing import Self
 
 from .config import HarnessError
 from .private_files import open_private_log, write_private
@@ -93,7 +94,7 @@ class OutDirLocks:
         for lk in self.locks:
             lk.release()
 
-    def __enter__(self) -> OutDirLocks:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
