@@ -143,24 +143,16 @@ def _table(designs: Path) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``aps-design``."""
-    from aps_plant.patient import patient_names
+    from aps_plant.patient import select_patients
 
     args = build_parser().parse_args(argv)
     if args.cmd == "table":
         return _table(Path(args.designs))
-    names = patient_names()
-    sel: list[str] = []
-    for item in [s.strip() for s in args.patient.split(",") if s.strip()]:
-        if item == "all":
-            sel += names
-        elif item in ("adolescent", "adult", "child"):
-            sel += [n for n in names if n.startswith(item + "#")]
-        elif item in names:
-            sel.append(item)
-        else:
-            print(f"aps-design: error: --patient: unknown patient {item!r}", file=sys.stderr)
-            return 2
-    sel = list(dict.fromkeys(sel))
+    try:
+        sel = select_patients(args.patient, "--patient")
+    except ValueError as exc:
+        print(f"aps-design: error: {exc}", file=sys.stderr)
+        return 2
     try:
         lo, hi = (float(v) for v in args.band.split(","))
         if not 0 < lo < hi:
