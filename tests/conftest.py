@@ -174,3 +174,19 @@ def assert_all_gone(mark: str, since: float) -> None:
             raise AssertionError(f"{len(left)} process(es) of the run left {GONE_S:g} s after "
                                  f"its end: {left}")
         time.sleep(0.05)  # polling /proc
+
+
+def end_run(proc: subprocess.Popen, sig: int, mark: str) -> None:
+    """Send ``sig`` to ``proc`` (the process the test started for the run), let it end (30 s)
+    and :func:`assert_all_gone`: every process of the run, whatever became of its parent."""
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    assert_all_gone(mark, time.monotonic())
+
+
+def reap(proc: subprocess.Popen) -> None:
+    """Kill ``proc`` if a failed test left it running, and wait for it (the ``finally`` of a
+    test that started a run)."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(timeout=10)

@@ -23,7 +23,16 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import MARK, NODE_MODULES, assert_all_gone, cpu_s, nodes_of, run_processes
+from conftest import (
+    MARK,
+    NODE_MODULES,
+    assert_all_gone,
+    cpu_s,
+    end_run,
+    nodes_of,
+    reap,
+    run_processes,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 APS_RUN = str(Path(sys.executable).with_name("aps-run"))
@@ -112,12 +121,9 @@ def test_no_process_outlives_aps_run_ended_mid_run(tmp_path, sig, composed) -> N
         if not composed:
             nodes = nodes_of(run_processes(mark))
             assert set(nodes) == set(NODE_MODULES), nodes  # the test sees every node
-        p.send_signal(getattr(signal, sig))
-        p.wait(timeout=30)
-        assert_all_gone(mark, time.monotonic())
+        end_run(p, getattr(signal, sig), mark)
     finally:
-        if p.poll() is None:
-            p.kill()
+        reap(p)
 
 
 @pytest.mark.parametrize("end", ["SIGKILL", "timeout"])
@@ -146,5 +152,4 @@ def test_no_process_outlives_aps_run_while_its_nodes_spin(tmp_path, end) -> None
             assert p.wait(timeout=30) == 124, err.text[-1500:]
         assert_all_gone(mark, time.monotonic())
     finally:
-        if p.poll() is None:
-            p.kill()
+        reap(p)

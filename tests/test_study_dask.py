@@ -17,7 +17,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import uuid
 from pathlib import Path
 
@@ -25,7 +24,7 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 from aps_study.store import Dataset, is_run_column
-from conftest import MARK, ROOT, assert_all_gone, nodes_of, run_processes, wait_until
+from conftest import MARK, ROOT, end_run, nodes_of, reap, run_processes, wait_until
 from dask_gate import Gate
 
 BIN = Path(sys.executable).parent
@@ -267,13 +266,9 @@ def test_killed_study_leaves_no_graph_task_process(tmp_path, sig):
                 "aps_pump.pump_node"}
         wait_until(lambda: want <= set(nodes_of(run_processes(mark))),
                    "the graph tasks' nodes", TIMEOUT_S, proc=client)
-        client.send_signal(getattr(signal, sig))
-        client.wait(timeout=30)
-        assert_all_gone(mark, time.monotonic())
+        end_run(client, getattr(signal, sig), mark)
     finally:
-        if client.poll() is None:
-            client.kill()
-            client.wait(timeout=10)
+        reap(client)
 
 
 BAD = [
