@@ -33,7 +33,6 @@ samples), CV (%). Exit codes: 0 ok, 2 bad input.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import sys
@@ -42,7 +41,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import write_bar_figures
+from .figures import pyplot, save, write_bar_figures
+from .frontend import (
+    cell,
+    comma_list,
+    command_line,
+    file_stem,
+    medians,
+    runs,
+    trace_name,
+    versions,
+    write_csv,
+)
 from .paired import by_patient
 from .paired import table as paired_table
 from .paths import repo_root
@@ -65,6 +75,8 @@ COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct"
 OUTCOMES = ("tir_70_180_pct", "below_70_pct", "below_54_pct", "above_250_pct",
             "transmissions")
 STEPS_PER_DAY = 288
+#: The packages whose versions study.json records.
+VERSIONS = ("simglucose", "numpy", "scipy", "clarabel", "highspy")
 
 
 def valid_policy(policy: str) -> bool:
@@ -240,40 +252,17 @@ def run_one(design_file: str, scenario_file: str, policy: str, steps: int, seed:
 
 # ----- tables ---------------------------------------------------------------------------------
 
-def medians(rows: list[dict], policies: list[str]) -> dict:
-    """Median over patients of every numeric column, per policy (over the patients that have
-    a value: a detection delay is None without a low; None if no patient has one)."""
-    out: dict = {}
-    for p in policies:
-        out[p] = {}
-        for c in COLUMNS[2:]:
-            v = [r[c] for r in rows if r["policy"] == p and r.get(c) is not None]
-            out[p][c] = float(np.median(v)) if v else None
-    return out
-
-
 def paired(rows: list[dict], policies: list[str], base: str) -> dict:
     """Per policy: median over patients of (policy - base), and patients worse/better."""
     return by_patient(rows, policies, base, OUTCOMES)
 
 
-def _f(v) -> str:
-    if v is None:
-        return "-"
-    return f"{v:.1f}" if isinstance(v, float) else str(v)
-
-
 def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -> dict:
     """study.csv, study.md; returns the medians and paired differences."""
-    med = medians(rows, policies)
-    pair = {b: paired(rows, policies, b) for b in ("periodic", "bb", "oref1")}
-    with open(out / "study.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for r in rows:
-            w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else
-                        ("" if r[c] is None else r[c]) for c in COLUMNS])
     cols = COLUMNS[2:]
+    med = medians(rows, policies, cols)
+    pair = {b: paired(rows, policies, b) for b in ("periodic", "bb", "oref1")}
+    write_csv(out / "study.csv", COLUMNS, rows)
     meals = (f"announced (carb error ±{meta['carb_error']:.0%})" if meta["announce"]
              else "unannounced")
     L = [f"# Study: {meta['n_patients']} patients x {meta['days']:g} days, meals {meals}",
@@ -281,14 +270,14 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
               "Glucose metrics on simglucose's BG, all samples; medians over patients."), "",
          "| policy | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
     for p in policies:
-        L.append(f"| {p} | " + " | ".join(_f(med[p][c]) for c in cols) + " |")
+        L.append(f"| {p} | " + " | ".join(cell(med[p][c]) for c in cols) + " |")
     for base, pr in pair.items():
         if not pr:
             continue
         L += ["", (f"## Paired with {base} (median over patients of policy - {base}; "
                    "patients worse/better)"), "", *paired_table(pr)]
     L += ["", "## Per patient", "", "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    L += ["| " + " | ".join(_f(r[c]) for c in COLUMNS) + " |" for r in rows]
+    L += ["| " + " | ".join(cell(r[c]) for c in COLUMNS) + " |" for r in rows]
     L += ["", f"Reproduce: `{meta['command']}`", ""]
     (out / "study.md").write_text("\n".join(L))
     return {"medians": med, "paired": pair}
@@ -296,13 +285,8 @@ def write_tables(out: Path, rows: list[dict], policies: list[str], meta: dict) -
 
 def write_figures(out: Path, rows: list[dict], bgs: dict, policies: list[str]) -> None:
     """fig_tir.png (per patient), fig_transmissions.png, fig_glucose.png (median day)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     write_bar_figures(out, rows, policies)
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = pyplot().subplots(figsize=(9, 4))
     for p in policies:
         arr = np.array([b for (q, pol), b in bgs.items() if pol == p])
         if arr.size == 0:
@@ -315,24 +299,10 @@ def write_figures(out: Path, rows: list[dict], bgs: dict, policies: list[str]) -
     ax.set_xlabel("hour of day")
     ax.set_ylabel("median BG [mg/dL] (patients x days)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig_glucose.png", dpi=110)
-    plt.close(fig)
+    save(fig, out / "fig_glucose.png")
 
 
 # ----- command line ---------------------------------------------------------------------------
-
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {}
-    for pkg in ("simglucose", "numpy", "scipy", "clarabel", "highspy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "?"
-    return out
-
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``aps-study`` argument parser (default paths relative to the repository)."""
@@ -364,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     from aps_plant.patient import load_patient_scenario, select_patients
 
     args = build_parser().parse_args(argv)
-    policies = [s.strip() for s in args.policies.split(",") if s.strip()]
+    policies = comma_list(args.policies)
     try:
         bad = [p for p in policies if not valid_policy(p)]
         if bad or not policies:
@@ -381,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
             ClinicalSettings(**settings)
         except (json.JSONDecodeError, TypeError) as exc:
             raise ConfigError("--settings", f"not valid ClinicalSettings JSON ({exc})") from None
-        files = {p: Path(args.designs) / (p.replace("#", "") + ".yaml") for p in patients}
+        files = {p: Path(args.designs) / (file_stem(p) + ".yaml") for p in patients}
         missing = [str(f) for f in files.values() if not f.is_file()]
         if missing:
             raise ConfigError("--designs", f"no design file {missing[0]} (run aps-design "
@@ -394,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
     steps = round(args.days * STEPS_PER_DAY)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(p, pol) for p in patients for pol in policies]
+    jobs = runs(patients, policies)
     t0 = time.monotonic()
     from aps_controller.oref_worker import OrefWorkerError
 
@@ -414,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.traces:
         (out / "traces").mkdir(exist_ok=True)
         for (p, pol) in jobs:
-            (out / "traces" / f"{p.replace('#', '')}_{pol}.json").write_text(
+            (out / "traces" / trace_name(p, pol)).write_text(
                 json.dumps(res[(p, pol)]["trace"]))
     tim = {k: float(sum(res[j]["timing"][k] for j in jobs))
            for k in ("setup_s", "ode_s", "decision_s", "estimator_s")}
@@ -431,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
                               "wall_p99_ms": float(np.percentile(dw, 99) * 1e3),
                               "cpu_median_ms": float(np.median(ds) * 1e3),
                               "cpu_p99_ms": float(np.percentile(ds, 99) * 1e3)}
-    meta = {"command": "aps-study " + " ".join(argv if argv is not None else sys.argv[1:]),
+    meta = {"command": command_line("aps-study", argv, sys.argv),
             "scenario": Path(args.scenario).name, "designs": Path(args.designs).name,
             "seed": seed, "days": steps / STEPS_PER_DAY, "announce": announce,
             "settings": settings,
@@ -449,7 +419,7 @@ def main(argv: list[str] | None = None) -> int:
                             # decisions whose DAQP solve failed and Clarabel's was used
                             "solver_fallbacks": int(sum(res[j]["timing"]["solver_fallbacks"]
                                                         for j in jobs))},
-            "cpu_count": os.cpu_count(), "versions": _versions()}
+            "cpu_count": os.cpu_count(), "versions": versions(VERSIONS)}
     ot = [x for j in jobs for x in res[j]["timing"].get("oref_decision_s", [])]
     if ot:  # OpenAPS decisions (the Node worker's round trip), apart from ours
         meta["oref_decision_ms"] = {"n": len(ot), "median": float(np.median(ot) * 1e3),

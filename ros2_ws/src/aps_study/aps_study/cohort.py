@@ -20,7 +20,6 @@ Exit codes: 0 ok, 2 bad input.
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
 import json
 import os
@@ -31,7 +30,8 @@ from pathlib import Path
 import numpy as np
 from aps_common.glycemia import consensus_metrics
 
-from .figures import write_bar_figures
+from .figures import pyplot, save, write_bar_figures
+from .frontend import cell, comma_list, command_line, medians, runs, trace_name, versions, write_csv
 from .paired import by_patient
 from .paired import table as paired_table
 
@@ -46,6 +46,8 @@ COLUMNS = ("patient", "policy", "tir_70_180_pct", "below_70_pct", "below_54_pct"
 MEDIAN_COLUMNS = COLUMNS[2:]
 #: The linear model's state box is ±30 mg/dL around 110: CGM outside [80, 140] leaves it.
 BAND_MG_DL = 30.0
+#: The packages whose versions cohort.json records.
+VERSIONS = ("simglucose", "numpy", "scipy", "cvxpy", "clarabel", "pandas")
 
 
 # ----- one run --------------------------------------------------------------------------------
@@ -141,30 +143,12 @@ def paired(rows: list[dict], policies: list[str], base: str = "periodic") -> dic
                                              "transmissions"))
 
 
-def medians(rows: list[dict], policies: list[str]) -> dict[str, dict[str, float]]:
-    """Per policy, the median over patients of every numeric column."""
-    out = {}
-    for pol in policies:
-        sel = [r for r in rows if r["policy"] == pol]
-        out[pol] = {c: float(np.median([r[c] for r in sel])) for c in MEDIAN_COLUMNS}
-    return out
-
-
 # ----- output ---------------------------------------------------------------------------------
-
-def _fmt(v) -> str:
-    return f"{v:.1f}" if isinstance(v, float) else str(v)
-
 
 def write_tables(out: Path, rows: list[dict], med: dict, policies: list[str], meta: dict) -> None:
     """cohort.csv and cohort.md."""
-    with open(out / "cohort.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for r in rows:
-            w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in COLUMNS])
-        for pol in policies:
-            w.writerow(["median", pol] + [f"{med[pol][c]:.4f}" for c in MEDIAN_COLUMNS])
+    write_csv(out / "cohort.csv", COLUMNS,
+              [*rows, *({"patient": "median", "policy": pol, **med[pol]} for pol in policies)])
     steps = meta["steps"]
     title = (f"# Cohort: {len(rows) // max(len(policies), 1)} virtual patients x "
              f"{len(policies)} policies, {steps} steps ({steps * 5 / 60:g} h) each")
@@ -183,7 +167,7 @@ def write_tables(out: Path, rows: list[dict], med: dict, policies: list[str], me
     lines += ["| policy | " + " | ".join(MEDIAN_COLUMNS) + " |",
               "|---|" + "---|" * len(MEDIAN_COLUMNS)]
     for pol in policies:
-        lines.append(f"| {pol} | " + " | ".join(_fmt(med[pol][c]) for c in MEDIAN_COLUMNS)
+        lines.append(f"| {pol} | " + " | ".join(cell(med[pol][c]) for c in MEDIAN_COLUMNS)
                      + " |")
     pair = paired(rows, policies)
     if pair:
@@ -214,20 +198,15 @@ def write_tables(out: Path, rows: list[dict], med: dict, policies: list[str], me
     lines += ["", "## Per patient", "", "| " + " | ".join(COLUMNS) + " |",
               "|" + "---|" * len(COLUMNS)]
     for r in rows:
-        lines.append("| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |")
+        lines.append("| " + " | ".join(cell(r[c]) for c in COLUMNS) + " |")
     lines += ["", f"Reproduce: `{meta['command']}`", ""]
     (out / "cohort.md").write_text("\n".join(lines))
 
 
 def write_figures(out: Path, traces: list[dict], rows: list[dict], policies: list[str]) -> None:
     """Per-patient TIR and transmissions, and the cohort's BG over time, per policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     write_bar_figures(out, rows, policies)
-    fig, axes = plt.subplots(len(policies), 1, figsize=(9, 2.6 * len(policies)), sharex=True,
+    fig, axes = pyplot().subplots(len(policies), 1, figsize=(9, 2.6 * len(policies)), sharex=True,
                              squeeze=False)
     for ax, pol in zip(axes[:, 0], policies):
         bg = np.array([t["bg"] for t in traces if t["policy"] == pol])
@@ -241,24 +220,10 @@ def write_figures(out: Path, traces: list[dict], rows: list[dict], policies: lis
         ax.set_ylabel(f"{pol}\nBG [mg/dL]")
     axes[0, 0].legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("hours")
-    fig.tight_layout()
-    fig.savefig(out / "fig_glucose.png", dpi=110)
-    plt.close(fig)
+    save(fig, out / "fig_glucose.png")
 
 
 # ----- command line ---------------------------------------------------------------------------
-
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {}
-    for pkg in ("simglucose", "numpy", "scipy", "cvxpy", "clarabel", "pandas"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "?"
-    return out
-
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``aps-cohort`` argument parser."""
@@ -290,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     from aps_plant.patient import load_patient_scenario, select_patients
 
     args = build_parser().parse_args(argv)
-    policies = [s.strip() for s in args.policies.split(",") if s.strip()]
+    policies = comma_list(args.policies)
     try:
         if args.steps < 1:
             raise ConfigError("--steps", "must be >= 1")
@@ -309,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     (out / "traces").mkdir(parents=True, exist_ok=True)
     seed = sc.seed if args.seed < 0 else args.seed
-    jobs = [(p, pol) for p in patients for pol in policies]
+    jobs = runs(patients, policies)
     config, scenario = str(Path(args.config).resolve()), str(Path(args.scenario).resolve())
     t0 = time.monotonic()
     from .client import map_local
@@ -323,13 +288,12 @@ def main(argv: list[str] | None = None) -> int:
     ordered = [results[j] for j in jobs]
     rows = [r["row"] for r in ordered]
     traces = [r["trace"] for r in ordered]
-    med = medians(rows, policies)
+    med = medians(rows, policies, MEDIAN_COLUMNS)
     for r in ordered:
         t = r["trace"]
-        name = f"{t['patient'].replace('#', '')}_{t['policy']}.json"
-        (out / "traces" / name).write_text(json.dumps(t))
+        (out / "traces" / trace_name(t["patient"], t["policy"])).write_text(json.dumps(t))
     meta = {
-        "command": "aps-cohort " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": command_line("aps-cohort", argv, sys.argv),
         "config": args.config, "scenario": args.scenario, "steps": args.steps, "seed": seed,
         "policies": policies, "patients": patients, "estimator": args.estimator,
         "max_basal_multiple": args.max_basal_multiple,
@@ -337,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
         "meals": traces[0]["meals"] if traces else [],
         "config_yaml": Path(args.config).read_text(), "scenario_yaml": sc.text,
         "mapping": {r["mapping"]["patient"]: r["mapping"] for r in ordered},
-        "versions": _versions(), "workers": args.workers, "wall_s": round(wall, 3),
+        "versions": versions(VERSIONS), "workers": args.workers, "wall_s": round(wall, 3),
         "patient_days": len(jobs) * args.steps / 288.0, "cpu_count": os.cpu_count(),
     }
     write_tables(out, rows, med, policies, meta)

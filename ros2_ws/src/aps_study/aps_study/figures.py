@@ -7,13 +7,26 @@ from pathlib import Path
 import numpy as np
 
 
-def write_bar_figures(out: Path, rows: list[dict], policies: list[str]) -> None:
-    """fig_tir.png and fig_transmissions.png: one bar per patient and policy."""
+def pyplot():
+    """matplotlib's pyplot on the Agg back end (files only, no display)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def save(fig, path: Path) -> None:
+    """Lay ``fig`` out, write it to ``path`` (110 dpi) and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+
+
+def write_bar_figures(out: Path, rows: list[dict], policies: list[str]) -> None:
+    """fig_tir.png and fig_transmissions.png: one bar per patient and policy."""
+    plt = pyplot()
     patients = sorted({r["patient"] for r in rows})
     by = {(r["patient"], r["policy"]): r for r in rows}
     x = np.arange(len(patients))
@@ -28,6 +41,4 @@ def write_bar_figures(out: Path, rows: list[dict], policies: list[str]) -> None:
         ax.set_xticks(x, patients, rotation=70, fontsize=8)
         ax.set_ylabel(ylabel)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        save(fig, out / name)
