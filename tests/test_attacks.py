@@ -65,7 +65,8 @@ def test_a_signed_request_with_a_wrong_ack_does_not_advance_the_sequence() -> No
 
     def request(seq: int, ack: int, next_step: int) -> SimpleNamespace:
         m = SimpleNamespace(step=0, next_transmission_step=next_step, sequence=seq,
-                            acknowledged_sequence=ack)
+                            acknowledged_sequence=ack, tube_lower_mg_dl=[],
+                            tube_upper_mg_dl=[], stamp=SimpleNamespace(sec=0, nanosec=0))
         m.auth_tag = auth.sign(key, auth.request_content(m))
         return m
 
@@ -80,6 +81,86 @@ def test_a_signed_request_with_a_wrong_ack_does_not_advance_the_sequence() -> No
     forged.auth_tag = os.urandom(32)
     reason, authentic = accept_request(v, logic, forged, 0)
     assert not authentic and "unauthenticated" in reason
+
+
+def _guard_request(key: bytes, ack: int):
+    """A signed TransmissionRequest of step 0 with a 5-step guard tube (the real message)."""
+    from aps_msgs.msg import TransmissionRequest
+    from builtin_interfaces.msg import Time
+
+    m = TransmissionRequest(
+        stamp=Time(sec=0, nanosec=0), step=0, next_transmission_step=6, sequence=3,
+        acknowledged_sequence=ack, tube_lower_mg_dl=[105.0, 106.0, float("nan"), 104.0, 103.0],
+        tube_upper_mg_dl=[180.0, 181.0, float("nan"), 179.0, 178.0])
+    m.auth_tag = list(auth.sign(key, auth.request_content(m)))
+    return m
+
+
+def test_the_request_tag_covers_every_field_the_tube_included() -> None:
+    """Issue 21 item 3: the guard's tube is signed with the request. Each field of
+    TransmissionRequest but the tag, changed after signing, makes the tag fail (a field the
+    signed bytes left out would not)."""
+    import copy
+
+    key = os.urandom(32)
+    m = _guard_request(key, 0)
+    tag = bytes(m.auth_tag)
+    assert auth.verify(key, auth.request_content(m), tag)
+    changes = {
+        "builtin_interfaces/Time": [lambda v: setattr(v, "sec", v.sec + 1),
+                                    lambda v: setattr(v, "nanosec", v.nanosec + 1)],
+        "int64": [lambda v: v + 1],
+        "uint64": [lambda v: v + 1],
+        # a widened bound, a narrowed one, a bound dropped, a step added, NaN made a number
+        "sequence<double>": [lambda v: [v[0] - 50.0, *v[1:]], lambda v: [*v[:-1], v[-1] + 1e-9],
+                             lambda v: list(v[:-1]), lambda v: [*v, 150.0],
+                             lambda v: [*v[:2], 140.0, *v[3:]]],
+    }
+    fields = {f: t for f, t in type(m).get_fields_and_field_types().items() if f != "auth_tag"}
+    assert {"tube_lower_mg_dl", "tube_upper_mg_dl"} <= set(fields)
+    for field, typ in fields.items():
+        assert typ in changes, f"no change written for {field}: {typ}"
+        for change in changes[typ]:
+            forged = copy.deepcopy(m)
+            v = getattr(forged, field)
+            new = change(v)
+            if new is not None:  # a value; None: changed in place (the stamp)
+                setattr(forged, field, new)
+            assert not auth.verify(key, auth.request_content(forged), tag), field
+
+
+def test_a_forged_tube_is_refused_and_the_genuine_one_taken() -> None:
+    """The CGM's side: a request whose tube was widened after signing (an attacker silencing
+    the guard) is refused as unauthenticated and leaves the CGM's tube and sleep unchanged; a
+    signed request with a malformed tube is the controller's but refused; the genuine one
+    sets the tube the CGM checks its samples against."""
+    import copy
+
+    from aps_cgm.cgm_node import accept_request
+    from aps_cgm.guard import GuardTube
+    from aps_cgm.sensor import CgmLogic
+
+    key = os.urandom(32)
+    v = auth.Verifier(key, window=12)
+    logic, guard = CgmLogic(max_sleep=6), GuardTube()
+    tx = logic.on_sample(0, 120.0)
+    genuine = _guard_request(key, tx.sequence)
+    forged = copy.deepcopy(genuine)
+    forged.tube_lower_mg_dl = [0.0] * 5
+    forged.tube_upper_mg_dl = [1000.0] * 5
+    reason, authentic = accept_request(v, logic, forged, 0, guard)
+    assert not authentic and reason.code == "unauthenticated"
+    assert guard.tube == {} and logic.awaiting_ack == tx.sequence and v.last_sequence == -1
+    bad = copy.deepcopy(genuine)
+    bad.tube_upper_mg_dl = list(bad.tube_upper_mg_dl)[:4]
+    bad.auth_tag = list(auth.sign(key, auth.request_content(bad)))
+    reason, authentic = accept_request(v, logic, bad, 0, guard)
+    assert authentic and reason.code == "malformed" and "5 lower and 4 upper" in reason
+    assert guard.tube == {} and logic.awaiting_ack == tx.sequence and v.last_sequence == -1
+    assert accept_request(v, logic, genuine, 0, guard) == (None, True)
+    assert logic.next_step == 6 and v.last_sequence == 3
+    assert [k for k in guard.tube] == [1, 2, 3, 4, 5]
+    assert guard.tube[1] == (105.0, 180.0) and guard.tube[5] == (103.0, 178.0)
 
 
 def test_realtime_step_follows_authentic_messages_and_the_wall_clock() -> None:

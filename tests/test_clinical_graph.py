@@ -138,3 +138,70 @@ def test_fixed_k_through_the_graph(tmp_path) -> None:
     assert sm["unguarded_band_exits"] == unguarded_band_exits(np.asarray(r["bg"]), tx) \
         == r["row"]["unguarded_band_exits"]
     assert sm["cgm_below_70_pct"] == pytest.approx(r["row"]["cgm_below_70_pct"])
+
+
+@pytest.mark.parametrize("policy", ["self-triggered+guard", "adaptive+guard"])
+def test_guard_through_the_graph(policy: str, tmp_path) -> None:
+    """Issue 21 item 3: ``aps-run --config designs/child009.yaml --policy POLICY``. The
+    controller sends each sleep's tube in its signed transmission request and the CGM node
+    transmits at once at a sample outside it: the same guard wakes (at the same steps), the
+    same transmissions and glucose as the in-process loop, where the guard is the CGM's side
+    within the process (aps-study's run; child009's first 96 steps have wakes and sleeps of
+    α and, for adaptive, of 12 steps). The tubes in the bag's requests are the study's."""
+    from aps_common.topics import SAFETY_EVENTS, TRANSMISSION_REQUEST
+    from aps_msgs.msg import SafetyEvent
+    from aps_study.clinical import run_one
+
+    design, steps = ROOT / "designs" / "child009.yaml", 96
+    proc = subprocess.run(
+        [sys.executable, "-m", "aps_bringup.run", "--config", str(design), "--scenario",
+         str(SCENARIO), "--policy", policy, "--steps", str(steps), "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    trace = json.loads((tmp_path / "trace.json").read_text())
+    r = run_one(str(design), str(SCENARIO), policy, steps, 1, True, traces=True)
+    woken = r["trace"]["guard_wake_steps"]
+    assert summary["guard_wakes"] == r["row"]["guard_wakes"] == len(woken) > 0
+    assert trace["transmissions"] == r["trace"]["transmissions"]
+    assert summary["transmissions"] == r["row"]["transmissions"] < steps / 3
+    assert np.max(np.abs(np.asarray(trace["glucose"]) - np.asarray(r["bg"]))) < 1e-6
+    gaps = {b - a for a, b in itertools.pairwise(trace["transmissions"])}
+    assert max(gaps) == (12 if policy.startswith("adaptive") else 6)
+    assert summary["safety_events_by_kind"].get("SLEEP_REFUSED", 0) == 0
+    bag = BagReader(tmp_path / "bag")
+    requests, wakes = [], []
+    for m, d in bag.decoded([TRANSMISSION_REQUEST, SAFETY_EVENTS]):
+        if m.topic == TRANSMISSION_REQUEST:
+            requests.append(d)
+        elif d.kind == SafetyEvent.GUARD_WAKE:
+            assert d.source_node == "cgm"
+            wakes.append(d.step)
+    assert wakes == woken
+    # The tube in force at each step, as the CGM held it: each request's tube replaces the
+    # steps it covers (the study's trace records it the same way).
+    held: dict[int, tuple[float, float]] = {}
+    for q in sorted(requests, key=lambda q: q.sequence):
+        assert len(q.tube_lower_mg_dl) == len(q.tube_upper_mg_dl) == \
+            q.next_transmission_step - q.step - 1
+        held.update({q.step + 1 + i: (lo, hi) for i, (lo, hi) in
+                     enumerate(zip(q.tube_lower_mg_dl, q.tube_upper_mg_dl))})
+    want = {k: (lo, hi) for k, lo, hi in r["trace"]["tube"]}
+    assert sorted(held) == sorted(want) and len(want) > steps / 2
+    got, exp = np.array([held[k] for k in sorted(want)]), np.array([want[k] for k in sorted(want)])
+    # 1e-6 mg/dL: the delivered temp basal's U/h round trip (see above) moves e by an ulp.
+    assert np.array_equal(np.isnan(got), np.isnan(exp))
+    assert np.nanmax(np.abs(got - exp)) < 1e-6
+
+
+@pytest.mark.parametrize("policy", ["self-triggered+guard", "adaptive+guard"])
+def test_paper_runs_refuse_the_guard(policy: str, tmp_path) -> None:
+    """The guard's tube is a patient design's (the clinical loop's C∞ on the CGM): the paper's
+    model refuses it in one line, exit 2."""
+    proc = subprocess.run([sys.executable, "-m", "aps_bringup.run", "--policy", policy,
+                           "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                          check=False, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert policy in lines[0] and "design file" in lines[0]

@@ -81,6 +81,8 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "next_transmission_step": "int64",
         "sequence": "uint64",
         "acknowledged_sequence": "uint64",
+        "tube_lower_mg_dl": "sequence<double>",
+        "tube_upper_mg_dl": "sequence<double>",
         "auth_tag": "sequence<uint8>",
     },
     "PumpDelivery": {
@@ -154,6 +156,7 @@ EXPECTED_CONSTANTS: dict[str, dict[str, int]] = {
         "INPUT_CLIPPED": 4,
         "INFEASIBLE": 5,
         "SLEEP_REFUSED": 6,
+        "GUARD_WAKE": 7,
         "CODE_NONE": 0,
         "CODE_UNAUTHENTICATED": 1,
         "CODE_NON_FINITE": 2,

@@ -148,6 +148,66 @@ def test_guard_tube_wakes_once_per_exit() -> None:
     assert not g.leaves(21, 10.0)           # the tube is spent after a wake
 
 
+def test_request_tube_is_checked_before_it_is_taken() -> None:
+    from aps_cgm.guard import tube_of_request
+
+    nan = float("nan")
+    got = tube_of_request(10, 13, [80.0, nan], [200.0, nan])
+    assert got[0] == (80.0, 200.0) and all(np.isnan(got[1]))
+    assert tube_of_request(10, 11, [], []) == []            # a one-step sleep: no tube
+    for lower, upper, needle in [([80.0], [200.0, 190.0], "1 lower and 2 upper"),
+                                 ([80.0] * 3, [200.0] * 3, "3 steps for a sleep of 2"),
+                                 ([120.0], [110.0], "[120.0, 110.0] of step 11"),
+                                 ([nan], [110.0], "of step 11")]:
+        reason = tube_of_request(10, 13, lower, upper)
+        assert reason.code == "malformed" and needle in str(reason)
+
+
+def test_cgm_transmits_at_the_sample_that_leaves_the_tube() -> None:
+    """The CGM node's guard (aps_cgm.guard with aps_cgm.sensor, no ROS): asleep, a sample in
+    its interval changes nothing, one outside it transmits at that step (counted once); a
+    sample the CGM transmits anyway (the requested step, a meal wake, a retry) is not a
+    wake; a transmission ends the tube."""
+    from aps_cgm.guard import GuardTube, wake_if_outside
+    from aps_cgm.sensor import CgmLogic
+
+    logic, guard = CgmLogic(max_sleep=6), GuardTube()
+
+    def sample(t: int, g: float):
+        left = wake_if_outside(guard, logic, t, g)
+        tx = logic.on_sample(t, g)
+        if tx is not None:
+            guard.clear()
+        return left, tx
+
+    _, tx = sample(0, 120.0)
+    assert logic.on_request(tx.sequence, 6) is None
+    guard.set(1, [(100.0, 150.0)] * 5)
+    assert sample(1, 149.0) == (None, None) and sample(2, 100.0) == (None, None)
+    left, tx = sample(3, 151.0)
+    assert left == (100.0, 150.0) and tx is not None and tx.step == 3 and not tx.retry
+    assert guard.wakes == 1 and guard.tube == {}
+    assert [s.step for s in tx.samples] == [1, 2, 3]        # the sleep's samples, backfilled
+    # No acknowledgment yet: the retry at 4 is no wake, whatever the old tube said.
+    guard.set(4, [(100.0, 150.0)])
+    left, tx = sample(4, 300.0)
+    assert left is None and tx.retry and guard.wakes == 1
+    assert logic.on_request(tx.sequence, 7) is None
+    guard.set(5, [(100.0, 150.0), (100.0, 150.0)])
+    assert logic.wake(6)                                    # a meal announced for step 6
+    assert sample(5, 120.0) == (None, None)
+    left, tx = sample(6, 300.0)                             # due anyway: not the guard's
+    assert left is None and tx is not None and guard.wakes == 1
+    assert logic.on_request(tx.sequence, 9) is None
+    guard.set(7, [(100.0, 150.0), (100.0, 150.0)])
+    left, tx = sample(7, 99.0)                              # below the tube wakes too
+    assert left == (100.0, 150.0) and tx.step == 7 and guard.wakes == 2
+    restored = GuardTube()
+    guard.set(8, [(1.0, 2.0)])
+    restored.restore(json.loads(json.dumps(guard.snapshot())))
+    assert restored.tube == guard.tube and restored.wakes == 2
+
+
 def _guarded(policy: str = "self-triggered+guard", f: Path | None = None):
     from aps_common.pump_model import PumpModel
     from aps_controller.clinical_loop import ClinicalLoop

@@ -139,6 +139,7 @@ class Monitor:
         self.rejected: Counter = Counter()
         self.rejected_by_link: Counter = Counter()  # (source node, topic) of rejections
         self.bolus_limited: Counter = Counter()  # by node
+        self.guard_wakes = 0  # the CGM's GUARD_WAKE events (aps_cgm.guard)
         self.estimates: dict[int, tuple[list[float], int]] = {}  # step -> (x̂, assumed)
         self._tx_samples: list[int] = []  # samples per CGM transmission
         # Loop latency as seen here: a transmission's arrival to that of the controller's
@@ -234,6 +235,8 @@ class Monitor:
                     self.rejected_by_link[(msg.source_node, msg.topic)] += 1
                 elif msg.kind == SafetyEvent.INPUT_CLIPPED and code == BOLUS_LIMITED:
                     self.bolus_limited[msg.source_node] += 1
+                elif msg.kind == SafetyEvent.GUARD_WAKE and msg.source_node == "cgm":
+                    self.guard_wakes += 1
             elif topic == TRANSMISSION_REQUEST:
                 from aps_common.auth import request_content
 

@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from aps_common.params import MAX_STEPS
-from aps_common.policy import CLINICAL_RUN_POLICIES, FIXED_POLICIES, OREF_POLICIES, PAPER_POLICIES
+from aps_common.policy import CLINICAL_RUN_POLICIES, PAPER_POLICIES
 from aps_offline.schedule import validate_schedule
 from aps_offline.system import ConfigError, load_system
 
@@ -39,6 +39,8 @@ POLICIES = PAPER_POLICIES
 #: Policies of a design file as --config (aps_common.policy): the clinical controller's and
 #: OpenAPS's oref0 / oref1 (aps_controller.oref_policy).
 CLINICAL_POLICIES = CLINICAL_RUN_POLICIES
+#: What --policy takes; the run's profile then refuses a policy its file does not take.
+POLICY_CHOICES = tuple(dict.fromkeys(POLICIES + CLINICAL_POLICIES))
 TABLE_KEYS = ("steps", "alpha", "transmissions", "periodic_transmissions", "reduction_percent",
               "min_gap", "max_gap", "state_violations_total", "fallback_steps", "safety_events",
               "unguaranteed_steps", "glucose_min_mg_dl", "glucose_max_mg_dl", "run_s", "wall_s")
@@ -94,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aps-run", description=__doc__.splitlines()[0])
     p.add_argument("--config", default="offline/configs/paper.yaml", help="system YAML file")
     p.add_argument("--scenario", default="scenarios/paper_day.yaml", help="meal scenario file")
-    p.add_argument("--policy", default=None, choices=POLICIES + FIXED_POLICIES + OREF_POLICIES,
+    p.add_argument("--policy", default=None, choices=POLICY_CHOICES,
                    help="default: the fault file's policy, else self-triggered")
     p.add_argument("--faults", default=None, help="fault file (scenarios/faults/*.yaml)")
     p.add_argument("--schedule", default="0,2,4,7,10",

@@ -164,6 +164,8 @@ def summary(mon: Any) -> dict:
         "glucose_metrics": consensus_metrics(glucose) if glucose else None,
         # a sleeping CGM judged (aps_common.sleep_metrics), on the patient's glucose
         "sleep_metrics": _sleep_metrics(mon, state_steps, glucose, tx_steps),
+        # transmissions the CGM-side guard caused: a sample outside the request's tube
+        "guard_wakes": mon.guard_wakes,
         "meal_announcements": len(mon.announced_carbs),
         "announced_carbs_g": sum(mon.announced_carbs),
         # forged announcements seen (not the announcer's) and the controller's

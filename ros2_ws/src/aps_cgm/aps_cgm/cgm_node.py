@@ -2,7 +2,9 @@
 
 It reads the sensor (the plant's ``cgm_mg_dl``, noise included) every step and sends, at a
 transmission, every sample since the last acknowledged one (:mod:`aps_cgm.sensor`). A meal
-announcement (``/meal/announcement``) wakes it for a transmission at the meal's step.
+announcement (``/meal/announcement``) wakes it for a transmission at the meal's step. A
+request's guard tube (policies ``...+guard``) wakes it at a sample outside the tube
+(:mod:`aps_cgm.guard`; a ``GUARD_WAKE`` safety event each).
 
 Parameters: ``system_file`` (sample time, and the design's α), ``steps``, ``mode``
 (``lockstep`` or ``realtime``), ``max_backfill`` (samples kept for backfill, default 288),
@@ -54,6 +56,7 @@ from aps_msgs.msg import (
 )
 from aps_offline.system import ConfigError, load_system
 
+from .guard import GuardTube, tube_of_request, wake_if_outside
 from .sensor import MAX_BACKFILL, CgmLogic, Transmission
 
 DEFAULTS = {"system_file": "", "steps": 288, "mode": "lockstep", "max_backfill": MAX_BACKFILL,
@@ -95,6 +98,8 @@ class CgmNode(GraphNode):
             max_sleep = load_design(p["system_file"]).alpha
         self.logic = CgmLogic(require_int(p, "max_backfill", 1), min(max_sleep, clinical))
         self.logic.restore(self.persisted.get("logic", {}))
+        self.guard = GuardTube()
+        self.guard.restore(self.persisted.get("guard", {}))
         self.key = require_key_file(p, "auth_key_file")
         peers = require_peer_keys(p, "peer_key_files", ("controller", "plant"),
                                   self.key is not None)
@@ -115,11 +120,12 @@ class CgmNode(GraphNode):
         # goes to the controller only; the CGM uses just the step).
         self.input(MEAL_ANNOUNCEMENT, MealAnnouncement, self._on_announcement)
         tx_energy = require_float(p, "tx_energy_mj", minimum=0.0)
-        self.enable_diagnostics(lambda: cgm_status(self.logic, self.t + 1, tx_energy),
-                                self.mode)
+        self.enable_diagnostics(lambda: cgm_status(self.logic, self.t + 1, tx_energy,
+                                                   self.guard.wakes), self.mode)
 
     def persist_extra(self) -> dict:
-        return {"logic": self.logic.snapshot(), "last_request_seq": self.requests.last_sequence,
+        return {"logic": self.logic.snapshot(), "guard": self.guard.snapshot(),
+                "last_request_seq": self.requests.last_sequence,
                 "last_announcement_seq": self.announcements.last_sequence}
 
     def _on_state(self, msg: PlantState) -> None:
@@ -153,7 +159,7 @@ class CgmNode(GraphNode):
         """A request from the controller; False (not the controller's: it must not advance
         the barrier) when unauthenticated, replayed or stale."""
         refused = self.logic.sleeps_refused
-        reason, authentic = accept_request(self.requests, self.logic, msg, self.t)
+        reason, authentic = accept_request(self.requests, self.logic, msg, self.t, self.guard)
         if reason is not None:
             if not authentic:
                 self.get_logger().warning(f"rejected request seq {msg.sequence}: {reason}")
@@ -167,8 +173,15 @@ class CgmNode(GraphNode):
         return True
 
     def _sample(self, t: int) -> None:
-        tx = self.logic.on_sample(t, self.samples.pop(t))
+        g = self.samples.pop(t)
+        left = wake_if_outside(self.guard, self.logic, t, g)
+        if left is not None:
+            self._event(t, SafetyEvent.GUARD_WAKE,
+                        f"sample {g:.1f} mg/dL of step {t} outside the guard's tube "
+                        f"[{left[0]:.1f}, {left[1]:.1f}]: transmitting now")
+        tx = self.logic.on_sample(t, g)
         if tx is not None:
+            self.guard.clear()
             self.publish(CGM_MEASUREMENT, measurement_message(tx, self.sample_time_min,
                                                               self.key))
         self.publish_sync(t)
@@ -185,14 +198,15 @@ class CgmNode(GraphNode):
             self.t += 1
 
 
-def accept_request(verifier: auth.Verifier, logic: CgmLogic, msg: Any,
-                   now: int) -> tuple[str | None, bool]:
+def accept_request(verifier: auth.Verifier, logic: CgmLogic, msg: Any, now: int,
+                   guard: GuardTube | None = None) -> tuple[str | None, bool]:
     """A transmission request (any object with its fields) at the CGM's step ``now``: (why it
     is refused or None, whether it is the controller's). Its sequence is recorded only when
     the CGM takes it: a signed request refused for its content (an acknowledgement of a
-    transmission other than the one awaited) is the controller's, but recording it would
-    make the controller's next genuine request look stale, and the CGM would transmit every
-    step from then on."""
+    transmission other than the one awaited, a malformed tube) is the controller's, but
+    recording it would make the controller's next genuine request look stale, and the CGM
+    would transmit every step from then on. A request taken sets ``guard``'s tube (empty:
+    no guard for this sleep)."""
     try:
         reason = verifier.check(lambda: auth.request_content(msg), bytes(msg.auth_tag),
                                 msg.sequence, msg.step, now, commit=False)
@@ -200,20 +214,28 @@ def accept_request(verifier: auth.Verifier, logic: CgmLogic, msg: Any,
         reason = Reason(f"malformed request: {exc}", "malformed")
     if reason is not None:
         return reason, False
+    tube = tube_of_request(msg.step, msg.next_transmission_step, msg.tube_lower_mg_dl,
+                           msg.tube_upper_mg_dl)
+    if isinstance(tube, Reason):
+        return tube, True
     reason = logic.on_request(msg.acknowledged_sequence, msg.next_transmission_step)
     if reason is None:
         verifier.commit(msg.sequence)
+        if guard is not None:
+            guard.set(int(msg.step) + 1, tube)
     return reason, True
 
 
-def cgm_status(logic: CgmLogic, steps_done: int, tx_energy_mj: float) -> list[Status]:
-    """The CGM's diagnostics: transmissions and samples sent, estimated battery use
-    (``tx_energy_mj`` per transmission) against a periodic CGM (one per step)."""
+def cgm_status(logic: CgmLogic, steps_done: int, tx_energy_mj: float,
+               guard_wakes: int = 0) -> list[Status]:
+    """The CGM's diagnostics: transmissions and samples sent, the guard's wakes, estimated
+    battery use (``tx_energy_mj`` per transmission) against a periodic CGM (one per step)."""
     used = logic.transmissions * tx_energy_mj
     return [Status("cgm: transmitter", OK,
                    f"{logic.transmissions} transmissions in {steps_done} steps",
                    {"transmissions": logic.transmissions, "samples_sent": logic.samples_sent,
                     "retries": logic.retries, "sleeps_refused": logic.sleeps_refused,
+                    "guard_wakes": guard_wakes,
                     "next_transmission_step": logic.next_step,
                     "energy_per_transmission_mJ": tx_energy_mj,
                     "battery_used_mJ": used,

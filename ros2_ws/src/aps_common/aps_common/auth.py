@@ -48,9 +48,16 @@ def measurement_bytes(step: int, samples: Sequence[tuple[int, float, int]],
 
 
 def request_bytes(step: int, next_transmission_step: int, sequence: int,
-                  acknowledged_sequence: int) -> bytes:
-    """Canonical bytes of a transmission request."""
-    return struct.pack("<qqQQ", step, next_transmission_step, sequence, acknowledged_sequence)
+                  acknowledged_sequence: int, tube_lower: Sequence[float] = (),
+                  tube_upper: Sequence[float] = (), stamp: tuple[int, int] = (0, 0)) -> bytes:
+    """Canonical bytes of a transmission request: its steps and counters, the guard's tube
+    (lower and upper bounds, each with its length: :mod:`aps_cgm.guard`) and the stamp
+    (sec, nanosec)."""
+    lo, hi = list(tube_lower), list(tube_upper)
+    return (struct.pack("<qqQQiI", step, next_transmission_step, sequence,
+                        acknowledged_sequence, *stamp)
+            + struct.pack(f"<I{len(lo)}d", len(lo), *lo)
+            + struct.pack(f"<I{len(hi)}d", len(hi), *hi))
 
 
 def delivery_bytes(step: int, inputs: Sequence[float], source: int, schedule_sequence: int,
@@ -78,9 +85,10 @@ def measurement_content(msg) -> bytes:
 
 
 def request_content(msg) -> bytes:
-    """What a TransmissionRequest's tag signs."""
+    """What a TransmissionRequest's tag signs: every field but the tag."""
     return request_bytes(msg.step, msg.next_transmission_step, msg.sequence,
-                         msg.acknowledged_sequence)
+                         msg.acknowledged_sequence, msg.tube_lower_mg_dl,
+                         msg.tube_upper_mg_dl, (msg.stamp.sec, msg.stamp.nanosec))
 
 
 def delivery_content(msg) -> bytes:

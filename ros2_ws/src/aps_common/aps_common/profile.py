@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from .design_file import ClinicalDesignInfo, clinical_design_info
-from .policy import CLINICAL_ADAPTIVE_MAX, CLINICAL_RUN_POLICIES, PAPER_POLICIES, fixed_k
+from .policy import CLINICAL_ADAPTIVE_MAX, CLINICAL_RUN_POLICIES, PAPER_POLICIES, base, fixed_k
 from .topology import PROXY_NEEDS, graph_for
 
 
@@ -48,7 +48,8 @@ class PaperProfile:
     controller: ClassVar[str] = "aps_controller.paper_side:PaperSide"
     policies: ClassVar[tuple[str, ...]] = PAPER_POLICIES
     #: What a refused policy's message adds (which file takes these policies).
-    policy_note: ClassVar[str] = ""
+    policy_note: ClassVar[str] = (" (the paper's model; fixed-K, +guard and oref policies "
+                                  "need a patient's design file)")
     #: Checks a scenario file for this run: ``(path, system)`` -> None or a ConfigError.
     scenario_check: ClassVar[str] = "aps_plant.scenario:check_scenario_file"
     #: Nodes whose kill the run refuses (they cannot resume yet): the refusal.
@@ -169,10 +170,11 @@ class ClinicalProfile(PaperProfile):
         return needs
 
     def cgm_max_sleep_steps(self, policy: str, ctrl: dict) -> int | None:
-        """adaptive: the clinical controller's default τ(z) cap (ClinicalSettings.adaptive_max);
-        fixed-K: K (the CGM caps every sleep at its clinical limit, 12 steps, whatever is
-        asked); periodic: 1."""
-        if policy == "adaptive":
+        """adaptive (with or without the guard): the clinical controller's default τ(z) cap
+        (ClinicalSettings.adaptive_max); fixed-K: K (the CGM caps every sleep at its clinical
+        limit, 12 steps, whatever is asked); periodic: 1; self-triggered (with or without the
+        guard, whose sleeps outside C∞ are at most α too): the design's α."""
+        if base(policy) == "adaptive":
             return CLINICAL_ADAPTIVE_MAX
         return fixed_k(policy)
 

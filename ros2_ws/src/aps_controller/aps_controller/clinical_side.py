@@ -138,7 +138,7 @@ class ClinicalSide:
         return Outcome(Estimate(loop.z.tolist(), "clinical", loop.assumed_inputs, step + 1,
                                 plan.inside_invariant),
                        inputs, 2, plan.next_transmission_step, 1, plan, latency,
-                       before=before, after=after)
+                       before=before, after=after, tube=plan.tube)
 
     def _decide_oref(self, step: int) -> Outcome:
         """oref0 / oref1 at this sample: a one-step plan (temp basal above basal, bolus) and

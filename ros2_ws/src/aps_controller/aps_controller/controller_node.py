@@ -286,11 +286,13 @@ class ControllerNode(ManagedGraphNode):
             estimator=e.estimator, assumed_inputs=e.assumed_inputs,
             samples_used=e.samples_used, inside_invariant=e.inside_invariant))
         self._emit(msg.step, out.after)
-        self._send(msg, out.inputs, out.input_dim, out.next_step, out.copies)
+        self._send(msg, out.inputs, out.input_dim, out.next_step, out.copies, out.tube)
 
     def _send(self, msg: CgmMeasurement, inputs: list[float], input_dim: int,
-              next_step: int, copies: int) -> None:
-        """The schedule (``copies`` messages) to the pump and the request to the CGM."""
+              next_step: int, copies: int,
+              tube: tuple[tuple[float, float], ...] = ()) -> None:
+        """The schedule (``copies`` messages) to the pump and the request to the CGM, with
+        the guard's tube (signed with the rest of the request)."""
         policy = self.side.policy_name
         for _ in range(copies):  # copies: one plan, each with its own sequence and tag
             self.sequence += 1
@@ -305,10 +307,11 @@ class ControllerNode(ManagedGraphNode):
         req = TransmissionRequest(
             stamp=step_time(msg.step, self.sample_time_min), step=msg.step,
             next_transmission_step=next_step, sequence=self.sequence,
-            acknowledged_sequence=msg.sequence)
+            acknowledged_sequence=msg.sequence,
+            tube_lower_mg_dl=[float(lo) for lo, _ in tube],
+            tube_upper_mg_dl=[float(hi) for _, hi in tube])
         if self.key is not None:
-            req.auth_tag = list(auth.sign(self.key, auth.request_bytes(
-                req.step, req.next_transmission_step, req.sequence, req.acknowledged_sequence)))
+            req.auth_tag = list(auth.sign(self.key, auth.request_content(req)))
         self.publish(TRANSMISSION_REQUEST, req)
 
     def progress(self) -> None:

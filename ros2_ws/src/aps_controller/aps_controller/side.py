@@ -40,8 +40,10 @@ class Event:
 
 @dataclass(frozen=True)
 class Outcome:
-    """One decision: the estimate, events before and after it, and the schedule (``inputs``
-    flattened step by step, ``input_dim`` per step, sent ``copies`` times)."""
+    """One decision: the estimate, events before and after it, the schedule (``inputs``
+    flattened step by step, ``input_dim`` per step, sent ``copies`` times) and the guard's
+    tube for the transmission request (``(lower, upper)`` [mg/dL] per step of the sleep after
+    this one, :mod:`aps_cgm.guard`; empty without a guard)."""
 
     estimate: Estimate
     inputs: list[float]
@@ -52,6 +54,7 @@ class Outcome:
     latency_ms: float
     before: tuple[Event, ...] = ()
     after: tuple[Event, ...] = ()
+    tube: tuple[tuple[float, float], ...] = ()
 
 
 class Side(Protocol):

@@ -7,6 +7,7 @@ uint8 MISSED_TRANSMISSION=3      # an expected CGM transmission did not arrive a
 uint8 INPUT_CLIPPED=4            # an input was clipped to its admissible bounds
 uint8 INFEASIBLE=5               # the controller's optimization problem was infeasible
 uint8 SLEEP_REFUSED=6            # the CGM refused a sleep longer than its maximum (capped it)
+uint8 GUARD_WAKE=7               # a CGM sample left the guard's tube: the CGM transmitted at once
 uint8 OTHER=255                  # anything else; see `reason`
 
 # Why (`code`): a REJECTED_MESSAGE's refusal, an INPUT_CLIPPED's cause (aps_common.reasons);
