@@ -160,3 +160,25 @@ def test_cgm_caps_a_sleep_longer_than_its_maximum():
     tx = cgm.on_sample(3, 110.0)
     assert tx is not None and not tx.retry
     assert cgm.on_request(tx.sequence, 6) is None and cgm.sleeps_refused == 1
+
+
+def test_recorder_caught_up_waits_only_for_topics_it_records():
+    """The harness waits for the recorder before it stops the nodes. A fault injector's own
+    sync topic reaches the monitor but is not recorded: waiting for it held every run with an
+    injector for the wait's whole timeout (60 s). Every recorded topic is still waited for."""
+    from collections import Counter
+    from types import SimpleNamespace
+
+    from aps_bringup.monitor import Monitor
+    from aps_common.topics import CGM_MEASUREMENT, GRAPH_TOPICS, RUN_INFO, sync_topic
+
+    injector_sync = sync_topic("injector")
+    assert injector_sync not in {t for t, _, _ in GRAPH_TOPICS}
+    m = SimpleNamespace(published=lambda: Counter({CGM_MEASUREMENT: 5}),
+                        received=Counter({CGM_MEASUREMENT: 6, injector_sync: 41}),
+                        recorded={CGM_MEASUREMENT: 6, RUN_INFO: 1})
+    assert Monitor.recorder_caught_up(m)
+    m.recorded = {CGM_MEASUREMENT: 5, RUN_INFO: 1}  # one the monitor received is not written
+    assert not Monitor.recorder_caught_up(m)
+    m.recorded = {CGM_MEASUREMENT: 6}  # nor the RunInfo
+    assert not Monitor.recorder_caught_up(m)

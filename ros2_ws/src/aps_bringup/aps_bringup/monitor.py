@@ -25,6 +25,7 @@ from aps_common.topics import (
     CGM_MEASUREMENT,
     DATA_QOS,
     ESTIMATE,
+    GRAPH_TOPICS,
     LATCHED_QOS,
     MEAL_ANNOUNCEMENT,
     PLANT_STATE,
@@ -51,6 +52,9 @@ from rclpy.event_handler import PublisherEventCallbacks
 from . import run_summary
 from .readiness import expected_matches, unmatched
 from .records import MONITORED, SYNC_TOPICS, PairLog, StepTable
+
+#: The topics the recorder subscribes to (aps_bag.recorder_node records GRAPH_TOPICS).
+RECORDED = frozenset(t for t, _, _ in GRAPH_TOPICS)
 
 
 def make_executor(context: Any) -> Any:
@@ -196,13 +200,17 @@ class Monitor:
                    if t in self.forwarded)
 
     def recorder_caught_up(self) -> bool:
-        """The recorder has written every message published (as far as this monitor knows:
-        the nodes' StepSync counts and what it received itself) and the RunInfo."""
+        """The recorder has written every message published on the topics it records (as far
+        as this monitor knows: the nodes' StepSync counts and what it received itself) and the
+        RunInfo. What the monitor receives on a topic the recorder does not record (a fault
+        injector's own sync topic) is not waited for: it never would be written, and each run
+        with an injector waited out wait_for_recorder's whole timeout (60 s). A published
+        message the bag lacks is still counted by bag_summary (bag_messages_lost)."""
         want = self.published()
         for t, n in self.received.items():
             want[t] = max(want[t], n)
         want[RUN_INFO] = 1
-        return all(self.recorded.get(t, 0) >= n for t, n in want.items())
+        return all(self.recorded.get(t, 0) >= n for t, n in want.items() if t in RECORDED)
 
     def _handler(self, topic: str):
         def cb(msg: Any) -> None:
