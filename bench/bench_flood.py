@@ -75,6 +75,9 @@ def main() -> int:
     print(f"{'':28s}{'clean':>14s}{'flood':>14s}")
     for k in keys:
         print(f"{k:28s}" + "".join(f"{runs[n].get(k)!s:>14s}" for n in runs))
+    # what the refusals cost downstream: events published (aggregates stand for many)
+    print(f"{'safety events published':28s}" + "".join(
+        f"{runs[n].get('published', {}).get('/safety/events')!s:>14s}" for n in runs))
     for n, summary in runs.items():
         lat = summary.get("loop_latency_ms") or {}
         print(f"loop latency [ms] ({n}): median {lat.get('median')}, p95 {lat.get('p95')}, "

@@ -298,7 +298,7 @@ def test_pump_node_accepts_schedules_only_when_active() -> None:
 
         node = PumpNode()
         events: list[str] = []
-        node._event = lambda step, kind, reason, topic="": events.append(reason)
+        node.event = lambda step, kind, reason, topic="": events.append(reason)
 
         def subscribed(n) -> bool:
             return any(sub.topic_name == SCHEDULE for sub in n.subscriptions)
@@ -383,7 +383,7 @@ def test_controller_node_plans_only_when_active() -> None:
 
         node = ControllerNode()
         events: list[str] = []
-        node._event = lambda step, kind, reason, topic="": events.append(reason)
+        node.event = lambda step, kind, reason, topic="": events.append(reason)
 
         def measure(step: int, seq: int) -> None:
             node._on_measurement(CgmMeasurement(

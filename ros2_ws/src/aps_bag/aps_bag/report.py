@@ -22,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from aps_common.events import event_weight
 
 from .analysis import SOURCE_FALLBACK, RunData, count, load_run, samples_of
 from .bagfile import BagError, BagReader
@@ -180,7 +181,7 @@ def summary_table(bag: Path, data: RunData, c: dict[str, Any], design: Any) -> d
         "all_gaps_within_alpha": c["all_gaps_within_alpha"],
         "schedules": len(data.schedules), "deliveries": len(data.deliveries),
         "fallback_steps": sum(d.source == SOURCE_FALLBACK for d in data.deliveries.values()),
-        "safety_events": len(data.events),
+        "safety_events": sum(event_weight(e) for e in data.events),
         "glucose_min_mg_dl": round(min(glucose), 3) if glucose else None,
         "glucose_max_mg_dl": round(max(glucose), 3) if glucose else None,
     }

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from aps_common.events import event_weight
 from aps_common.faults import injector_roles
 from aps_common.graph_node import READY_STEP, RECORDER_STATUS_STEP, drop_event_handlers
 from aps_common.profile import run_profile
@@ -235,14 +236,15 @@ class Monitor:
             elif topic == SCHEDULE:
                 self._on_schedule(msg)
             elif topic == SAFETY_EVENTS:
-                self.n_events += 1
-                self.event_kinds[EVENT_KINDS.get(msg.kind, str(msg.kind))] += 1
+                n = event_weight(msg)  # an aggregate of refusals counts each one
+                self.n_events += n
+                self.event_kinds[EVENT_KINDS.get(msg.kind, str(msg.kind))] += n
                 code = CODE_NAMES.get(msg.code, "other")
                 if msg.kind == SafetyEvent.REJECTED_MESSAGE:
-                    self.rejected[code] += 1
-                    self.rejected_by_link[(msg.source_node, msg.topic)] += 1
+                    self.rejected[code] += n
+                    self.rejected_by_link[(msg.source_node, msg.topic)] += n
                 elif msg.kind == SafetyEvent.INPUT_CLIPPED and code == BOLUS_LIMITED:
-                    self.bolus_limited[msg.source_node] += 1
+                    self.bolus_limited[msg.source_node] += n
                 elif msg.kind == SafetyEvent.GUARD_WAKE and msg.source_node == "cgm":
                     self.guard_wakes += 1
             elif topic == TRANSMISSION_REQUEST:

@@ -24,7 +24,6 @@ from typing import Any
 
 from aps_common import auth
 from aps_common.diagnostics import OK, Status
-from aps_common.events import safety_event
 from aps_common.graph_node import GraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -144,16 +143,12 @@ class CgmNode(GraphNode):
         except (OverflowError, ValueError, TypeError) as exc:
             reason = Reason(f"malformed announcement: {exc}", "malformed")
         if reason is not None:
-            self.get_logger().warning(f"rejected meal announcement seq {msg.sequence}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        prefixed("meal announcement rejected", reason), MEAL_ANNOUNCEMENT)
+            self.reject(msg.step, prefixed("meal announcement rejected", reason),
+                        MEAL_ANNOUNCEMENT,
+                        f"rejected meal announcement seq {msg.sequence}: {reason}")
             return False
         self.logic.wake(int(msg.step))
         return True
-
-    def _event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
-        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, "cgm", kind,
-                                                 reason, topic))
 
     def _on_request(self, msg: TransmissionRequest) -> bool:
         """A request from the controller; False (not the controller's: it must not advance
@@ -161,13 +156,14 @@ class CgmNode(GraphNode):
         refused = self.logic.sleeps_refused
         reason, authentic = accept_request(self.requests, self.logic, msg, self.t, self.guard)
         if reason is not None:
+            log = ""
             if not authentic:
-                self.get_logger().warning(f"rejected request seq {msg.sequence}: {reason}")
+                log = f"rejected request seq {msg.sequence}: {reason}"
                 reason = prefixed("request rejected", reason)
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, reason, TRANSMISSION_REQUEST)
+            self.reject(msg.step, reason, TRANSMISSION_REQUEST, log)
             return authentic
         if self.logic.sleeps_refused > refused:
-            self._event(msg.step, SafetyEvent.SLEEP_REFUSED,
+            self.event(msg.step, SafetyEvent.SLEEP_REFUSED,
                         f"sleep until step {msg.next_transmission_step} refused: longer than "
                         f"{self.logic.max_sleep} steps; transmitting at {self.logic.next_step}")
         return True
@@ -176,7 +172,7 @@ class CgmNode(GraphNode):
         g = self.samples.pop(t)
         left = wake_if_outside(self.guard, self.logic, t, g)
         if left is not None:
-            self._event(t, SafetyEvent.GUARD_WAKE,
+            self.event(t, SafetyEvent.GUARD_WAKE,
                         f"sample {g:.1f} mg/dL of step {t} outside the guard's tube "
                         f"[{left[0]:.1f}, {left[1]:.1f}]: transmitting now")
         tx = self.logic.on_sample(t, g)

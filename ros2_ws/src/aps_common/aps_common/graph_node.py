@@ -30,16 +30,18 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from aps_msgs.msg import RunInfo, StepSync
+from aps_msgs.msg import RunInfo, SafetyEvent, StepSync
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from . import auth
+from .events import RejectionBudget, aggregate_event, safety_event
 from .faults import FaultError, load_fault_plan
 from .lockstep import Barrier, decode_sync
 from .params import ParamError, declare
+from .reasons import event_code
 from .stamp import step_time
-from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, sync_topic
+from .topics import DATA_QOS, LATCHED_QOS, RUN_INFO, SAFETY_EVENTS, sync_topic
 
 READY_STEP = -1
 #: StepSync ``step`` of the bag recorder's progress reports (aps_bag): counts recorded so far.
@@ -131,6 +133,7 @@ class GraphNode(Node):
         self._stall_steps = {k["at_step"] for k in self.faults.stalls if k["node"] == self._name}
         self.run_info = self._pending_info = None
         self.sync_auth = auth.SyncAuth(self._read_sync_key())
+        self.rejections = RejectionBudget()
         self._epoch += 1
         # Each node announces its steps on its own topic and listens only to its upstream's,
         # so a StepSync reaches just the nodes that wait for it.
@@ -255,8 +258,31 @@ class GraphNode(Node):
         self._pubs[topic].publish(msg)
         self.counts[topic] += 1
 
+    def event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
+        """Publish a SafetyEvent of this node (on its ``SAFETY_EVENTS`` output)."""
+        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, self._name, kind,
+                                                 reason, topic))
+
+    def reject(self, step: int, reason: str, topic: str, log: str = "") -> None:
+        """A message on ``topic`` refused for ``reason``: its REJECTED_MESSAGE event and the
+        warning ``log`` (if any) while the step's budget for that topic and refusal lasts,
+        else only counted, for one aggregate event before this step's StepSync
+        (:class:`aps_common.events.RejectionBudget`: a flood costs one event per step)."""
+        if self.rejections.offer(topic, event_code(reason, SafetyEvent)):
+            if log:
+                self.get_logger().warning(log)
+            self.event(step, SafetyEvent.REJECTED_MESSAGE, reason, topic)
+
+    def _report_held_rejections(self, step: int) -> None:
+        for topic, code, count in self.rejections.flush():
+            self.get_logger().warning(f"{count} more messages on {topic} refused during step "
+                                      f"{step} (code {code}; not logged one by one)")
+            self.publish(SAFETY_EVENTS, aggregate_event(step, self.sample_time_min, self._name,
+                                                        topic, code, count))
+
     def publish_sync(self, step: int) -> None:
         """Announce that this node has finished ``step`` (and what it has published)."""
+        self._report_held_rejections(step)  # before the sync: its counts include them
         if self.diagnostics is not None:
             self.diagnostics.on_step(step)
         if self.state_file is not None:

@@ -37,7 +37,6 @@ from typing import Any
 
 from aps_common import auth
 from aps_common.diagnostics import Status
-from aps_common.events import safety_event
 from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -154,13 +153,9 @@ class ControllerNode(ManagedGraphNode):
         self.latency_ms = []
         return out
 
-    def _event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
-        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, "controller",
-                                                 kind, reason, topic))
-
     def _emit(self, step: int, events: tuple[Event, ...]) -> None:
         for e in events:
-            self._event(step, getattr(SafetyEvent, e.kind), e.reason)
+            self.event(step, getattr(SafetyEvent, e.kind), e.reason)
 
     def persist_extra(self) -> dict:
         return {"sequence": self.sequence,
@@ -200,10 +195,9 @@ class ControllerNode(ManagedGraphNode):
             except ValueError as exc:
                 reason = Reason(f"malformed announcement: {exc}", "malformed")
         if reason is not None:
-            self.get_logger().warning(f"rejected meal announcement seq {msg.sequence}: "
-                                      f"{reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        prefixed("meal announcement rejected", reason), MEAL_ANNOUNCEMENT)
+            self.reject(msg.step, prefixed("meal announcement rejected", reason),
+                        MEAL_ANNOUNCEMENT,
+                        f"rejected meal announcement seq {msg.sequence}: {reason}")
             return False
         self.announcement_auth.commit(msg.sequence)
         self._accepted(msg.step)
@@ -219,9 +213,8 @@ class ControllerNode(ManagedGraphNode):
         if reason is None and len(msg.input) != self.side.input_dim:
             reason = Reason(f"malformed delivery report: {len(msg.input)} inputs", "malformed")
         if reason is not None:
-            self.get_logger().warning(f"rejected delivery report of step {msg.step}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        prefixed("delivery report rejected", reason), PUMP_DELIVERY)
+            self.reject(msg.step, prefixed("delivery report rejected", reason), PUMP_DELIVERY,
+                        f"rejected delivery report of step {msg.step}: {reason}")
             return False
         self.side.add_delivery(msg.step, list(msg.input))
         self._accepted(msg.step + 1)  # delivered at its step: the plant is at the next
@@ -244,9 +237,8 @@ class ControllerNode(ManagedGraphNode):
             except (OverflowError, ValueError, TypeError) as exc:
                 reason = Reason(f"malformed measurement: {exc}", "malformed")
         if reason is not None:
-            self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        prefixed("measurement rejected", reason), CGM_MEASUREMENT)
+            self.reject(msg.step, prefixed("measurement rejected", reason), CGM_MEASUREMENT,
+                        f"rejected measurement at step {msg.step}: {reason}")
             return False
         # The newest reading outside what a CGM reports: no decision on it. Readings of an
         # authentic transmission still feed the estimate: it is what the sensor read, and one
@@ -256,9 +248,8 @@ class ControllerNode(ManagedGraphNode):
             reason = range_reason(samples[-1][1])
         reason = reason or self.side.add_samples(samples)
         if reason is not None:
-            self.get_logger().warning(f"rejected measurement at step {msg.step}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        prefixed("measurement rejected", reason), CGM_MEASUREMENT)
+            self.reject(msg.step, prefixed("measurement rejected", reason), CGM_MEASUREMENT,
+                        f"rejected measurement at step {msg.step}: {reason}")
             return True
         self._accepted(msg.step)
         if self.mode == "realtime":
@@ -271,9 +262,8 @@ class ControllerNode(ManagedGraphNode):
         if not self.active:
             # Deactivated mid-run: no plan and no request (the CGM retransmits, the pump
             # runs out of plan and infuses basal); the samples still feed the estimate.
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE, Reason(
-                "controller not active: no schedule planned", "node_not_active"),
-                CGM_MEASUREMENT)
+            self.reject(msg.step, Reason("controller not active: no schedule planned",
+                                         "node_not_active"), CGM_MEASUREMENT)
             return
         out: Outcome = self.side.decide(msg.step)
         self.latency_ms.append(out.latency_ms)
@@ -330,14 +320,13 @@ class ControllerNode(ManagedGraphNode):
             msg = self.pending.pop(t, None)
             for old in [k for k in self.pending if k < t]:
                 # A measurement that arrives steps late: its plan would start in the past.
-                self._event(old, SafetyEvent.REJECTED_MESSAGE, Reason(
-                    f"measurement of step {old} arrived at step {t}: stale", "late"),
-                    CGM_MEASUREMENT)
+                self.reject(old, Reason(f"measurement of step {old} arrived at step {t}: "
+                                        "stale", "late"), CGM_MEASUREMENT)
                 del self.pending[old]
             if msg is not None:
                 self._handle(msg)
             elif t >= self.expected_step:
-                self._event(t, SafetyEvent.MISSED_TRANSMISSION,
+                self.event(t, SafetyEvent.MISSED_TRANSMISSION,
                             f"expected a CGM transmission at step {t}; none arrived")
             self.publish_sync(t)
             self.t += 1

@@ -39,3 +39,4 @@ uint8 kind                       # one of the constants above
 string reason                    # human-readable detail
 uint8 code                       # CODE_* (CODE_NONE where the kind has none)
 string topic                     # REJECTED_MESSAGE: the topic of the refused message ("" if none)
+uint32 count                     # refusals this event stands for: 1, more for an aggregate (RejectionBudget); 0 in older bags means 1

@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 from aps_common import auth
 from aps_common.diagnostics import OK, WARN, Status
-from aps_common.events import safety_event
 from aps_common.lifecycle import ManagedGraphNode
 from aps_common.node_main import run_node
 from aps_common.params import (
@@ -127,10 +126,6 @@ class PumpNode(ManagedGraphNode):
         self.enable_diagnostics(lambda: pump_status(self.logic, self.last_delivery,
                                                     self.fallback_steps), self.mode)
 
-    def _event(self, step: int, kind: int, reason: str, topic: str = "") -> None:
-        self.publish(SAFETY_EVENTS, safety_event(step, self.sample_time_min, "pump", kind,
-                                                 reason, topic))
-
     def on_active(self) -> None:
         self.logic.resume()
 
@@ -154,9 +149,8 @@ class PumpNode(ManagedGraphNode):
         except (ValueError, TypeError) as exc:  # never crash on a malformed message
             authentic, reason = False, Reason(f"malformed schedule: {exc}", "malformed")
         if reason is not None:
-            self.get_logger().warning(f"rejected schedule seq {msg.sequence}: {reason}")
-            self._event(msg.step, SafetyEvent.REJECTED_MESSAGE,
-                        prefixed("schedule rejected", reason), SCHEDULE)
+            self.reject(msg.step, prefixed("schedule rejected", reason), SCHEDULE,
+                        f"rejected schedule seq {msg.sequence}: {reason}")
         return authentic
 
     def _deliver(self, t: int) -> None:
@@ -167,7 +161,7 @@ class PumpNode(ManagedGraphNode):
         if self.patient_pump is not None:
             u, clipped = self.patient_pump.deliver(u)
             if clipped is not None:
-                self._event(t, SafetyEvent.INPUT_CLIPPED, clipped)
+                self.event(t, SafetyEvent.INPUT_CLIPPED, clipped)
         self.report_sequence += 1
         msg = PumpDelivery(
             stamp=step_time(t, self.sample_time_min), step=t, input=u,
@@ -177,7 +171,7 @@ class PumpNode(ManagedGraphNode):
             msg.auth_tag = list(auth.sign(self.key, auth.delivery_content(msg)))
         self.publish(PUMP_DELIVERY, msg)
         if d.fallback:
-            self._event(t, SafetyEvent.FALLBACK_BASAL, "schedule buffer empty: basal delivered")
+            self.event(t, SafetyEvent.FALLBACK_BASAL, "schedule buffer empty: basal delivered")
         self.publish_sync(t)
 
     def progress(self) -> None:
