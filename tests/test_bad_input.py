@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -453,21 +454,28 @@ def test_bad_input(name: str, tmp_path: Path, recorded: Path) -> None:
 def test_a_second_run_on_an_out_in_use_is_one_line(tmp_path: Path) -> None:
     """Issue 19, item 6: while one ``aps-run`` runs (past its first step), a second one on the
     same --out is refused (one line naming the problem, exit 2) without touching the first
-    one's keys or files; the first one completes as if alone."""
+    one's keys or files; the first one goes on (its steps keep coming) and ends as asked.
+
+    The first run is one that cannot end by itself while the second starts (1,000 realtime
+    steps, 8 min), stopped by SIGINT once the second is refused: a short first run (12 steps,
+    6 s) had ended before the second's imports were done on a loaded machine (a CI at load
+    20), and the second then ran."""
     from test_run_files import LiveRun
 
     out = tmp_path / "out"
-    first = LiveRun(out, "--mode", "realtime", "--rate", "600", "--steps", "12", "--no-bag")
+    first = LiveRun(out, "--mode", "realtime", "--rate", "600", "--steps", "1000", "--no-bag")
     first.wait_for_step(1)
     keys = {p.name: p.read_bytes() for p in out.glob("*.key")}
     assert keys
     second = cli("aps-run", "--config", PAPER, "--steps", "3", "--no-bag", "--out", out)
     assert_one_line_error(second, str(out), "in use by another run", f"pid {first.proc.pid}")
     assert {p.name: p.read_bytes() for p in out.glob("*.key")} == keys
+    first.wait_for_step(first.step() + 1)  # unaffected: still stepping
+    first.proc.send_signal(signal.SIGINT)
     rc, err = first.finish()
-    assert rc == 0, err[-3000:]
+    assert rc == 130, err[-3000:]
     s = json.loads((out / "summary.json").read_text())
-    assert s["steps_completed"] == 12 and s["interrupted"] is False
+    assert s["interrupted"] is True and 1 <= s["steps_completed"] < 1000
     # Released with the run: the next one on the same --out runs.
     third = cli("aps-run", "--config", PAPER, "--steps", "2", "--no-bag", "--out", out)
     assert third.returncode == 0, third.stderr[-2000:]

@@ -115,7 +115,11 @@ class Supervisor:
                         raise LifecycleError(f"{name}: no lifecycle service after "
                                              f"{timeout_s:g} s")
                     spin()
+            # The transitions get their own timeout_s from here: the wait for the services
+            # is a node's start-up (its imports: tens of seconds on a loaded machine), and a
+            # configure sent late in that wait had only what was left of it.
             now = time.monotonic()
+            deadline = now + timeout_s
             # name, transition -> [request future, sent at, get_state probe, outcome]
             pending = {(n, t): [self._request(n, t), now, None, None] for n, t in batch}
             while any(p[3] is None for p in pending.values()):
