@@ -99,7 +99,14 @@ class ManagedProcess:
         return bool(self._call(ChangeState, "change_state", req, resend).success)
 
     def publishes(self, topic: str) -> bool:
-        """Whether the ROS graph shows a publisher of the node on ``topic``."""
+        """Whether the ROS graph shows a publisher of the node on ``topic``. The node itself
+        must be known to this test's node first (asking by name before discovery has seen it
+        raises NodeNameNonExistentError: a race seen under load, though its service had
+        already answered)."""
+        deadline = time.monotonic() + WAIT_S
+        while (self.name, "/") not in self.node.get_node_names_and_namespaces():
+            assert time.monotonic() < deadline, f"{self.name} never discovered: {self.output()}"
+            self.executor.spin_once(timeout_sec=0.1)  # graph events arrive while spinning
         pubs = self.node.get_publisher_names_and_types_by_node(self.name, "/")
         return any(t == topic for t, _ in pubs)
 
