@@ -111,6 +111,7 @@ EXPECTED_FIELDS: dict[str, dict[str, str]] = {
         "reason": "string",
         "code": "uint8",
         "topic": "string",
+        "count": "uint32",
     },
     "StepSync": {
         "stamp": "builtin_interfaces/Time",
