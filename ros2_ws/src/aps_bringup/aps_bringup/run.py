@@ -13,7 +13,8 @@ controller, the design's pump; the summary adds the consensus glucose metrics an
 with the same messages, topics, bag and summary; one process per node stays the default
 (fault plans that kill nodes need it).
 Exit codes: 0 ok, 2 bad input (a second run on an --out in use too), 1 the run failed (a
-node that did not exit with 0 too: the summary is written, the error line names it), 130 / 143 interrupted by SIGINT / SIGTERM (every node stopped, the summary marked
+node that did not exit with 0 too: the summary is written, the error line names it),
+130 / 143 interrupted by SIGINT / SIGTERM (every node stopped, the summary marked
 ``interrupted``). Everything in --out is owner-only; the key files are removed when the run
 ends (``--keep-keys`` leaves them).
 """
